@@ -1,0 +1,141 @@
+//! Classic RK4 with `M` substeps per control interval, its reverse-mode
+//! (vector-Jacobian) sweep, and the simulation step.
+//!
+//! The input is held constant over the interval (zero-order hold).
+
+use crate::error::Result;
+use crate::model::{Model, Scalar, MAXN};
+
+/// Stage inputs of one interval, `4 M` states (recorded for the reverse sweep).
+pub type Stages<T> = Vec<[T; MAXN]>;
+
+/// One RK4 interval of length `dt` with `substeps` substeps: writes `x⁺` into
+/// `out`; if `stages` is given, the four stage states of each substep are
+/// appended to it.
+#[allow(clippy::too_many_arguments)]
+pub fn rk4<M: Model, T: Scalar>(
+    model: &M,
+    x: &[T],
+    u: &[T],
+    theta: &[T],
+    dt: f64,
+    substeps: usize,
+    out: &mut [T],
+    mut stages: Option<&mut Stages<T>>,
+) {
+    let n = M::NX;
+    let h = dt / substeps as f64;
+    let mut xs = [T::zero(); MAXN];
+    xs[..n].copy_from_slice(&x[..n]);
+    let mut k = [[T::zero(); MAXN]; 4];
+    let mut stage = [T::zero(); MAXN];
+    let coef = [0.5 * h, 0.5 * h, h];
+    for _ in 0..substeps {
+        stage[..n].copy_from_slice(&xs[..n]);
+        for s in 0..4 {
+            if s > 0 {
+                for i in 0..n {
+                    stage[i] = xs[i] + k[s - 1][i] * coef[s - 1];
+                }
+            }
+            if let Some(st) = stages.as_deref_mut() {
+                st.push(stage);
+            }
+            model.f(&stage[..n], u, theta, &mut k[s][..n]);
+        }
+        for i in 0..n {
+            xs[i] += (k[0][i] + (k[1][i] + k[2][i]) * 2.0 + k[3][i]) * (h / 6.0);
+        }
+    }
+    out[..n].copy_from_slice(&xs[..n]);
+}
+
+/// Reverse sweep of [`rk4`] over one interval: on entry `lambda` is the adjoint
+/// of `x⁺`; on exit it is the adjoint of `x`, and `gu`, `gtheta` have the
+/// interval's contributions added.
+#[allow(clippy::too_many_arguments)]
+pub fn rk4_vjp<M: Model, T: Scalar>(
+    model: &M,
+    stages: &[[T; MAXN]],
+    u: &[T],
+    theta: &[T],
+    dt: f64,
+    substeps: usize,
+    lambda: &mut [T],
+    gu: &mut [T],
+    gtheta: &mut [T],
+) {
+    let n = M::NX;
+    let h = dt / substeps as f64;
+    let w = [h / 6.0, h / 3.0, h / 3.0, h / 6.0];
+    let back = [0.0, 0.5 * h, 0.5 * h, h];
+    for sub in (0..substeps).rev() {
+        let st = &stages[4 * sub..4 * sub + 4];
+        let mut kbar = [[T::zero(); MAXN]; 4];
+        for s in 0..4 {
+            for i in 0..n {
+                kbar[s][i] = lambda[i] * w[s];
+            }
+        }
+        for s in (0..4).rev() {
+            let mut gx = [T::zero(); MAXN];
+            let kb = kbar[s];
+            model.vjp(&st[s][..n], u, theta, &kb[..n], &mut gx[..n], gu, gtheta);
+            for i in 0..n {
+                lambda[i] += gx[i];
+            }
+            if s > 0 {
+                for i in 0..n {
+                    kbar[s - 1][i] += gx[i] * back[s];
+                }
+            }
+        }
+    }
+}
+
+/// One simulation interval: RK4 then quaternion re-normalization (when
+/// `renormalize`). The input state's quaternion is normalized first if it is
+/// within [`crate::model::QUATERNION_TOLERANCE`] and rejected otherwise.
+pub fn step<M: Model>(
+    model: &M,
+    x: &[f64],
+    u: &[f64],
+    theta: &[f64],
+    dt: f64,
+    substeps: usize,
+    renormalize: bool,
+) -> Result<Vec<f64>> {
+    M::check_state("x", x)?;
+    M::check_input("u", u)?;
+    M::check_theta(theta)?;
+    check_dt(dt, substeps)?;
+    let mut x0 = x.to_vec();
+    if renormalize {
+        M::normalize(&mut x0);
+    }
+    let mut out = vec![0.0; M::NX];
+    rk4(model, &x0, u, theta, dt, substeps, &mut out, None);
+    if renormalize {
+        M::normalize(&mut out);
+    }
+    Ok(out)
+}
+
+/// Validate a time step and substep count.
+pub fn check_dt(dt: f64, substeps: usize) -> Result<()> {
+    if !(dt.is_finite() && dt > 0.0) {
+        return Err(crate::error::FimError::value(
+            "dt",
+            "a finite positive time step",
+            dt,
+        ));
+    }
+    if substeps == 0 {
+        return Err(crate::error::FimError::value(
+            "substeps",
+            "at least 1",
+            substeps,
+        ));
+    }
+    Ok(())
+}

@@ -1,0 +1,183 @@
+//! Dynamics models behind one trait.
+//!
+//! Each model writes its continuous dynamics `f(x, u, θ)` once, generic over the
+//! scalar type, so that the same code runs on `f64` and on `num-dual` numbers
+//! (forward-mode derivatives). Each model also provides the vector-Jacobian
+//! product of `f` (reverse mode), hand-derived and tested against the dual
+//! Jacobian, which the adjoint of the information gradient needs.
+
+pub mod planar3;
+pub mod quaternion;
+pub mod rigid_body6;
+
+use crate::error::{check_finite, check_len, FimError, Result};
+use num_dual::DualNum;
+
+pub use planar3::Planar3;
+pub use rigid_body6::{ForceFrame, RigidBody6};
+
+/// Implements the const-generic kernels of [`Model`] for a model whose dual
+/// dimensions are `nx + nu + nθ = $d` and `nθ = $p`.
+macro_rules! dual_kernels {
+    ($d:literal, $p:literal) => {
+        fn rollout(
+            &self,
+            x0: &[f64],
+            u: &[f64],
+            theta: &[f64],
+            dt: f64,
+            substeps: usize,
+        ) -> $crate::error::Result<$crate::sensitivity::Rollout> {
+            $crate::sensitivity::rollout::<Self, $d>(self, x0, u, theta, dt, substeps)
+        }
+
+        fn info_cost(
+            &self,
+            x0: &[f64],
+            u: &[f64],
+            theta: &[f64],
+            dt: f64,
+            substeps: usize,
+            spec: &$crate::fisher::InfoSpec,
+            with_gradient: bool,
+        ) -> $crate::error::Result<(f64, Option<Vec<f64>>)> {
+            $crate::fisher::info_cost::<Self, $p>(
+                self,
+                x0,
+                u,
+                theta,
+                dt,
+                substeps,
+                spec,
+                with_gradient,
+            )
+        }
+    };
+}
+pub(crate) use dual_kernels;
+
+/// Largest state, input or parameter dimension of any model (stack buffers).
+pub const MAXN: usize = 16;
+
+/// Scalar types the models run on: `f64` and `num-dual` numbers.
+pub trait Scalar: DualNum<f64> + Copy {}
+impl<T: DualNum<f64> + Copy> Scalar for T {}
+
+/// Accepted deviation of a state quaternion from unit norm, `| |q| - 1 |`.
+///
+/// Within it, simulation (`step`) re-normalizes; beyond it, the state is
+/// rejected. The differentiated maps (`f`, `rollout`) use the state as given.
+pub const QUATERNION_TOLERANCE: f64 = 1e-3;
+
+/// A rigid-body dynamics model with uncertain parameters `θ`.
+pub trait Model: Clone + Send + Sync + 'static {
+    /// State dimension.
+    const NX: usize;
+    /// Input dimension.
+    const NU: usize;
+    /// Parameter dimension.
+    const NP: usize;
+    /// Model name as exposed to Python.
+    const NAME: &'static str;
+    const STATE_NAMES: &'static [&'static str];
+    const INPUT_NAMES: &'static [&'static str];
+    const PARAM_NAMES: &'static [&'static str];
+    /// Indices of the states that are measured (the velocities).
+    const MEASURED: &'static [usize];
+    /// Index of the first of four quaternion components `(x, y, z, w)`, if any.
+    const QUATERNION: Option<usize>;
+
+    /// Continuous dynamics `ẋ = f(x, u, θ)`.
+    fn f<T: Scalar>(&self, x: &[T], u: &[T], theta: &[T], xdot: &mut [T]);
+
+    /// Vector-Jacobian product of `f`: accumulates `λᵀ ∂f/∂x`, `λᵀ ∂f/∂u`,
+    /// `λᵀ ∂f/∂θ` into `gx`, `gu`, `gtheta`.
+    #[allow(clippy::too_many_arguments)]
+    fn vjp<T: Scalar>(
+        &self,
+        x: &[T],
+        u: &[T],
+        theta: &[T],
+        lambda: &[T],
+        gx: &mut [T],
+        gu: &mut [T],
+        gtheta: &mut [T],
+    );
+
+    /// Rollout with exact discrete derivatives (see [`crate::sensitivity`]).
+    fn rollout(
+        &self,
+        x0: &[f64],
+        u: &[f64],
+        theta: &[f64],
+        dt: f64,
+        substeps: usize,
+    ) -> Result<crate::sensitivity::Rollout>;
+
+    /// Information cost and optionally its input gradient (see [`crate::fisher`]).
+    #[allow(clippy::too_many_arguments)]
+    fn info_cost(
+        &self,
+        x0: &[f64],
+        u: &[f64],
+        theta: &[f64],
+        dt: f64,
+        substeps: usize,
+        spec: &crate::fisher::InfoSpec,
+        with_gradient: bool,
+    ) -> Result<(f64, Option<Vec<f64>>)>;
+
+    /// Indices of the non-measured (pose) states, in order.
+    fn pose_indices() -> Vec<usize> {
+        (0..Self::NX)
+            .filter(|i| !Self::MEASURED.contains(i))
+            .collect()
+    }
+
+    /// Validate parameters: finite and strictly positive (mass, inertias).
+    fn check_theta(theta: &[f64]) -> Result<()> {
+        check_len("theta", theta, Self::NP)?;
+        check_finite("theta", theta)?;
+        for (i, &t) in theta.iter().enumerate() {
+            if t <= 0.0 {
+                return Err(FimError::value(
+                    format!("theta[{i}] ({})", Self::PARAM_NAMES[i]),
+                    "a strictly positive value",
+                    t,
+                ));
+            }
+        }
+        Ok(())
+    }
+
+    /// Validate an input vector.
+    fn check_input(what: &str, u: &[f64]) -> Result<()> {
+        check_len(what, u, Self::NU)?;
+        check_finite(what, u)
+    }
+
+    /// Validate a state: length, finite, quaternion within tolerance of unit norm.
+    fn check_state(what: &str, x: &[f64]) -> Result<()> {
+        check_len(what, x, Self::NX)?;
+        check_finite(what, x)?;
+        if let Some(iq) = Self::QUATERNION {
+            let n = quaternion::norm(&x[iq..iq + 4]);
+            if (n - 1.0).abs() > QUATERNION_TOLERANCE {
+                return Err(FimError::value(
+                    format!("{what}: quaternion x[{iq}..{}]", iq + 4),
+                    format!("unit norm (within {QUATERNION_TOLERANCE:e})"),
+                    format!("norm {n}"),
+                ));
+            }
+        }
+        Ok(())
+    }
+
+    /// Re-normalize the quaternion of a state in place (no-op without one).
+    fn normalize(x: &mut [f64]) {
+        if let Some(iq) = Self::QUATERNION {
+            let n = quaternion::norm(&x[iq..iq + 4]);
+            x[iq..iq + 4].iter_mut().for_each(|a| *a /= n);
+        }
+    }
+}

@@ -1,0 +1,49 @@
+//! Hamilton quaternions, scalar last `(x, y, z, w)` as in
+//! `scipy.spatial.transform.Rotation`, generic over the scalar type.
+
+use super::Scalar;
+
+/// Hamilton product `p ⊗ q`.
+#[inline]
+pub fn mul<T: Scalar>(p: &[T; 4], q: &[T; 4]) -> [T; 4] {
+    let [px, py, pz, pw] = *p;
+    let [qx, qy, qz, qw] = *q;
+    [
+        pw * qx + px * qw + py * qz - pz * qy,
+        pw * qy - px * qz + py * qw + pz * qx,
+        pw * qz + px * qy - py * qx + pz * qw,
+        pw * qw - px * qx - py * qy - pz * qz,
+    ]
+}
+
+/// Conjugate `q*`.
+#[inline]
+pub fn conj<T: Scalar>(q: &[T; 4]) -> [T; 4] {
+    [-q[0], -q[1], -q[2], q[3]]
+}
+
+/// Pure quaternion `(v, 0)`.
+#[inline]
+pub fn pure<T: Scalar>(v: &[T]) -> [T; 4] {
+    [v[0], v[1], v[2], T::zero()]
+}
+
+/// Copy four entries of a slice into an array.
+#[inline]
+pub fn load<T: Scalar>(s: &[T]) -> [T; 4] {
+    [s[0], s[1], s[2], s[3]]
+}
+
+/// Rotate `v` by `q`: the vector part of `q ⊗ (v, 0) ⊗ q*` (equals `R(q) v`
+/// for unit `q`; scales by `|q|²` otherwise, which keeps the map polynomial).
+#[inline]
+pub fn rotate<T: Scalar>(q: &[T; 4], v: &[T]) -> [T; 3] {
+    let r = mul(&mul(q, &pure(v)), &conj(q));
+    [r[0], r[1], r[2]]
+}
+
+/// Euclidean norm of a 4-vector.
+#[inline]
+pub fn norm(q: &[f64]) -> f64 {
+    q.iter().map(|a| a * a).sum::<f64>().sqrt()
+}
