@@ -1,1 +1,23 @@
-//! Python bindings (placeholder replaced below).
+//! Python bindings (`fimrs._core`): a thin layer of numpy conversion, shape
+//! checks and error mapping over the core. Heavy calls release the GIL.
+
+pub mod convert;
+pub mod fisher;
+pub mod models;
+
+use pyo3::prelude::*;
+
+#[pymodule]
+fn _core(m: &Bound<'_, PyModule>) -> PyResult<()> {
+    let py = m.py();
+    m.add("__version__", env!("CARGO_PKG_VERSION"))?;
+    m.add("FimrsError", py.get_type::<convert::FimrsError>())?;
+    m.add("NumericalError", py.get_type::<convert::NumericalError>())?;
+    m.add("QUATERNION_TOLERANCE", crate::model::QUATERNION_TOLERANCE)?;
+    m.add_class::<models::PyRigidBody6>()?;
+    m.add_class::<models::PyPlanar3>()?;
+    m.add_class::<models::PyRollout>()?;
+    m.add_function(wrap_pyfunction!(fisher::fisher_information, m)?)?;
+    m.add_function(wrap_pyfunction!(fisher::info_cost, m)?)?;
+    Ok(())
+}

@@ -1,0 +1,39 @@
+"""fimrs: information-aware planning for robots with uncertain dynamics parameters.
+
+A Rust core (``fimrs._core``) implements quaternion rigid-body propagation, the
+exact derivatives of the discrete RK4 map, the parameter sensitivities, the
+Fisher information matrix with its optimality criteria and their exact input
+gradient, and an Unscented Kalman Filter. Python runs the information-aware
+sequential-QP NMPC (Clarabel) and the closed loop.
+
+Reference: K. Albee, M. Ekal, R. Ventura, R. Linares, "Combining Parameter
+Identification and Trajectory Optimization: Real-time Planning for Information
+Gain", ASTRA 2019.
+"""
+
+from fimrs._core import (
+    QUATERNION_TOLERANCE,
+    FimrsError,
+    NumericalError,
+    Planar3,
+    RigidBody6,
+    Rollout,
+    __version__,
+    fisher_information,
+    info_cost,
+)
+
+__all__ = [
+    # models
+    "RigidBody6",
+    "Planar3",
+    "Rollout",
+    # information
+    "fisher_information",
+    "info_cost",
+    # errors and constants
+    "FimrsError",
+    "NumericalError",
+    "QUATERNION_TOLERANCE",
+    "__version__",
+]

@@ -1,0 +1,136 @@
+//! Python entry points for the Fisher information and the information cost.
+
+use super::convert::{array, read, scalar_or_vector, square, FimrsError, IntoPyResult};
+use super::models::{AnyModel, PyRollout};
+use crate::dispatch;
+use crate::fisher::{fim_stack, Accumulate, Criterion, InfoSpec};
+use crate::model::Model;
+use numpy::PyArrayDyn;
+use pyo3::prelude::*;
+
+/// Optional weights: `None` (all ones), a scalar, or a length-`n` vector.
+fn weights(obj: Option<&Bound<'_, PyAny>>, n: usize) -> PyResult<Vec<f64>> {
+    match obj {
+        None => Ok(vec![1.0; n]),
+        Some(o) if o.is_none() => Ok(vec![1.0; n]),
+        Some(o) => scalar_or_vector(o, "weights", n),
+    }
+}
+
+fn prior(obj: Option<&Bound<'_, PyAny>>, np: usize) -> PyResult<Option<Vec<f64>>> {
+    match obj {
+        Some(o) if !o.is_none() => Ok(Some(square(o, "prior_information", np)?)),
+        _ => Ok(None),
+    }
+}
+
+/// The accumulated Fisher information `F_1..F_N` of a rollout, shape `(N, ntheta, ntheta)`.
+#[pyfunction]
+#[pyo3(signature = (rollout, Sigma, prior_information=None, weights=None))]
+#[allow(non_snake_case)]
+pub fn fisher_information<'py>(
+    py: Python<'py>,
+    rollout: &Bound<'py, PyRollout>,
+    Sigma: &Bound<'py, PyAny>,
+    prior_information: Option<&Bound<'py, PyAny>>,
+    weights: Option<&Bound<'py, PyAny>>,
+) -> PyResult<Bound<'py, PyArrayDyn<f64>>> {
+    let r = rollout.get();
+    let measured = r.model.measured();
+    let (n, nx, np) = (r.inner.n, r.inner.nx, r.inner.np);
+    let sigma = square(Sigma, "Sigma", measured.len())?;
+    let p = prior(prior_information, np)?;
+    let w = self::weights(weights, n)?;
+    let spec = InfoSpec::new(
+        measured,
+        np,
+        n,
+        &sigma,
+        p.as_deref(),
+        &w,
+        Criterion::A,
+        Accumulate::Sum,
+        None,
+        None,
+    )
+    .py()?;
+    let stack = fim_stack(&r.inner.phi, n, nx, np, &spec);
+    let mut flat = Vec::with_capacity(n * np * np);
+    for f in &stack {
+        for i in 0..np {
+            for j in 0..np {
+                flat.push(f[(i, j)]);
+            }
+        }
+    }
+    Ok(array(py, flat, &[n, np, np]))
+}
+
+/// Information cost and its exact input gradient (one adjoint sweep in Rust).
+#[pyfunction]
+#[pyo3(signature = (model, x0, U, theta, dt, Sigma, prior_information=None, criterion="A",
+    accumulate="sum", substeps=1, *, weights=None, scale=None, mask=None, gradient=true))]
+#[allow(non_snake_case, clippy::too_many_arguments)]
+pub fn info_cost<'py>(
+    py: Python<'py>,
+    model: &Bound<'py, PyAny>,
+    x0: &Bound<'py, PyAny>,
+    U: &Bound<'py, PyAny>,
+    theta: &Bound<'py, PyAny>,
+    dt: f64,
+    Sigma: &Bound<'py, PyAny>,
+    prior_information: Option<&Bound<'py, PyAny>>,
+    criterion: &str,
+    accumulate: &str,
+    substeps: usize,
+    weights: Option<&Bound<'py, PyAny>>,
+    scale: Option<&Bound<'py, PyAny>>,
+    mask: Option<&Bound<'py, PyAny>>,
+    gradient: bool,
+) -> PyResult<(f64, Option<Bound<'py, PyArrayDyn<f64>>>)> {
+    let any = AnyModel::from_py(model)?;
+    let (nx, nu, np) = any.dims();
+    let measured = any.measured();
+    let x0 = super::convert::vector(x0, "x0", nx)?;
+    let (u, shape) = read(U, "U", &[None, Some(nu)])?;
+    let n = shape[0];
+    let th = super::convert::vector(theta, "theta", np)?;
+    let sigma = square(Sigma, "Sigma", measured.len())?;
+    let p = prior(prior_information, np)?;
+    let w = self::weights(weights, n)?;
+    let scale = match scale {
+        Some(s) if !s.is_none() => Some(super::convert::vector(s, "scale", np)?),
+        _ => None,
+    };
+    let mask: Option<Vec<bool>> = match mask {
+        Some(m) if !m.is_none() => {
+            let v: Vec<bool> = m.extract().map_err(|_| {
+                FimrsError::new_err(format!("mask: expected a sequence of {np} booleans"))
+            })?;
+            Some(v)
+        }
+        _ => None,
+    };
+    let crit: Criterion = criterion.parse().py()?;
+    let acc: Accumulate = accumulate.parse().py()?;
+    let spec = InfoSpec::new(
+        measured,
+        np,
+        n,
+        &sigma,
+        p.as_deref(),
+        &w,
+        crit,
+        acc,
+        scale.as_deref(),
+        mask.as_deref(),
+    )
+    .py()?;
+    let (value, grad) = py
+        .detach(|| {
+            dispatch!(any, |m: M| m
+                .info_cost(&x0, &u, &th, dt, substeps, &spec, gradient))
+        })
+        .py()?;
+    Ok((value, grad.map(|g| array(py, g, &[n, nu]))))
+}

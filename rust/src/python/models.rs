@@ -1,0 +1,360 @@
+//! Python classes for the models and their rollouts.
+
+use super::convert::{array, read, vector, FimrsError, IntoPyResult};
+use crate::integrate;
+use crate::model::{ForceFrame, Model, Planar3, RigidBody6};
+use crate::sensitivity::{propagate, Rollout};
+use numpy::PyArrayDyn;
+use pyo3::prelude::*;
+use pyo3::types::PyTuple;
+
+/// A concrete model behind the Python classes.
+#[derive(Clone, Copy, Debug)]
+pub enum AnyModel {
+    RigidBody6(RigidBody6),
+    Planar3(Planar3),
+}
+
+/// Run `$body` with `$m` bound to the concrete model and `$M` to its type.
+#[macro_export]
+macro_rules! dispatch {
+    ($any:expr, |$m:ident: $M:ident| $body:expr) => {
+        match $any {
+            $crate::python::models::AnyModel::RigidBody6($m) => {
+                #[allow(dead_code)]
+                type $M = $crate::model::RigidBody6;
+                $body
+            }
+            $crate::python::models::AnyModel::Planar3($m) => {
+                #[allow(dead_code)]
+                type $M = $crate::model::Planar3;
+                $body
+            }
+        }
+    };
+}
+#[allow(unused_imports)]
+pub use dispatch;
+
+impl AnyModel {
+    /// Extract the model from a Python `RigidBody6` or `Planar3` object.
+    pub fn from_py(obj: &Bound<'_, PyAny>) -> PyResult<Self> {
+        if let Ok(m) = obj.cast::<PyRigidBody6>() {
+            return Ok(AnyModel::RigidBody6(m.get().0));
+        }
+        if let Ok(m) = obj.cast::<PyPlanar3>() {
+            return Ok(AnyModel::Planar3(m.get().0));
+        }
+        let ty = obj
+            .get_type()
+            .name()
+            .map(|n| n.to_string())
+            .unwrap_or_default();
+        Err(FimrsError::new_err(format!(
+            "model: expected fimrs.RigidBody6 or fimrs.Planar3, got {ty}"
+        )))
+    }
+
+    pub fn dims(&self) -> (usize, usize, usize) {
+        dispatch!(self, |_m: M| (M::NX, M::NU, M::NP))
+    }
+
+    pub fn measured(&self) -> &'static [usize] {
+        dispatch!(self, |_m: M| M::MEASURED)
+    }
+}
+
+/// Result of `model.rollout`: the trajectory and the exact derivatives of the
+/// discrete RK4 map.
+#[pyclass(name = "Rollout", module = "fimrs._core", frozen)]
+pub struct PyRollout {
+    /// The flat core rollout (for the information computations).
+    pub inner: Rollout,
+    pub model: AnyModel,
+    #[pyo3(get)]
+    pub dt: f64,
+    #[pyo3(get)]
+    pub substeps: usize,
+    x: Py<PyArrayDyn<f64>>,
+    a: Py<PyArrayDyn<f64>>,
+    b: Py<PyArrayDyn<f64>>,
+    theta_jac: Py<PyArrayDyn<f64>>,
+    phi: Py<PyArrayDyn<f64>>,
+}
+
+impl PyRollout {
+    fn new(py: Python<'_>, r: Rollout, model: AnyModel, dt: f64, substeps: usize) -> Self {
+        let (n, nx, nu, np) = (r.n, r.nx, r.nu, r.np);
+        Self {
+            x: array(py, r.x.clone(), &[n + 1, nx]).unbind(),
+            a: array(py, r.a.clone(), &[n, nx, nx]).unbind(),
+            b: array(py, r.b.clone(), &[n, nx, nu]).unbind(),
+            theta_jac: array(py, r.theta_jac.clone(), &[n, nx, np]).unbind(),
+            phi: array(py, r.phi.clone(), &[n + 1, nx, np]).unbind(),
+            inner: r,
+            model,
+            dt,
+            substeps,
+        }
+    }
+}
+
+#[pymethods]
+impl PyRollout {
+    /// States `x_0..x_N`, shape `(N+1, nx)`.
+    #[getter]
+    fn x(&self, py: Python<'_>) -> Py<PyArrayDyn<f64>> {
+        self.x.clone_ref(py)
+    }
+    /// `A_k = ∂x_{k+1}/∂x_k`, shape `(N, nx, nx)`.
+    #[getter(A)]
+    fn a(&self, py: Python<'_>) -> Py<PyArrayDyn<f64>> {
+        self.a.clone_ref(py)
+    }
+    /// `B_k = ∂x_{k+1}/∂u_k`, shape `(N, nx, nu)`.
+    #[getter(B)]
+    fn b(&self, py: Python<'_>) -> Py<PyArrayDyn<f64>> {
+        self.b.clone_ref(py)
+    }
+    /// `Θ_k = ∂x_{k+1}/∂θ` through one interval, shape `(N, nx, ntheta)`.
+    #[getter]
+    fn theta_jac(&self, py: Python<'_>) -> Py<PyArrayDyn<f64>> {
+        self.theta_jac.clone_ref(py)
+    }
+    /// Sensitivities `φ_k = ∂x_k/∂θ` from `x_0`, shape `(N+1, nx, ntheta)`.
+    #[getter]
+    fn phi(&self, py: Python<'_>) -> Py<PyArrayDyn<f64>> {
+        self.phi.clone_ref(py)
+    }
+    /// Number of intervals `N`.
+    #[getter(N)]
+    fn n(&self) -> usize {
+        self.inner.n
+    }
+    fn __len__(&self) -> usize {
+        self.inner.n
+    }
+    fn __repr__(&self) -> String {
+        format!(
+            "Rollout(N={}, nx={}, nu={}, ntheta={}, dt={}, substeps={})",
+            self.inner.n, self.inner.nx, self.inner.nu, self.inner.np, self.dt, self.substeps
+        )
+    }
+}
+
+/// Shared methods of the model classes (the same signatures on each).
+macro_rules! model_methods {
+    ($py_ty:ident, $variant:ident) => {
+        #[pymethods]
+        impl $py_ty {
+            /// State dimension.
+            #[getter]
+            fn nx(&self) -> usize {
+                <$variant as Model>::NX
+            }
+            /// Input dimension.
+            #[getter]
+            fn nu(&self) -> usize {
+                <$variant as Model>::NU
+            }
+            /// Parameter dimension.
+            #[getter]
+            fn ntheta(&self) -> usize {
+                <$variant as Model>::NP
+            }
+            #[getter]
+            fn state_names(&self) -> Vec<&'static str> {
+                <$variant as Model>::STATE_NAMES.to_vec()
+            }
+            #[getter]
+            fn input_names(&self) -> Vec<&'static str> {
+                <$variant as Model>::INPUT_NAMES.to_vec()
+            }
+            #[getter]
+            fn param_names(&self) -> Vec<&'static str> {
+                <$variant as Model>::PARAM_NAMES.to_vec()
+            }
+            /// Indices of the measured (velocity) states: the rows of `C`.
+            #[getter]
+            fn measured(&self) -> Vec<usize> {
+                <$variant as Model>::MEASURED.to_vec()
+            }
+            /// Indices of the pose (non-measured) states.
+            #[getter]
+            fn pose_indices(&self) -> Vec<usize> {
+                <$variant as Model>::pose_indices()
+            }
+
+            /// Continuous dynamics `f(x, u, θ)`, shape `(nx,)`.
+            fn f<'py>(
+                &self,
+                py: Python<'py>,
+                x: &Bound<'py, PyAny>,
+                u: &Bound<'py, PyAny>,
+                theta: &Bound<'py, PyAny>,
+            ) -> PyResult<Bound<'py, PyArrayDyn<f64>>> {
+                type M = $variant;
+                let x = vector(x, "x", M::NX)?;
+                let u = vector(u, "u", M::NU)?;
+                let th = vector(theta, "theta", M::NP)?;
+                M::check_state("x", &x).py()?;
+                M::check_theta(&th).py()?;
+                let mut out = vec![0.0; M::NX];
+                self.0.f(&x, &u, &th, &mut out);
+                Ok(array(py, out, &[M::NX]))
+            }
+
+            /// One RK4 interval of length `dt` (quaternion re-normalized before
+            /// and after when `renormalize`).
+            #[pyo3(signature = (x, u, theta, dt, substeps=1, renormalize=true))]
+            #[allow(clippy::too_many_arguments)]
+            fn step<'py>(
+                &self,
+                py: Python<'py>,
+                x: &Bound<'py, PyAny>,
+                u: &Bound<'py, PyAny>,
+                theta: &Bound<'py, PyAny>,
+                dt: f64,
+                substeps: usize,
+                renormalize: bool,
+            ) -> PyResult<Bound<'py, PyArrayDyn<f64>>> {
+                type M = $variant;
+                let x = vector(x, "x", M::NX)?;
+                let u = vector(u, "u", M::NU)?;
+                let th = vector(theta, "theta", M::NP)?;
+                let out = integrate::step(&self.0, &x, &u, &th, dt, substeps, renormalize).py()?;
+                Ok(array(py, out, &[M::NX]))
+            }
+
+            /// Plain RK4 propagation over a horizon: states `(N+1, nx)`.
+            #[pyo3(signature = (x0, U, theta, dt, substeps=1))]
+            #[allow(non_snake_case)]
+            fn propagate<'py>(
+                &self,
+                py: Python<'py>,
+                x0: &Bound<'py, PyAny>,
+                U: &Bound<'py, PyAny>,
+                theta: &Bound<'py, PyAny>,
+                dt: f64,
+                substeps: usize,
+            ) -> PyResult<Bound<'py, PyArrayDyn<f64>>> {
+                type M = $variant;
+                let x0 = vector(x0, "x0", M::NX)?;
+                let (u, shape) = read(U, "U", &[None, Some(M::NU)])?;
+                let th = vector(theta, "theta", M::NP)?;
+                let m = self.0;
+                let x = py
+                    .detach(|| propagate(&m, &x0, &u, &th, dt, substeps))
+                    .py()?;
+                Ok(array(py, x, &[shape[0] + 1, M::NX]))
+            }
+
+            /// Rollout with the exact derivatives of the discrete map.
+            #[pyo3(signature = (x0, U, theta, dt, substeps=1))]
+            #[allow(non_snake_case)]
+            fn rollout(
+                &self,
+                py: Python<'_>,
+                x0: &Bound<'_, PyAny>,
+                U: &Bound<'_, PyAny>,
+                theta: &Bound<'_, PyAny>,
+                dt: f64,
+                substeps: usize,
+            ) -> PyResult<PyRollout> {
+                type M = $variant;
+                let x0 = vector(x0, "x0", M::NX)?;
+                let (u, _) = read(U, "U", &[None, Some(M::NU)])?;
+                let th = vector(theta, "theta", M::NP)?;
+                let m = self.0;
+                let r = py.detach(|| m.rollout(&x0, &u, &th, dt, substeps)).py()?;
+                Ok(PyRollout::new(py, r, AnyModel::$variant(m), dt, substeps))
+            }
+        }
+    };
+}
+
+/// The paper's 6DoF free flyer: state `[r, q(x,y,z,w), v, ω]`, input `[F, τ]`,
+/// parameters `[m, Ixx, Iyy, Izz]`.
+#[pyclass(
+    name = "RigidBody6",
+    module = "fimrs._core",
+    frozen,
+    skip_from_py_object
+)]
+#[derive(Clone)]
+pub struct PyRigidBody6(pub RigidBody6);
+
+#[pymethods]
+impl PyRigidBody6 {
+    #[new]
+    #[pyo3(signature = (force_frame="inertial"))]
+    fn py_new(force_frame: &str) -> PyResult<Self> {
+        let frame = match force_frame {
+            "inertial" => ForceFrame::Inertial,
+            "body" => ForceFrame::Body,
+            other => {
+                return Err(FimrsError::new_err(format!(
+                    "force_frame: expected 'inertial' or 'body', got {other:?}"
+                )))
+            }
+        };
+        Ok(Self(RigidBody6::new(frame)))
+    }
+    /// `"inertial"` (`v̇ = F/m`) or `"body"` (`v̇ = R(q)F/m`).
+    #[getter]
+    fn force_frame(&self) -> &'static str {
+        match self.0.force_frame {
+            ForceFrame::Inertial => "inertial",
+            ForceFrame::Body => "body",
+        }
+    }
+    fn __repr__(&self) -> String {
+        format!("RigidBody6(force_frame={:?})", self.force_frame())
+    }
+    fn __eq__(&self, other: &Bound<'_, PyAny>) -> bool {
+        other
+            .cast::<PyRigidBody6>()
+            .map(|o| o.get().0.force_frame == self.0.force_frame)
+            .unwrap_or(false)
+    }
+    fn __hash__(&self) -> u64 {
+        1 + (self.0.force_frame == ForceFrame::Body) as u64
+    }
+    fn __reduce__<'py>(slf: &Bound<'py, Self>) -> PyResult<Bound<'py, PyTuple>> {
+        let py = slf.py();
+        let args = PyTuple::new(py, [slf.get().force_frame()])?;
+        PyTuple::new(py, [slf.get_type().into_any(), args.into_any()])
+    }
+}
+model_methods!(PyRigidBody6, RigidBody6);
+
+/// The paper's 3DoF planar free flyer: state `[px, py, ψ, vx, vy, ωz]`, input
+/// `[Fx, Fy, τz]`, parameters `[m, Izz]`.
+#[pyclass(name = "Planar3", module = "fimrs._core", frozen, skip_from_py_object)]
+#[derive(Clone)]
+pub struct PyPlanar3(pub Planar3);
+
+#[pymethods]
+impl PyPlanar3 {
+    #[new]
+    fn py_new() -> Self {
+        Self(Planar3)
+    }
+    fn __repr__(&self) -> &'static str {
+        "Planar3()"
+    }
+    fn __eq__(&self, other: &Bound<'_, PyAny>) -> bool {
+        other.cast::<PyPlanar3>().is_ok()
+    }
+    fn __hash__(&self) -> u64 {
+        3
+    }
+    fn __reduce__<'py>(slf: &Bound<'py, Self>) -> PyResult<Bound<'py, PyTuple>> {
+        let py = slf.py();
+        PyTuple::new(
+            py,
+            [slf.get_type().into_any(), PyTuple::empty(py).into_any()],
+        )
+    }
+}
+model_methods!(PyPlanar3, Planar3);
