@@ -16,7 +16,9 @@ def rb_state(seed: int = 0) -> np.ndarray:
     """A generic 6DoF state: off-origin, rotated, moving and tumbling."""
     rng = np.random.default_rng(seed)
     q = Rotation.from_rotvec(rng.normal(size=3) * 0.7).as_quat()
-    return np.concatenate([rng.normal(size=3), q, 0.1 * rng.normal(size=3), 0.2 * rng.normal(size=3)])
+    return np.concatenate(
+        [rng.normal(size=3), q, 0.1 * rng.normal(size=3), 0.2 * rng.normal(size=3)]
+    )
 
 
 def planar_state(seed: int = 0) -> np.ndarray:

@@ -4,9 +4,9 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
-from conftest import case, inputs
 
 import fimrs
+from conftest import case, inputs
 
 
 def rel_err(a: np.ndarray, b: np.ndarray) -> float:
@@ -52,7 +52,9 @@ def test_rollout_states_are_the_step_map(rb6):
     for k in range(5):
         x = rb6.step(x, U[k], theta, 1.0, substeps=2, renormalize=False)
         np.testing.assert_allclose(r.x[k + 1], x, rtol=0, atol=1e-14)
-    np.testing.assert_allclose(rb6.propagate(x0, U, theta, 1.0, substeps=2), r.x, rtol=0, atol=1e-14)
+    np.testing.assert_allclose(
+        rb6.propagate(x0, U, theta, 1.0, substeps=2), r.x, rtol=0, atol=1e-14
+    )
 
 
 def test_phi_is_the_discrete_sensitivity_recursion(rb6):

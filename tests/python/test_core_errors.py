@@ -4,9 +4,9 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
-from conftest import THETA6, rb_state
 
 import fimrs
+from conftest import THETA6, rb_state
 
 M = fimrs.RigidBody6()
 X0 = rb_state()
@@ -30,27 +30,87 @@ def test_errors_are_value_errors():
         (lambda: M.rollout(X0, U, THETA6[:3], 1.0), r"theta: expected shape \(4,\), got \[3\]"),
         (lambda: M.rollout(X0, U, THETA6, 0.0), r"dt: expected a finite positive time step, got 0"),
         (lambda: M.rollout(X0, U, THETA6, np.nan), r"dt: expected a finite positive"),
-        (lambda: M.rollout(X0, U, THETA6, 1.0, substeps=0), r"substeps: expected at least 1, got 0"),
-        (lambda: M.step(X0, np.full(6, np.nan), THETA6, 1.0), r"u must be finite, got NaN at index 0"),
-        (lambda: M.step(np.where(np.arange(13) == 2, np.inf, X0), U[0], THETA6, 1.0), r"x must be finite, got inf at index 2"),
-        (lambda: M.f(X0, U[0], [0.0, 7, 7, 10]), r"theta\[0\] \(m\): expected a strictly positive value, got 0"),
-        (lambda: M.f(X0, U[0], [9.7, 7, -7, 10]), r"theta\[2\] \(Iyy\): expected a strictly positive value, got -7"),
-        (lambda: M.step(np.concatenate([X0[:3], [0, 0, 0, 1.01], X0[7:]]), U[0], THETA6, 1.0), r"quaternion x\[3..7\]: expected unit norm \(within 1e-3\), got norm 1.01"),
+        (
+            lambda: M.rollout(X0, U, THETA6, 1.0, substeps=0),
+            r"substeps: expected at least 1, got 0",
+        ),
+        (
+            lambda: M.step(X0, np.full(6, np.nan), THETA6, 1.0),
+            r"u must be finite, got NaN at index 0",
+        ),
+        (
+            lambda: M.step(np.where(np.arange(13) == 2, np.inf, X0), U[0], THETA6, 1.0),
+            r"x must be finite, got inf at index 2",
+        ),
+        (
+            lambda: M.f(X0, U[0], [0.0, 7, 7, 10]),
+            r"theta\[0\] \(m\): expected a strictly positive value, got 0",
+        ),
+        (
+            lambda: M.f(X0, U[0], [9.7, 7, -7, 10]),
+            r"theta\[2\] \(Iyy\): expected a strictly positive value, got -7",
+        ),
+        (
+            lambda: M.step(np.concatenate([X0[:3], [0, 0, 0, 1.01], X0[7:]]), U[0], THETA6, 1.0),
+            r"quaternion x\[3..7\]: expected unit norm \(within 1e-3\), got norm 1.01",
+        ),
         (lambda: M.rollout(X0, "abc", THETA6, 1.0), r"U: expected an array of floats, got str"),
-        (lambda: fimrs.RigidBody6(force_frame="world"), r"force_frame: expected 'inertial' or 'body', got \"world\""),
-        (lambda: fimrs.info_cost(object(), X0, U, THETA6, 1.0, S, P), r"model: expected fimrs.RigidBody6 or fimrs.Planar3, got object"),
-        (lambda: fimrs.info_cost(M, X0, U, THETA6, 1.0, -S, P), r"Sigma must be symmetric positive definite: smallest eigenvalue is -1.000e-2"),
-        (lambda: fimrs.info_cost(M, X0, U, THETA6, 1.0, S + np.triu(np.ones((6, 6)), 1), P), r"Sigma must be symmetric positive definite: not symmetric"),
-        (lambda: fimrs.info_cost(M, X0, U, THETA6, 1.0, S[:3, :3], P), r"Sigma: expected shape \(6, 6\), got \[3, 3\]"),
-        (lambda: fimrs.info_cost(M, X0, U, THETA6, 1.0, S, -P), r"prior_information must be symmetric positive definite: smallest eigenvalue is -1.000e0"),
-        (lambda: fimrs.info_cost(M, X0, U, THETA6, 1.0, S, np.triu(P + 1)), r"prior_information must be symmetric positive definite: not symmetric"),
-        (lambda: fimrs.info_cost(M, X0, U, THETA6, 1.0, S, P, criterion="Z"), r"criterion: expected one of 'A', 'D', 'E', got \"Z\""),
-        (lambda: fimrs.info_cost(M, X0, U, THETA6, 1.0, S, P, accumulate="max"), r"accumulate: expected 'sum' or 'terminal', got \"max\""),
-        (lambda: fimrs.info_cost(M, X0, U, THETA6, 1.0, S, P, weights=np.ones(4)), r"weights: expected shape \(5,\), got \[4\]"),
-        (lambda: fimrs.info_cost(M, X0, U, THETA6, 1.0, S, P, weights=-1.0), r"weights\[0\]: expected a non-negative weight, got -1"),
-        (lambda: fimrs.info_cost(M, X0, U, THETA6, 1.0, S, P, scale=[1, 1, 0, 1]), r"scale\[2\]: expected a positive value, got 0"),
-        (lambda: fimrs.info_cost(M, X0, U, THETA6, 1.0, S, P, mask=[False] * 4), r"mask: expected at least one selected parameter"),
-        (lambda: fimrs.info_cost(M, X0, U, THETA6, 1.0, S, P, mask=[True] * 3), r"mask: expected length 4, got 3"),
+        (
+            lambda: fimrs.RigidBody6(force_frame="world"),
+            r"force_frame: expected 'inertial' or 'body', got \"world\"",
+        ),
+        (
+            lambda: fimrs.info_cost(object(), X0, U, THETA6, 1.0, S, P),
+            r"model: expected fimrs.RigidBody6 or fimrs.Planar3, got object",
+        ),
+        (
+            lambda: fimrs.info_cost(M, X0, U, THETA6, 1.0, -S, P),
+            r"Sigma must be symmetric positive definite: smallest eigenvalue is -1.000e-2",
+        ),
+        (
+            lambda: fimrs.info_cost(M, X0, U, THETA6, 1.0, S + np.triu(np.ones((6, 6)), 1), P),
+            r"Sigma must be symmetric positive definite: not symmetric",
+        ),
+        (
+            lambda: fimrs.info_cost(M, X0, U, THETA6, 1.0, S[:3, :3], P),
+            r"Sigma: expected shape \(6, 6\), got \[3, 3\]",
+        ),
+        (
+            lambda: fimrs.info_cost(M, X0, U, THETA6, 1.0, S, -P),
+            r"prior_information must be symmetric positive definite: smallest eigenvalue is -1.000e0",
+        ),
+        (
+            lambda: fimrs.info_cost(M, X0, U, THETA6, 1.0, S, np.triu(P + 1)),
+            r"prior_information must be symmetric positive definite: not symmetric",
+        ),
+        (
+            lambda: fimrs.info_cost(M, X0, U, THETA6, 1.0, S, P, criterion="Z"),
+            r"criterion: expected one of 'A', 'D', 'E', got \"Z\"",
+        ),
+        (
+            lambda: fimrs.info_cost(M, X0, U, THETA6, 1.0, S, P, accumulate="max"),
+            r"accumulate: expected 'sum' or 'terminal', got \"max\"",
+        ),
+        (
+            lambda: fimrs.info_cost(M, X0, U, THETA6, 1.0, S, P, weights=np.ones(4)),
+            r"weights: expected shape \(5,\), got \[4\]",
+        ),
+        (
+            lambda: fimrs.info_cost(M, X0, U, THETA6, 1.0, S, P, weights=-1.0),
+            r"weights\[0\]: expected a non-negative weight, got -1",
+        ),
+        (
+            lambda: fimrs.info_cost(M, X0, U, THETA6, 1.0, S, P, scale=[1, 1, 0, 1]),
+            r"scale\[2\]: expected a positive value, got 0",
+        ),
+        (
+            lambda: fimrs.info_cost(M, X0, U, THETA6, 1.0, S, P, mask=[False] * 4),
+            r"mask: expected at least one selected parameter",
+        ),
+        (
+            lambda: fimrs.info_cost(M, X0, U, THETA6, 1.0, S, P, mask=[True] * 3),
+            r"mask: expected length 4, got 3",
+        ),
     ],
 )
 def test_bad_input_message(call, pattern):

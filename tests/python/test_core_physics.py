@@ -6,10 +6,10 @@ import pickle
 
 import numpy as np
 import pytest
-from conftest import THETA6
 from scipy.spatial.transform import Rotation
 
 import fimrs
+from conftest import THETA6
 
 
 def momentum_energy(x: np.ndarray, theta: np.ndarray) -> tuple[np.ndarray, float]:
@@ -77,7 +77,9 @@ def test_body_frame_force_is_rotated():
     x = np.zeros(13)
     x[3:7] = rot.as_quat()
     u = np.array([1.0, 0.0, 0.0, 0, 0, 0])
-    np.testing.assert_allclose(body.f(x, u, THETA6)[7:10], rot.apply([1.0, 0, 0]) / THETA6[0], atol=1e-15)
+    np.testing.assert_allclose(
+        body.f(x, u, THETA6)[7:10], rot.apply([1.0, 0, 0]) / THETA6[0], atol=1e-15
+    )
     assert body.force_frame == "body" and fimrs.RigidBody6().force_frame == "inertial"
 
 
@@ -99,7 +101,9 @@ def test_planar_motion_of_rigid_body6_matches_planar3():
     X6 = rb.propagate(x6, U6, theta6, 1.0, substeps=4)
     np.testing.assert_allclose(X6[:, [0, 1, 7, 8, 12]], X3[:, [0, 1, 3, 4, 5]], atol=1e-12)
     psi6 = Rotation.from_quat(X6[:, 3:7]).as_rotvec()[:, 2]
-    np.testing.assert_allclose(np.unwrap(psi6), X3[:, 2], atol=1e-8)  # quaternion RK4 vs exact angle
+    np.testing.assert_allclose(
+        np.unwrap(psi6), X3[:, 2], atol=1e-8
+    )  # quaternion RK4 vs exact angle
     np.testing.assert_allclose(X6[:, [2, 9, 10, 11]], 0.0, atol=0)
 
 
