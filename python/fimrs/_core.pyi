@@ -1,0 +1,134 @@
+"""Type stubs for the Rust extension ``fimrs._core``."""
+
+from collections.abc import Sequence
+from typing import Literal
+
+import numpy as np
+from numpy.typing import ArrayLike, NDArray
+
+__version__: str
+QUATERNION_TOLERANCE: float
+"""Accepted ``| |q| - 1 |`` of a state quaternion; beyond it a state is rejected."""
+
+class FimrsError(ValueError):
+    """Invalid input: wrong shape, non-finite or non-physical value, bad option."""
+
+class NumericalError(FimrsError):
+    """A numerical failure of a well-posed computation."""
+
+class Rollout:
+    """A trajectory and the exact derivatives of the discrete RK4 map."""
+
+    @property
+    def x(self) -> NDArray[np.float64]:
+        """States ``x_0..x_N``, shape ``(N+1, nx)``."""
+    @property
+    def A(self) -> NDArray[np.float64]:
+        """``A_k = dx_{k+1}/dx_k``, shape ``(N, nx, nx)``."""
+    @property
+    def B(self) -> NDArray[np.float64]:
+        """``B_k = dx_{k+1}/du_k``, shape ``(N, nx, nu)``."""
+    @property
+    def theta_jac(self) -> NDArray[np.float64]:
+        """``dx_{k+1}/dtheta`` through one interval, shape ``(N, nx, ntheta)``."""
+    @property
+    def phi(self) -> NDArray[np.float64]:
+        """Sensitivities ``phi_k = dx_k/dtheta`` from ``x_0``, shape ``(N+1, nx, ntheta)``."""
+    @property
+    def N(self) -> int: ...
+    @property
+    def dt(self) -> float: ...
+    @property
+    def substeps(self) -> int: ...
+    def __len__(self) -> int: ...
+
+class _Model:
+    """Methods shared by the model classes."""
+
+    @property
+    def nx(self) -> int: ...
+    @property
+    def nu(self) -> int: ...
+    @property
+    def ntheta(self) -> int: ...
+    @property
+    def state_names(self) -> list[str]: ...
+    @property
+    def input_names(self) -> list[str]: ...
+    @property
+    def param_names(self) -> list[str]: ...
+    @property
+    def measured(self) -> list[int]:
+        """Indices of the measured (velocity) states: the rows of ``C``."""
+    @property
+    def pose_indices(self) -> list[int]:
+        """Indices of the pose (non-measured) states."""
+    def f(self, x: ArrayLike, u: ArrayLike, theta: ArrayLike) -> NDArray[np.float64]:
+        """Continuous dynamics ``f(x, u, theta)``, shape ``(nx,)``."""
+    def step(
+        self,
+        x: ArrayLike,
+        u: ArrayLike,
+        theta: ArrayLike,
+        dt: float,
+        substeps: int = 1,
+        renormalize: bool = True,
+    ) -> NDArray[np.float64]:
+        """One RK4 interval; the quaternion is re-normalized before and after."""
+    def propagate(
+        self, x0: ArrayLike, U: ArrayLike, theta: ArrayLike, dt: float, substeps: int = 1
+    ) -> NDArray[np.float64]:
+        """Plain RK4 over a horizon (no re-normalization), shape ``(N+1, nx)``."""
+    def rollout(
+        self, x0: ArrayLike, U: ArrayLike, theta: ArrayLike, dt: float, substeps: int = 1
+    ) -> Rollout:
+        """Rollout with the exact derivatives of the discrete RK4 map."""
+
+class RigidBody6(_Model):
+    """The paper's 6DoF free flyer.
+
+    State ``[r(3), q(4: x, y, z, w), v(3), omega(3)]``, input ``[F(3), tau(3)]``,
+    parameters ``[m, Ixx, Iyy, Izz]``. ``force_frame="body"`` rotates ``F`` from the
+    body frame (``v' = R(q) F / m``).
+    """
+
+    def __init__(self, force_frame: Literal["inertial", "body"] = "inertial") -> None: ...
+    @property
+    def force_frame(self) -> Literal["inertial", "body"]: ...
+
+class Planar3(_Model):
+    """The paper's 3DoF planar free flyer: state ``[px, py, psi, vx, vy, wz]``,
+    input ``[Fx, Fy, tz]``, parameters ``[m, Izz]``."""
+
+    def __init__(self) -> None: ...
+
+def fisher_information(
+    rollout: Rollout,
+    Sigma: ArrayLike,
+    prior_information: ArrayLike | None = None,
+    weights: ArrayLike | float | None = None,
+) -> NDArray[np.float64]:
+    """Accumulated Fisher information ``F_1..F_N``, shape ``(N, ntheta, ntheta)``.
+
+    ``F_i = prior + sum_{k=1..i} w_k phi_k^T C^T Sigma^-1 C phi_k`` with ``C`` selecting
+    the model's measured states.
+    """
+
+def info_cost(
+    model: RigidBody6 | Planar3,
+    x0: ArrayLike,
+    U: ArrayLike,
+    theta: ArrayLike,
+    dt: float,
+    Sigma: ArrayLike,
+    prior_information: ArrayLike | None = None,
+    criterion: Literal["A", "D", "E"] = "A",
+    accumulate: Literal["sum", "terminal"] = "sum",
+    substeps: int = 1,
+    *,
+    weights: ArrayLike | float | None = None,
+    scale: ArrayLike | None = None,
+    mask: Sequence[bool] | None = None,
+    gradient: bool = True,
+) -> tuple[float, NDArray[np.float64] | None]:
+    """Information cost and its exact gradient ``d value / dU``, shape ``(N, nu)``."""
