@@ -18,7 +18,7 @@ use crate::error::{FimError, Result};
 use crate::integrate::{rk4, rk4_vjp, Stages};
 use crate::model::{Model, MAXN};
 use crate::sensitivity::check_horizon;
-use nalgebra::{Const, DMatrix, U1};
+use nalgebra::{Const, DMatrix, SMatrix, SVector, U1};
 use num_dual::{Dual64, DualSVec64};
 
 /// Scalar optimality criterion of a FIM.
@@ -204,108 +204,116 @@ impl InfoSpec {
         })
     }
 
-    /// The information of one measurement, `φᵀ M φ` (`φ` is `nx x nθ`).
-    fn increment(&self, phi: &DMatrix<f64>) -> DMatrix<f64> {
-        let cphi = phi.select_rows(self.measured.iter());
-        cphi.transpose() * &self.sigma_inv * cphi
+    /// Adds `w φᵀ M φ` to the row-major `nθ x nθ` buffer `f` (`φ` is row-major `nx x nθ`).
+    pub fn add_increment(&self, phi: &[f64], np: usize, w: f64, f: &mut [f64]) {
+        let mut tmp = [0.0; MAXN * MAXN];
+        // tmp = Σ⁻¹ C φ  (m x nθ)
+        for r in 0..self.measured.len() {
+            for j in 0..np {
+                let mut acc = 0.0;
+                for (s, &row) in self.measured.iter().enumerate() {
+                    acc += self.sigma_inv[(r, s)] * phi[row * np + j];
+                }
+                tmp[r * np + j] = acc;
+            }
+        }
+        for i in 0..np {
+            for j in 0..np {
+                let mut acc = 0.0;
+                for (r, &row) in self.measured.iter().enumerate() {
+                    acc += phi[row * np + i] * tmp[r * np + j];
+                }
+                f[i * np + j] += w * acc;
+            }
+        }
     }
 
-    /// `M φ` (`nx x nθ`, zero outside the measured rows).
-    fn m_phi(&self, phi: &DMatrix<f64>) -> DMatrix<f64> {
-        let cphi = phi.select_rows(self.measured.iter());
-        let s = &self.sigma_inv * cphi;
-        let mut out = DMatrix::zeros(phi.nrows(), phi.ncols());
-        for (r, &i) in self.measured.iter().enumerate() {
-            out.set_row(i, &s.row(r));
+    /// `G = c M φ S` (row-major `nx x nθ`, zero outside the measured rows).
+    fn m_phi_s<const P: usize>(&self, phi: &[f64], s: &SMatrix<f64, P, P>, c: f64, g: &mut [f64]) {
+        g.iter_mut().for_each(|v| *v = 0.0);
+        for r in 0..self.measured.len() {
+            let mut row = [0.0; P]; // row r of Σ⁻¹ C φ
+            for (q, &src) in self.measured.iter().enumerate() {
+                for j in 0..P {
+                    row[j] += self.sigma_inv[(r, q)] * phi[src * P + j];
+                }
+            }
+            let dst = self.measured[r];
+            for j in 0..P {
+                let acc: f64 = (0..P).map(|l| row[l] * s[(l, j)]).sum();
+                g[dst * P + j] = c * acc;
+            }
         }
-        out
     }
 
     /// Criterion value of `F` and its gradient `∂crit/∂F` (symmetric).
-    pub fn criterion_and_gradient(&self, f: &DMatrix<f64>) -> Result<(f64, DMatrix<f64>)> {
-        let np = f.nrows();
-        let d = match &self.scale {
-            Some(s) => DMatrix::from_diagonal(&nalgebra::DVector::from_column_slice(s)),
-            None => DMatrix::identity(np, np),
-        };
-        let ft = &d * f * &d;
-        let chol = ft.clone().cholesky().ok_or_else(|| {
+    ///
+    /// With scaling `D` the criterion is taken of `F̃ = D F D`; with a mask `S`
+    /// (selector `E`) of the marginal covariance `Σ_S = (F̃⁻¹)_SS`, so that
+    /// unselected (nuisance) parameters still count as unknown.
+    pub fn criterion_and_gradient<const P: usize>(
+        &self,
+        f: &SMatrix<f64, P, P>,
+    ) -> Result<(f64, SMatrix<f64, P, P>)> {
+        let mut d = SVector::<f64, P>::repeat(1.0);
+        if let Some(sc) = &self.scale {
+            d.copy_from_slice(sc);
+        }
+        let ft = SMatrix::<f64, P, P>::from_fn(|i, j| d[i] * f[(i, j)] * d[j]);
+        let chol = ft.cholesky().ok_or_else(|| {
             FimError::numerical(
                 "Fisher information",
                 "F is not positive definite (no prior information and too little excitation?)",
             )
         })?;
         let sigma = chol.inverse();
-        let sel: Vec<usize> = match &self.mask {
-            Some(mk) => (0..np).filter(|&i| mk[i]).collect(),
-            None => (0..np).collect(),
-        };
-        let ss = sigma.select_rows(sel.iter()).select_columns(sel.iter());
-        // E: selector rows; Σ Eᵀ (·) E Σ maps a selected-block weight to ∂/∂F̃.
-        let se = sigma.select_columns(sel.iter()); // Σ Eᵀ  (np x s)
+        let e = SVector::<f64, P>::from_fn(|i, _| match &self.mask {
+            Some(mk) if !mk[i] => 0.0,
+            _ => 1.0,
+        });
+        let es = SMatrix::<f64, P, P>::from_fn(|i, j| e[i] * sigma[(i, j)] * e[j]);
         let (value, inner) = match self.criterion {
-            Criterion::A => (ss.trace(), DMatrix::identity(sel.len(), sel.len())),
+            Criterion::A => (es.trace(), SMatrix::<f64, P, P>::from_diagonal(&e)),
             Criterion::D => {
-                let c = ss.clone().cholesky().ok_or_else(|| {
+                // Σ̂ = E Σ E + (I − E): det Σ̂ = det Σ_S, and Σ̂⁻¹ restricted to S is Σ_S⁻¹.
+                let hat = es + SMatrix::<f64, P, P>::from_diagonal(&e.map(|v| 1.0 - v));
+                let c = hat.cholesky().ok_or_else(|| {
                     FimError::numerical("Fisher information", "selected covariance is singular")
                 })?;
                 let logdet = 2.0 * c.l().diagonal().iter().map(|v| v.ln()).sum::<f64>();
-                (logdet, c.inverse())
+                let inv = c.inverse();
+                let inner = SMatrix::<f64, P, P>::from_fn(|i, j| e[i] * inv[(i, j)] * e[j]);
+                (logdet, inner)
             }
             Criterion::E => {
-                let eig = ss.clone().symmetric_eigen();
-                let (imax, lmax) = eig.eigenvalues.iter().enumerate().fold(
-                    (0, f64::NEG_INFINITY),
-                    |a, (i, &v)| if v > a.1 { (i, v) } else { a },
-                );
-                let v = eig.eigenvectors.column(imax).into_owned();
-                (lmax, &v * v.transpose())
+                // (nalgebra's static eigensolver needs a literal dimension)
+                let eig = DMatrix::from_column_slice(P, P, es.as_slice()).symmetric_eigen();
+                let imax = eig.eigenvalues.imax();
+                let v =
+                    SVector::<f64, P>::from_column_slice(eig.eigenvectors.column(imax).as_slice());
+                (eig.eigenvalues[imax], v * v.transpose())
             }
         };
-        let wt = -(&se * inner * se.transpose());
-        Ok((value, &d * wt * &d))
+        let wt = -(sigma * inner * sigma);
+        Ok((
+            value,
+            SMatrix::<f64, P, P>::from_fn(|i, j| d[i] * wt[(i, j)] * d[j]),
+        ))
     }
 }
 
-/// The accumulated FIM stack `F_1..F_N` from a rollout's `φ` (flat `(N+1, nx, nθ)`).
-pub fn fim_stack(
-    phi: &[f64],
-    n: usize,
-    nx: usize,
-    np: usize,
-    spec: &InfoSpec,
-) -> Vec<DMatrix<f64>> {
-    let mut f = spec.prior.clone();
-    let mut out = Vec::with_capacity(n);
+/// The accumulated FIM stack `F_1..F_N` (flat row-major `N x nθ x nθ`) from a
+/// rollout's `φ` (flat `(N+1, nx, nθ)`).
+pub fn fim_stack(phi: &[f64], n: usize, nx: usize, np: usize, spec: &InfoSpec) -> Vec<f64> {
+    // The prior is symmetric, so DMatrix's column-major order is also row-major.
+    let mut f: Vec<f64> = spec.prior.as_slice().to_vec();
+    let mut out = Vec::with_capacity(n * np * np);
     for k in 1..=n {
-        let p = DMatrix::from_row_slice(nx, np, &phi[k * nx * np..(k + 1) * nx * np]);
-        f += spec.increment(&p) * spec.weights[k - 1];
-        out.push(f.clone());
+        let phik = &phi[k * nx * np..(k + 1) * nx * np];
+        spec.add_increment(phik, np, spec.weights[k - 1], &mut f);
+        out.extend_from_slice(&f);
     }
     out
-}
-
-/// Value of the information cost from a FIM stack, and `∂J/∂F_i` for each i.
-fn cost_from_stack(stack: &[DMatrix<f64>], spec: &InfoSpec) -> Result<(f64, Vec<DMatrix<f64>>)> {
-    let n = stack.len();
-    let np = stack[0].nrows();
-    let mut grads = vec![DMatrix::zeros(np, np); n];
-    let mut value = 0.0;
-    match spec.accumulate {
-        Accumulate::Sum => {
-            for (i, f) in stack.iter().enumerate() {
-                let (v, g) = spec.criterion_and_gradient(f)?;
-                value += v;
-                grads[i] = g;
-            }
-        }
-        Accumulate::Terminal => {
-            let (v, g) = spec.criterion_and_gradient(&stack[n - 1])?;
-            value = v;
-            grads[n - 1] = g;
-        }
-    }
-    Ok((value, grads))
 }
 
 /// Information cost `J(U)` and, if `with_gradient`, `∂J/∂U` (flat `N x nu`).
@@ -332,20 +340,21 @@ pub fn info_cost<M: Model, const P: usize>(
     }
     let (nx, nu) = (M::NX, M::NU);
     type D<const P: usize> = DualSVec64<P>;
+    let zero = D::<P>::from_re(0.0);
     // Forward: x_k and φ_k together (θ-directional duals), stages recorded.
-    let mut td = [D::<P>::from_re(0.0); MAXN];
+    let mut td = [zero; MAXN];
     for j in 0..P {
         td[j] = D::<P>::from_re(theta[j]).derivative(j);
     }
-    let mut xd = [D::<P>::from_re(0.0); MAXN];
+    let mut xd = [zero; MAXN];
     for i in 0..nx {
         xd[i] = D::<P>::from_re(x0[i]);
     }
-    let mut ud = [D::<P>::from_re(0.0); MAXN];
-    let mut stages: Stages<D<P>> =
-        Vec::with_capacity(if with_gradient { 4 * substeps * n } else { 0 });
+    let mut ud = [zero; MAXN];
+    let cap = if with_gradient { 4 * substeps * n } else { 0 };
+    let mut stages: Stages<D<P>> = Vec::with_capacity(cap);
     let mut phi = vec![0.0; (n + 1) * nx * P];
-    let mut y = [D::<P>::from_re(0.0); MAXN];
+    let mut y = [zero; MAXN];
     for k in 0..n {
         for j in 0..nu {
             ud[j] = D::<P>::from_re(u[k * nu + j]);
@@ -367,12 +376,25 @@ pub fn info_cost<M: Model, const P: usize>(
         );
         for i in 0..nx {
             let e = y[i].eps.unwrap_generic(Const::<P>, U1);
-            phi[((k + 1) * nx + i) * P..((k + 1) * nx + i + 1) * P].copy_from_slice(e.as_slice());
+            let at = ((k + 1) * nx + i) * P;
+            phi[at..at + P].copy_from_slice(e.as_slice());
         }
         xd[..nx].copy_from_slice(&y[..nx]);
     }
-    let stack = fim_stack(&phi, n, nx, P, spec);
-    let (value, dfs) = cost_from_stack(&stack, spec)?;
+    // F_i and ∂J/∂F_i
+    let mut f = SMatrix::<f64, P, P>::from_fn(|i, j| spec.prior[(i, j)]);
+    let mut dfs = vec![SMatrix::<f64, P, P>::zeros(); n];
+    let mut value = 0.0;
+    for k in 1..=n {
+        let phik = &phi[k * nx * P..(k + 1) * nx * P];
+        // f is symmetric, so the column-major buffer takes the row-major increment.
+        spec.add_increment(phik, P, spec.weights[k - 1], f.as_mut_slice());
+        if spec.accumulate == Accumulate::Sum || k == n {
+            let (v, g) = spec.criterion_and_gradient(&f)?;
+            value += v;
+            dfs[k - 1] = g;
+        }
+    }
     if !value.is_finite() {
         return Err(FimError::numerical(
             "information cost",
@@ -383,39 +405,51 @@ pub fn info_cost<M: Model, const P: usize>(
         return Ok((value, None));
     }
     // G_k = ∂J/∂φ_k = 2 w_k M φ_k S_k,  S_k = Σ_{i>=k} ∂J/∂F_i
-    let mut g = vec![DMatrix::<f64>::zeros(nx, P); n + 1];
-    let mut s = DMatrix::<f64>::zeros(P, P);
+    let mut g = vec![0.0; (n + 1) * nx * P];
+    let mut s = SMatrix::<f64, P, P>::zeros();
     for k in (1..=n).rev() {
-        s += &dfs[k - 1];
-        let p = DMatrix::from_row_slice(nx, P, &phi[k * nx * P..(k + 1) * nx * P]);
-        g[k] = spec.m_phi(&p) * &s * (2.0 * spec.weights[k - 1]);
+        s += dfs[k - 1];
+        let c = 2.0 * spec.weights[k - 1];
+        let (lo, hi) = (k * nx * P, (k + 1) * nx * P);
+        spec.m_phi_s(&phi[lo..hi], &s, c, &mut g[lo..hi]);
     }
     // Reverse sweeps, one per parameter, differentiated forward in θ_j.
     let per = 4 * substeps;
     let mut grad = vec![0.0; n * nu];
-    let mut st_j: Vec<[Dual64; MAXN]> = vec![[Dual64::from_re(0.0); MAXN]; per];
+    let dzero = Dual64::from_re(0.0);
+    let mut st_j: Vec<[Dual64; MAXN]> = vec![[dzero; MAXN]; per];
+    let tangents: Vec<[[f64; P]; MAXN]> = stages
+        .iter()
+        .map(|st| {
+            let mut t = [[0.0; P]; MAXN];
+            for i in 0..nx {
+                t[i].copy_from_slice(st[i].eps.unwrap_generic(Const::<P>, U1).as_slice());
+            }
+            t
+        })
+        .collect();
     for j in 0..P {
-        let mut tj = [Dual64::from_re(0.0); MAXN];
+        let mut tj = [dzero; MAXN];
         for l in 0..P {
             tj[l] = Dual64::new(theta[l], if l == j { 1.0 } else { 0.0 });
         }
-        let mut lam = [Dual64::from_re(0.0); MAXN];
-        let mut uj = [Dual64::from_re(0.0); MAXN];
+        let mut lam = [dzero; MAXN];
+        let mut uj = [dzero; MAXN];
         for k in (0..n).rev() {
             for i in 0..nx {
-                lam[i] += g[k + 1][(i, j)];
+                lam[i] += g[((k + 1) * nx + i) * P + j];
             }
-            for (dst, src) in st_j.iter_mut().zip(&stages[k * per..(k + 1) * per]) {
+            for (s, dst) in st_j.iter_mut().enumerate() {
+                let (src, tan) = (&stages[k * per + s], &tangents[k * per + s]);
                 for i in 0..nx {
-                    let e = src[i].eps.unwrap_generic(Const::<P>, U1);
-                    dst[i] = Dual64::new(src[i].re, e[j]);
+                    dst[i] = Dual64::new(src[i].re, tan[i][j]);
                 }
             }
             for l in 0..nu {
                 uj[l] = Dual64::from_re(u[k * nu + l]);
             }
-            let mut gu = [Dual64::from_re(0.0); MAXN];
-            let mut gt = [Dual64::from_re(0.0); MAXN];
+            let mut gu = [dzero; MAXN];
+            let mut gt = [dzero; MAXN];
             rk4_vjp(
                 model,
                 &st_j,

@@ -17,6 +17,9 @@
 //! The core does not depend on Python; the `python` feature adds the pyo3
 //! bindings (`fimrs._core`).
 
+// Index loops over small state/parameter dimensions read closest to the math.
+#![allow(clippy::needless_range_loop)]
+
 pub mod error;
 pub mod fisher;
 pub mod integrate;

@@ -54,15 +54,7 @@ pub fn fisher_information<'py>(
         None,
     )
     .py()?;
-    let stack = fim_stack(&r.inner.phi, n, nx, np, &spec);
-    let mut flat = Vec::with_capacity(n * np * np);
-    for f in &stack {
-        for i in 0..np {
-            for j in 0..np {
-                flat.push(f[(i, j)]);
-            }
-        }
-    }
+    let flat = fim_stack(&r.inner.phi, n, nx, np, &spec);
     Ok(array(py, flat, &[n, np, np]))
 }
 
