@@ -22,6 +22,7 @@ from fimrs._core import (
     fisher_information,
     info_cost,
 )
+from fimrs.scenario import Scenario, load_scenario
 
 __all__ = [
     # models
@@ -31,6 +32,9 @@ __all__ = [
     # information
     "fisher_information",
     "info_cost",
+    # closed loop
+    "Scenario",
+    "load_scenario",
     # errors and constants
     "FimrsError",
     "NumericalError",

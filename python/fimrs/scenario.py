@@ -1,0 +1,722 @@
+"""Scenarios as data: typed, validated descriptions of one closed-loop experiment.
+
+A scenario is a TOML file (the shipped ones live in ``fimrs/scenarios/``) with the
+sections ``[model]``, ``[truth]``, ``[start]``, ``[goal]``, ``[goal_region]``,
+``[estimator]``, ``[planner]`` and ``[planner.gamma]`` plus the top-level keys
+``name``, ``description`` and ``t_final``. :func:`load_scenario` turns it into a frozen
+:class:`Scenario`; every unknown key and every bad value raises a :class:`ScenarioError`
+that names the key (``[planner].horizon: expected a positive integer, got -3``).
+
+Attitudes are given as an axis and an angle in degrees (RigidBody6) or a heading in
+degrees (Planar3) so that the files read like the paper's text, not like quaternions.
+"""
+
+from __future__ import annotations
+
+import copy
+import dataclasses
+import math
+import sys
+from collections.abc import Mapping, Sequence
+from dataclasses import dataclass, field
+from importlib import resources
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from fimrs._core import FimrsError, Planar3, RigidBody6
+
+if sys.version_info >= (3, 11):
+    import tomllib
+else:  # pragma: no cover - exercised on 3.10 only
+    import tomli as tomllib
+
+__all__ = [
+    "ScenarioError",
+    "ModelSpec",
+    "TruthSpec",
+    "StateSpec",
+    "GoalRegion",
+    "EstimatorSpec",
+    "GammaSpec",
+    "PlannerSpec",
+    "Scenario",
+    "load_scenario",
+    "list_scenarios",
+    "scenario_path",
+]
+
+MODEL_KINDS = ("RigidBody6", "Planar3")
+GAMMA_KINDS = ("paper", "constant", "zero", "covariance")
+
+
+class ScenarioError(FimrsError):
+    """A scenario file or dictionary is malformed; the message names the offending key."""
+
+
+Model = RigidBody6 | Planar3
+
+
+# --------------------------------------------------------------------------- helpers
+
+
+def _err(where: str, key: str, msg: str) -> ScenarioError:
+    return ScenarioError(f"[{where}].{key}: {msg}" if where else f"{key}: {msg}")
+
+
+def _take(section: Mapping[str, Any], where: str, allowed: Sequence[str]) -> dict[str, Any]:
+    if not isinstance(section, Mapping):
+        raise ScenarioError(f"[{where}]: expected a table, got {type(section).__name__}")
+    unknown = [k for k in section if k not in allowed]
+    if unknown:
+        raise ScenarioError(
+            f"[{where}]: unknown key {unknown[0]!r} (allowed: {', '.join(allowed)})"
+        )
+    return dict(section)
+
+
+def _number(
+    d: Mapping[str, Any],
+    where: str,
+    key: str,
+    default: float | None = None,
+    *,
+    positive: bool = False,
+    nonnegative: bool = False,
+) -> float:
+    if key not in d:
+        if default is None:
+            raise _err(where, key, "missing required key")
+        return float(default)
+    v = d[key]
+    if isinstance(v, bool) or not isinstance(v, int | float):
+        raise _err(where, key, f"expected a number, got {v!r}")
+    v = float(v)
+    if not math.isfinite(v):
+        raise _err(where, key, f"expected a finite number, got {v!r}")
+    if positive and v <= 0:
+        raise _err(where, key, f"expected a positive number, got {v!r}")
+    if nonnegative and v < 0:
+        raise _err(where, key, f"expected a non-negative number, got {v!r}")
+    return v
+
+
+def _optional_number(
+    d: Mapping[str, Any], where: str, key: str, *, positive: bool = False
+) -> float | None:
+    if key not in d:
+        return None
+    return _number(d, where, key, positive=positive)
+
+
+def _integer(
+    d: Mapping[str, Any], where: str, key: str, default: int | None = None, *, minimum: int = 1
+) -> int:
+    if key not in d:
+        if default is None:
+            raise _err(where, key, "missing required key")
+        return default
+    v = d[key]
+    if isinstance(v, bool) or not isinstance(v, int) or v < minimum:
+        raise _err(where, key, f"expected an integer >= {minimum}, got {v!r}")
+    return int(v)
+
+
+def _string(
+    d: Mapping[str, Any], where: str, key: str, default: str | None, choices: Sequence[str] = ()
+) -> str:
+    if key not in d:
+        if default is None:
+            raise _err(where, key, "missing required key")
+        return default
+    v = d[key]
+    if not isinstance(v, str):
+        raise _err(where, key, f"expected a string, got {v!r}")
+    if choices and v not in choices:
+        raise _err(where, key, f"expected one of {', '.join(map(repr, choices))}, got {v!r}")
+    return v
+
+
+def _bool(d: Mapping[str, Any], where: str, key: str, default: bool) -> bool:
+    if key not in d:
+        return default
+    v = d[key]
+    if not isinstance(v, bool):
+        raise _err(where, key, f"expected true or false, got {v!r}")
+    return v
+
+
+def _vector(
+    d: Mapping[str, Any],
+    where: str,
+    key: str,
+    n: int | None,
+    default: Sequence[float] | None = None,
+    *,
+    positive: bool = False,
+    nonnegative: bool = False,
+) -> tuple[float, ...]:
+    if key not in d:
+        if default is None:
+            raise _err(where, key, "missing required key")
+        return tuple(float(x) for x in default)
+    v = d[key]
+    if isinstance(v, int | float) and not isinstance(v, bool) and n == 1:
+        v = [v]
+    if not isinstance(v, list | tuple) or not all(
+        isinstance(x, int | float) and not isinstance(x, bool) for x in v
+    ):
+        raise _err(where, key, f"expected a list of numbers, got {v!r}")
+    if n is not None and len(v) != n:
+        raise _err(where, key, f"expected {n} numbers, got {len(v)}")
+    out = tuple(float(x) for x in v)
+    if not all(math.isfinite(x) for x in out):
+        raise _err(where, key, f"expected finite numbers, got {list(out)}")
+    if positive and any(x <= 0 for x in out):
+        raise _err(where, key, f"expected positive numbers, got {list(out)}")
+    if nonnegative and any(x < 0 for x in out):
+        raise _err(where, key, f"expected non-negative numbers, got {list(out)}")
+    return out
+
+
+def _listify(obj: Any) -> Any:
+    if isinstance(obj, dict):
+        return {k: _listify(v) for k, v in obj.items() if v is not None}
+    if isinstance(obj, tuple | list):
+        return [_listify(v) for v in obj]
+    return obj
+
+
+def _merge(base: dict[str, Any], changes: Mapping[str, Any]) -> dict[str, Any]:
+    out = copy.deepcopy(base)
+    for k, v in changes.items():
+        if isinstance(v, Mapping) and isinstance(out.get(k), dict):
+            out[k] = _merge(out[k], v)
+        else:
+            out[k] = copy.deepcopy(v)
+    return out
+
+
+# --------------------------------------------------------------------------- sections
+
+
+@dataclass(frozen=True)
+class ModelSpec:
+    """Which dynamics model the truth, estimator and planner share.
+
+    Attributes
+    ----------
+    kind : {"RigidBody6", "Planar3"}
+    force_frame : {"inertial", "body"}
+        RigidBody6 only: frame in which the commanded force acts.
+    """
+
+    kind: str
+    force_frame: str = "inertial"
+
+    def build(self) -> Model:
+        """Construct the fimrs model object."""
+        if self.kind == "RigidBody6":
+            return RigidBody6(force_frame=self.force_frame)
+        return Planar3()
+
+    @property
+    def ntheta(self) -> int:
+        """Number of uncertain parameters."""
+        return 4 if self.kind == "RigidBody6" else 2
+
+    @property
+    def nu(self) -> int:
+        """Input dimension."""
+        return 6 if self.kind == "RigidBody6" else 3
+
+    @property
+    def nerror(self) -> int:
+        """Dimension of the planner's goal error ``e`` (the size of ``Q``)."""
+        return 12 if self.kind == "RigidBody6" else 6
+
+    @property
+    def nmeasured(self) -> int:
+        """Number of measured (velocity) states."""
+        return 6 if self.kind == "RigidBody6" else 3
+
+
+@dataclass(frozen=True)
+class TruthSpec:
+    """The simulated robot.
+
+    Attributes
+    ----------
+    theta : tuple of float
+        True parameters in the model's order (``[m, Ixx, Iyy, Izz]`` or ``[m, Izz]``).
+    dt : float
+        Fine RK4 step of the truth simulation (s); must divide the measurement interval.
+    """
+
+    theta: tuple[float, ...]
+    dt: float = 0.01
+
+
+@dataclass(frozen=True)
+class StateSpec:
+    """A rigid-body state written the way people describe it.
+
+    Attributes
+    ----------
+    position : tuple of float
+        3 (RigidBody6) or 2 (Planar3) coordinates (m).
+    axis, angle_deg : tuple of float, float
+        RigidBody6 attitude as a rotation of ``angle_deg`` about ``axis`` (normalized on load).
+    heading_deg : float
+        Planar3 heading ψ.
+    velocity, angular_velocity : tuple of float
+        Linear (inertial) and angular (body) velocity.
+    """
+
+    position: tuple[float, ...]
+    velocity: tuple[float, ...]
+    angular_velocity: tuple[float, ...]
+    axis: tuple[float, ...] = (0.0, 0.0, 1.0)
+    angle_deg: float = 0.0
+    heading_deg: float = 0.0
+
+    def vector(self, kind: str) -> np.ndarray:
+        """The state in the model's layout (``[r, q, v, ω]`` or ``[px, py, ψ, vx, vy, ωz]``)."""
+        if kind == "RigidBody6":
+            axis = np.asarray(self.axis) / np.linalg.norm(self.axis)
+            half = 0.5 * math.radians(self.angle_deg)
+            q = np.concatenate([axis * math.sin(half), [math.cos(half)]])
+            return np.concatenate([self.position, q, self.velocity, self.angular_velocity])
+        return np.array(
+            [*self.position, math.radians(self.heading_deg), *self.velocity,
+             *self.angular_velocity]
+        )
+
+
+@dataclass(frozen=True)
+class GoalRegion:
+    """The goal region X_g: the loop stops once the state is inside it (if ``stop``).
+
+    Attributes
+    ----------
+    position_tol : float
+        Position error bound (m).
+    attitude_tol_deg : float
+        Attitude (or heading) error bound (deg).
+    velocity_tol, angular_velocity_tol : float or None
+        Optional bounds on ‖v − v_g‖ (m/s) and ‖ω − ω_g‖ (rad/s); None means unchecked.
+    stop : bool
+        End the simulation when the region is reached (the paper's ``while x ∉ X_g``).
+    """
+
+    position_tol: float = 1e-3
+    attitude_tol_deg: float = 0.1
+    velocity_tol: float | None = None
+    angular_velocity_tol: float | None = None
+    stop: bool = True
+
+
+@dataclass(frozen=True)
+class EstimatorSpec:
+    """The UKF and the velocity sensor it reads.
+
+    Attributes
+    ----------
+    rate_hz : float
+        Measurement (and UKF) rate.
+    theta0, theta_std0 : tuple of float
+        Initial guess and its prior standard deviation.
+    velocity_noise_std, angular_velocity_noise_std : float
+        Measurement noise σ of v (m/s) and ω (rad/s); the truth draws from it, the UKF's ``R``
+        and the planner's ``Sigma`` use it.
+    velocity_process_std : float
+        UKF process noise σ on the velocity states per measurement step.
+    param_process_std : tuple of float
+        UKF random-walk σ on each parameter per measurement step (relative to theta0).
+    alpha, beta, kappa : float or None
+        Sigma-point parameters; None keeps ``fimrs.UKF``'s defaults.
+    substeps : int
+        RK4 substeps of the UKF process model.
+    """
+
+    rate_hz: float
+    theta0: tuple[float, ...]
+    theta_std0: tuple[float, ...]
+    velocity_noise_std: float
+    angular_velocity_noise_std: float
+    velocity_process_std: float = 1e-6
+    param_process_std: float = 0.0
+    alpha: float | None = None
+    beta: float | None = None
+    kappa: float | None = None
+    substeps: int = 1
+
+
+@dataclass(frozen=True)
+class GammaSpec:
+    """The information weight schedule γ(t, e, P_θ).
+
+    Attributes
+    ----------
+    kind : {"paper", "constant", "zero", "covariance"}
+        ``paper`` is ``scale·(exp(−t/τ) + ‖e‖)``, ``constant`` is ``scale·value``,
+        ``covariance`` is ``scale·value·mean_j(σ_j/σ0_j)`` with ``σ0 = theta_std0``
+        (``fimrs.gamma.covariance``).
+    tau : float
+        Time constant of the paper's schedule (s).
+    value : float
+        The constant's value.
+    scale : float
+        Multiplier applied to the schedule.
+    """
+
+    kind: str = "paper"
+    tau: float = 20.0
+    value: float = 1.0
+    scale: float = 1.0
+
+
+@dataclass(frozen=True)
+class PlannerSpec:
+    """The NMPC (see ``fimrs.NMPC``).
+
+    Attributes
+    ----------
+    dt : float
+        Planning interval (s); the planner runs at ``1/dt`` Hz.
+    horizon : int
+        Number of intervals N.
+    Q, R, Q_terminal : tuple of float
+        Diagonals of the error, input and optional terminal weights.
+    u_min, u_max : tuple of float
+        Input bounds.
+    gamma : GammaSpec
+    criterion : {"A", "D", "E"}
+    accumulate : {"sum", "terminal"}
+    info_scale : {"nominal", "none"}
+        ``nominal`` scales the FIM by ``diag(theta0)`` (relative uncertainty).
+    info_mask : tuple of bool or None
+        Only these parameters enter the information term.
+    max_iter : int or None
+        SQP iteration cap (None: the planner's default).
+    tol : float or None
+        SQP tolerance (None: the planner's default).
+    substeps : int
+        RK4 substeps per planning interval.
+    """
+
+    dt: float
+    horizon: int
+    Q: tuple[float, ...]
+    R: tuple[float, ...]
+    u_min: tuple[float, ...]
+    u_max: tuple[float, ...]
+    gamma: GammaSpec = field(default_factory=GammaSpec)
+    Q_terminal: tuple[float, ...] | None = None
+    criterion: str = "A"
+    accumulate: str = "sum"
+    info_scale: str = "nominal"
+    info_mask: tuple[bool, ...] | None = None
+    max_iter: int | None = None
+    tol: float | None = None
+    substeps: int = 1
+
+
+@dataclass(frozen=True)
+class Scenario:
+    """One closed-loop experiment, validated.
+
+    Build with :func:`load_scenario` or :meth:`Scenario.from_dict`; derive variations with
+    :meth:`updated` (which re-validates).
+    """
+
+    name: str
+    description: str
+    t_final: float
+    model: ModelSpec
+    truth: TruthSpec
+    start: StateSpec
+    goal: StateSpec
+    goal_region: GoalRegion
+    estimator: EstimatorSpec
+    planner: PlannerSpec
+
+    # ---------------------------------------------------------------- derived quantities
+
+    @property
+    def x0(self) -> np.ndarray:
+        """Start state in the model's layout."""
+        return self.start.vector(self.model.kind)
+
+    @property
+    def x_goal(self) -> np.ndarray:
+        """Goal state in the model's layout."""
+        return self.goal.vector(self.model.kind)
+
+    @property
+    def dt_meas(self) -> float:
+        """Measurement interval (s)."""
+        return 1.0 / self.estimator.rate_hz
+
+    @property
+    def measurements_per_step(self) -> int:
+        """Measurements per planning interval (the FIM rate weight ``w_k``)."""
+        return int(round(self.planner.dt * self.estimator.rate_hz))
+
+    @property
+    def Sigma(self) -> np.ndarray:
+        """Measurement noise covariance of the measured velocities."""
+        nl = 3 if self.model.kind == "RigidBody6" else 2
+        na = 3 if self.model.kind == "RigidBody6" else 1
+        s = [self.estimator.velocity_noise_std] * nl + [
+            self.estimator.angular_velocity_noise_std
+        ] * na
+        return np.diag(np.square(s))
+
+    @property
+    def P_theta0(self) -> np.ndarray:
+        """Prior covariance of the initial guess."""
+        return np.diag(np.square(self.estimator.theta_std0))
+
+    def build_model(self) -> Model:
+        """A fresh model object for this scenario."""
+        return self.model.build()
+
+    # ---------------------------------------------------------------- (de)serialization
+
+    def to_dict(self) -> dict[str, Any]:
+        """Plain nested dictionary (TOML/JSON friendly); ``from_dict`` inverts it."""
+        d = _listify(dataclasses.asdict(self))
+        drop = ("heading_deg",) if self.model.kind == "RigidBody6" else ("axis", "angle_deg")
+        for section in ("start", "goal"):
+            for k in drop:
+                d[section].pop(k, None)
+        if self.model.kind == "Planar3":
+            d["model"].pop("force_frame", None)
+        return d
+
+    @classmethod
+    def from_dict(cls, data: Mapping[str, Any], *, name: str | None = None) -> Scenario:
+        """Validate a nested dictionary (as read from TOML) into a Scenario.
+
+        Raises
+        ------
+        ScenarioError
+            On an unknown key, a missing required key, or a bad value; the message names it.
+        """
+        return _parse(data, name)
+
+    def updated(self, changes: Mapping[str, Any]) -> Scenario:
+        """A re-validated copy with nested ``changes`` merged in.
+
+        Examples
+        --------
+        >>> short = sc.updated({"t_final": 10.0, "planner": {"horizon": 10}})  # doctest: +SKIP
+        """
+        return Scenario.from_dict(_merge(self.to_dict(), changes))
+
+
+# --------------------------------------------------------------------------- parsing
+
+_TOP = (
+    "name", "description", "t_final", "model", "truth", "start", "goal", "goal_region",
+    "estimator", "planner",
+)
+
+
+def _parse_state(d: Mapping[str, Any], where: str, kind: str) -> StateSpec:
+    if kind == "RigidBody6":
+        d = _take(d, where, ("position", "axis", "angle_deg", "velocity", "angular_velocity"))
+        axis = _vector(d, where, "axis", 3, (0.0, 0.0, 1.0))
+        if np.linalg.norm(axis) == 0.0:
+            raise _err(where, "axis", "expected a non-zero rotation axis")
+        return StateSpec(
+            position=_vector(d, where, "position", 3),
+            axis=axis,
+            angle_deg=_number(d, where, "angle_deg", 0.0),
+            velocity=_vector(d, where, "velocity", 3, (0.0, 0.0, 0.0)),
+            angular_velocity=_vector(d, where, "angular_velocity", 3, (0.0, 0.0, 0.0)),
+        )
+    d = _take(d, where, ("position", "heading_deg", "velocity", "angular_velocity"))
+    return StateSpec(
+        position=_vector(d, where, "position", 2),
+        heading_deg=_number(d, where, "heading_deg", 0.0),
+        velocity=_vector(d, where, "velocity", 2, (0.0, 0.0)),
+        angular_velocity=_vector(d, where, "angular_velocity", 1, (0.0,)),
+    )
+
+
+def _parse(data: Mapping[str, Any], name: str | None) -> Scenario:
+    top = _take(data, "scenario", _TOP)
+    sname = _string(top, "", "name", name or "unnamed")
+    description = _string(top, "", "description", "")
+    t_final = _number(top, "", "t_final", positive=True)
+
+    m = _take(top.get("model", {}), "model", ("kind", "force_frame"))
+    model = ModelSpec(
+        kind=_string(m, "model", "kind", None, MODEL_KINDS),
+        force_frame=_string(m, "model", "force_frame", "inertial", ("inertial", "body")),
+    )
+    if model.kind == "Planar3" and "force_frame" in m:
+        raise _err("model", "force_frame", "only RigidBody6 has a force frame")
+    nth, nu, ne = model.ntheta, model.nu, model.nerror
+
+    tr = _take(top.get("truth", {}), "truth", ("theta", "dt"))
+    truth = TruthSpec(
+        theta=_vector(tr, "truth", "theta", nth, positive=True),
+        dt=_number(tr, "truth", "dt", 0.01, positive=True),
+    )
+
+    if "start" not in top:
+        raise ScenarioError("[start]: missing required table")
+    start = _parse_state(top["start"], "start", model.kind)
+    goal_default: dict[str, Any] = {"position": [0.0] * (3 if model.kind == "RigidBody6" else 2)}
+    goal = _parse_state(top.get("goal", goal_default), "goal", model.kind)
+
+    g = _take(
+        top.get("goal_region", {}), "goal_region",
+        ("position_tol", "attitude_tol_deg", "velocity_tol", "angular_velocity_tol", "stop"),
+    )
+    goal_region = GoalRegion(
+        position_tol=_number(g, "goal_region", "position_tol", 1e-3, positive=True),
+        attitude_tol_deg=_number(g, "goal_region", "attitude_tol_deg", 0.1, positive=True),
+        velocity_tol=_optional_number(g, "goal_region", "velocity_tol", positive=True),
+        angular_velocity_tol=_optional_number(
+            g, "goal_region", "angular_velocity_tol", positive=True
+        ),
+        stop=_bool(g, "goal_region", "stop", True),
+    )
+
+    e = _take(
+        top.get("estimator", {}), "estimator",
+        ("rate_hz", "theta0", "theta_std0", "velocity_noise_std", "angular_velocity_noise_std",
+         "velocity_process_std", "param_process_std", "alpha", "beta", "kappa", "substeps"),
+    )
+    estimator = EstimatorSpec(
+        rate_hz=_number(e, "estimator", "rate_hz", positive=True),
+        theta0=_vector(e, "estimator", "theta0", nth, positive=True),
+        theta_std0=_vector(e, "estimator", "theta_std0", nth, positive=True),
+        velocity_noise_std=_number(e, "estimator", "velocity_noise_std", positive=True),
+        angular_velocity_noise_std=_number(
+            e, "estimator", "angular_velocity_noise_std", positive=True
+        ),
+        velocity_process_std=_number(e, "estimator", "velocity_process_std", 1e-6, positive=True),
+        param_process_std=_number(e, "estimator", "param_process_std", 0.0, nonnegative=True),
+        alpha=_optional_number(e, "estimator", "alpha", positive=True),
+        beta=_optional_number(e, "estimator", "beta"),
+        kappa=_optional_number(e, "estimator", "kappa"),
+        substeps=_integer(e, "estimator", "substeps", 1),
+    )
+
+    p = _take(
+        top.get("planner", {}), "planner",
+        ("dt", "horizon", "Q", "R", "Q_terminal", "u_min", "u_max", "gamma", "criterion",
+         "accumulate", "info_scale", "info_mask", "max_iter", "tol", "substeps"),
+    )
+    gd = _take(p.get("gamma", {}), "planner.gamma", ("kind", "tau", "value", "scale"))
+    gamma = GammaSpec(
+        kind=_string(gd, "planner.gamma", "kind", "paper", GAMMA_KINDS),
+        tau=_number(gd, "planner.gamma", "tau", 20.0, positive=True),
+        value=_number(gd, "planner.gamma", "value", 1.0, nonnegative=True),
+        scale=_number(gd, "planner.gamma", "scale", 1.0, nonnegative=True),
+    )
+    mask = p.get("info_mask")
+    if mask is not None and (
+        not isinstance(mask, list) or len(mask) != nth or not all(isinstance(b, bool) for b in mask)
+    ):
+        raise _err("planner", "info_mask", f"expected {nth} booleans, got {mask!r}")
+    planner = PlannerSpec(
+        dt=_number(p, "planner", "dt", positive=True),
+        horizon=_integer(p, "planner", "horizon", None),
+        Q=_vector(p, "planner", "Q", ne, nonnegative=True),
+        R=_vector(p, "planner", "R", nu, nonnegative=True),
+        Q_terminal=(
+            _vector(p, "planner", "Q_terminal", ne, nonnegative=True)
+            if "Q_terminal" in p else None
+        ),
+        u_min=_vector(p, "planner", "u_min", nu),
+        u_max=_vector(p, "planner", "u_max", nu),
+        gamma=gamma,
+        criterion=_string(p, "planner", "criterion", "A", ("A", "D", "E")),
+        accumulate=_string(p, "planner", "accumulate", "sum", ("sum", "terminal")),
+        info_scale=_string(p, "planner", "info_scale", "nominal", ("nominal", "none")),
+        info_mask=tuple(mask) if mask is not None else None,
+        max_iter=_integer(p, "planner", "max_iter", 0, minimum=1) if "max_iter" in p else None,
+        tol=_optional_number(p, "planner", "tol", positive=True),
+        substeps=_integer(p, "planner", "substeps", 1),
+    )
+    if any(lo > hi for lo, hi in zip(planner.u_min, planner.u_max, strict=True)):
+        raise _err("planner", "u_min", f"u_min {list(planner.u_min)} exceeds u_max "
+                   f"{list(planner.u_max)}")
+
+    # Rates must nest: truth steps inside a measurement interval, measurements inside a
+    # planning interval, planning intervals inside the run.
+    dt_meas = 1.0 / estimator.rate_hz
+    _check_multiple("truth", "dt", dt_meas, truth.dt, "the measurement interval 1/rate_hz")
+    _check_multiple("estimator", "rate_hz", planner.dt, dt_meas, "[planner].dt")
+    _check_multiple("", "t_final", t_final, planner.dt, "[planner].dt")
+
+    return Scenario(
+        name=sname, description=description, t_final=t_final, model=model, truth=truth,
+        start=start, goal=goal, goal_region=goal_region, estimator=estimator, planner=planner,
+    )
+
+
+def _check_multiple(where: str, key: str, big: float, small: float, what: str) -> None:
+    ratio = big / small
+    if ratio < 1.0 - 1e-9 or abs(ratio - round(ratio)) > 1e-6:
+        raise _err(where, key, f"{what} ({big:g} s) must be a whole multiple of {small:g} s")
+
+
+# --------------------------------------------------------------------------- loading
+
+
+def scenario_path(name: str) -> Path:
+    """Path of a shipped scenario file by name (``"paper-6dof"``)."""
+    return Path(str(resources.files("fimrs").joinpath("scenarios", f"{name}.toml")))
+
+
+def list_scenarios() -> dict[str, str]:
+    """Names and descriptions of the shipped scenarios."""
+    root = resources.files("fimrs").joinpath("scenarios")
+    out: dict[str, str] = {}
+    for entry in sorted(root.iterdir(), key=lambda p: p.name):
+        if entry.name.endswith(".toml"):
+            data = tomllib.loads(entry.read_text(encoding="utf-8"))
+            out[entry.name[:-5]] = str(data.get("description", ""))
+    return out
+
+
+def load_scenario(name_or_path: str | Path) -> Scenario:
+    """Load and validate a scenario.
+
+    Parameters
+    ----------
+    name_or_path : str or Path
+        A shipped scenario's name (see ``fimrs scenarios``) or the path of a TOML file.
+
+    Returns
+    -------
+    Scenario
+
+    Raises
+    ------
+    ScenarioError
+        Unknown scenario name, unreadable TOML, unknown keys or bad values.
+    """
+    path = Path(name_or_path)
+    if not (path.suffix == ".toml" or path.exists()):
+        path = scenario_path(str(name_or_path))
+        if not path.exists():
+            known = ", ".join(list_scenarios())
+            raise ScenarioError(f"unknown scenario {str(name_or_path)!r} (shipped: {known})")
+    try:
+        text = path.read_text(encoding="utf-8")
+    except OSError as exc:
+        raise ScenarioError(f"cannot read scenario file {str(path)!r}: {exc}") from exc
+    try:
+        data = tomllib.loads(text)
+    except tomllib.TOMLDecodeError as exc:
+        raise ScenarioError(f"{path.name}: invalid TOML: {exc}") from exc
+    return Scenario.from_dict(data, name=path.stem)
