@@ -1,0 +1,115 @@
+"""The fimrs models and their discretization written in casadi.
+
+These are the *same* expressions as the Rust core (continuous dynamics, classic
+RK4 with ``substeps`` substeps and zero-order-hold input, no quaternion
+re-normalization inside a horizon), written symbolically so that casadi can
+differentiate them. They serve as the automatic-differentiation oracle in the
+tests, the baseline in the benchmarks, and the dynamics of the IPOPT reference
+planner (:mod:`fimrs.reference`).
+"""
+
+from __future__ import annotations
+
+from typing import Any
+
+import casadi as ca
+
+from fimrs._core import Planar3, RigidBody6
+
+__all__ = [
+    "casadi_dynamics",
+    "casadi_rk4_step",
+    "casadi_fim_increment",
+    "quat_mul",
+]
+
+
+def quat_mul(p: Any, q: Any) -> Any:
+    """Hamilton product ``p ⊗ q`` of scalar-last quaternions (casadi or numpy 4-vectors)."""
+    px, py, pz, pw = p[0], p[1], p[2], p[3]
+    qx, qy, qz, qw = q[0], q[1], q[2], q[3]
+    return ca.vertcat(
+        pw * qx + px * qw + py * qz - pz * qy,
+        pw * qy - px * qz + py * qw + pz * qx,
+        pw * qz + px * qy - py * qx + pz * qw,
+        pw * qw - px * qx - py * qy - pz * qz,
+    )
+
+
+def _rigid_body6(model: RigidBody6, x: Any, u: Any, th: Any) -> Any:
+    q, v, w = x[3:7], x[7:10], x[10:13]
+    m, inertia = th[0], th[1:4]
+    qd = 0.5 * quat_mul(q, ca.vertcat(w, 0))
+    F = u[0:3]
+    if model.force_frame == "body":
+        qc = ca.vertcat(-q[0], -q[1], -q[2], q[3])
+        F = quat_mul(quat_mul(q, ca.vertcat(F, 0)), qc)[0:3]
+    h = inertia * w
+    wd = (u[3:6] - ca.cross(w, h)) / inertia
+    return ca.vertcat(v, qd, F / m, wd)
+
+
+def _planar3(x: Any, u: Any, th: Any) -> Any:
+    return ca.vertcat(x[3], x[4], x[5], u[0] / th[0], u[1] / th[0], u[2] / th[1])
+
+
+def casadi_dynamics(model: RigidBody6 | Planar3) -> ca.Function:
+    """Continuous dynamics ``f(x, u, theta)`` of a fimrs model as a casadi SX Function.
+
+    Parameters
+    ----------
+    model : RigidBody6 or Planar3
+        The model (its ``force_frame`` is honoured).
+
+    Returns
+    -------
+    casadi.Function
+        ``f(x, u, theta) -> xdot`` with column vectors of sizes ``nx, nu, ntheta``.
+    """
+    x = ca.SX.sym("x", model.nx)
+    u = ca.SX.sym("u", model.nu)
+    th = ca.SX.sym("theta", model.ntheta)
+    if isinstance(model, RigidBody6):
+        xd = _rigid_body6(model, x, u, th)
+    elif isinstance(model, Planar3):
+        xd = _planar3(x, u, th)
+    else:
+        raise TypeError(f"model: expected fimrs.RigidBody6 or fimrs.Planar3, got {type(model)}")
+    return ca.Function("f", [x, u, th], [xd], ["x", "u", "theta"], ["xdot"])
+
+
+def casadi_rk4_step(model: RigidBody6 | Planar3, dt: float, substeps: int = 1) -> ca.Function:
+    """One RK4 interval of length ``dt`` with ``substeps`` substeps, as a casadi SX Function.
+
+    Parameters
+    ----------
+    model : RigidBody6 or Planar3
+    dt : float
+        Interval length in seconds.
+    substeps : int
+        RK4 substeps per interval (input held constant).
+
+    Returns
+    -------
+    casadi.Function
+        ``F(x, u, theta) -> x_next``; exactly the map ``model.rollout`` differentiates.
+    """
+    f = casadi_dynamics(model)
+    x = ca.SX.sym("x", model.nx)
+    u = ca.SX.sym("u", model.nu)
+    th = ca.SX.sym("theta", model.ntheta)
+    h = dt / substeps
+    xs = x
+    for _ in range(substeps):
+        k1 = f(xs, u, th)
+        k2 = f(xs + 0.5 * h * k1, u, th)
+        k3 = f(xs + 0.5 * h * k2, u, th)
+        k4 = f(xs + h * k3, u, th)
+        xs = xs + (h / 6.0) * (k1 + 2 * k2 + 2 * k3 + k4)
+    return ca.Function("rk4", [x, u, th], [xs], ["x", "u", "theta"], ["x_next"])
+
+
+def casadi_fim_increment(model: RigidBody6 | Planar3, phi: Any, sigma_inv: Any) -> Any:
+    """``φᵀ Cᵀ Σ⁻¹ C φ`` for a (symbolic) sensitivity ``φ`` of shape ``(nx, ntheta)``."""
+    cphi = phi[model.measured, :]
+    return ca.mtimes([cphi.T, sigma_inv, cphi])
