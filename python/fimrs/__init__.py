@@ -22,6 +22,8 @@ from fimrs._core import (
     fisher_information,
     info_cost,
 )
+from fimrs import gamma
+from fimrs.nmpc import NMPC, Plan
 from fimrs.scenario import Scenario, load_scenario
 
 __all__ = [
@@ -32,6 +34,10 @@ __all__ = [
     # information
     "fisher_information",
     "info_cost",
+    # planning
+    "NMPC",
+    "Plan",
+    "gamma",
     # closed loop
     "Scenario",
     "load_scenario",

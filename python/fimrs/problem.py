@@ -1,0 +1,254 @@
+"""The discretized planning problem shared by :class:`fimrs.NMPC` and the reference.
+
+Over ``N`` intervals of length ``dt`` from state ``x`` with parameter estimate ``θ̂`` and
+covariance ``P_θ``, choose ``u_0..u_{N-1}`` in ``[u_min, u_max]`` to minimize
+
+.. math::
+
+    J = \\sum_{i=1}^{N} \\big[ e_i^T Q e_i + u_{i-1}^T R u_{i-1}
+        + \\gamma\\,\\mathrm{crit}(F_i) \\big] + e_N^T Q_N e_N
+
+subject to the RK4 dynamics (``substeps`` per interval, no quaternion re-normalization
+inside the horizon: the map that is differentiated is the map that is optimized) and
+keep-out spheres on the nodes' positions, with
+``F_i = P_θ⁻¹ + Σ_{k<=i} w φ_kᵀ Cᵀ Σ⁻¹ C φ_k`` (``w = measurements_per_step``).
+
+:class:`Problem` validates the settings once, evaluates ``J`` (tracking in numpy, the
+information term in Rust through :func:`fimrs.info_cost`), and owns the warm start
+(shift of the previous plan) and the excitation seed, so that fimrs's SQP and the
+casadi/IPOPT reference start from the same guess.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Sequence
+from dataclasses import dataclass
+
+import numpy as np
+
+from fimrs import error_state as es
+from fimrs._core import Planar3, RigidBody6, info_cost
+from fimrs.errors import as_bounds, as_positive_int, as_psd, as_spd, as_vector, fail
+from fimrs.gamma import Schedule, as_schedule
+
+__all__ = ["Problem", "KeepOut"]
+
+CRITERIA = ("A", "D", "E")
+ACCUMULATE = ("sum", "terminal")
+
+
+@dataclass(frozen=True)
+class KeepOut:
+    """A keep-out sphere (a disc for Planar3) on the position."""
+
+    center: np.ndarray
+    radius: float
+
+
+class Problem:
+    """Validated settings of the planning problem (see the module docstring).
+
+    The parameters are those of :class:`fimrs.NMPC` that define the NLP; see there.
+    """
+
+    def __init__(
+        self,
+        model: RigidBody6 | Planar3,
+        *,
+        horizon: int = 40,
+        dt: float = 1.0,
+        Q,
+        R,
+        Q_terminal=None,
+        u_min,
+        u_max,
+        Sigma,
+        gamma: float | Schedule,
+        goal=None,
+        criterion: str = "A",
+        accumulate: str = "sum",
+        keep_out: Sequence = (),
+        substeps: int = 1,
+        measurements_per_step: float = 1.0,
+        info_scale=None,
+        info_mask=None,
+        excitation: float = 0.1,
+    ) -> None:
+        if not isinstance(model, (RigidBody6, Planar3)):
+            raise fail("model", "fimrs.RigidBody6 or fimrs.Planar3", type(model).__name__)
+        self.model = model
+        nx, nu, nth = model.nx, model.nu, model.ntheta
+        self.ne = es.error_dim(model)
+        self.N = as_positive_int(horizon, "horizon")
+        if not (isinstance(dt, (int, float)) and math.isfinite(dt) and dt > 0):
+            raise fail("dt", "a positive finite time step", dt)
+        self.dt = float(dt)
+        self.substeps = as_positive_int(substeps, "substeps")
+        self.Q = as_psd(Q, "Q", self.ne)
+        self.R = as_psd(R, "R", nu)
+        self.Q_terminal = None if Q_terminal is None else as_psd(Q_terminal, "Q_terminal", self.ne)
+        self.u_min, self.u_max = as_bounds(u_min, u_max, nu)
+        self.Sigma = as_spd(Sigma, "Sigma", len(model.measured))
+        self.schedule = as_schedule(gamma)
+        self.goal = es.default_goal(model) if goal is None else as_vector(goal, "goal", nx)
+        if isinstance(model, RigidBody6):
+            nq = float(np.linalg.norm(self.goal[3:7]))
+            if abs(nq - 1.0) > 1e-6:
+                raise fail("goal[3:7]", "a unit quaternion", f"norm {nq}")
+        if criterion not in CRITERIA:
+            raise fail("criterion", f"one of {CRITERIA}", repr(criterion))
+        if accumulate not in ACCUMULATE:
+            raise fail("accumulate", f"one of {ACCUMULATE}", repr(accumulate))
+        self.criterion, self.accumulate = criterion, accumulate
+        w = float(measurements_per_step)
+        if not (math.isfinite(w) and w >= 0):
+            raise fail("measurements_per_step", "a non-negative number", measurements_per_step)
+        self.weight = w
+        if info_scale is None or (isinstance(info_scale, str) and info_scale == "nominal"):
+            self.info_scale = info_scale
+        else:
+            s = as_vector(info_scale, "info_scale", nth)
+            if np.any(s <= 0):
+                raise fail("info_scale", "positive values or 'nominal'", s)
+            self.info_scale = s
+        if info_mask is None:
+            self.info_mask = None
+        else:
+            m = np.asarray(info_mask)
+            if m.shape != (nth,) or m.dtype != bool or not m.any():
+                raise fail("info_mask", f"{nth} booleans, at least one True", info_mask)
+            self.info_mask = [bool(v) for v in m]
+        if not (math.isfinite(excitation) and excitation >= 0):
+            raise fail("excitation", "a non-negative fraction of the input range", excitation)
+        self.excitation = float(excitation)
+        self.pos = es.position_indices(model)
+        self.keep_out = tuple(self._keep_out(k, i) for i, k in enumerate(keep_out))
+
+    # ------------------------------------------------------------------ validation
+    def _keep_out(self, item, i: int) -> KeepOut:
+        try:
+            center, radius = item
+        except (TypeError, ValueError):
+            raise fail(f"keep_out[{i}]", "a (center, radius) pair", item) from None
+        c = as_vector(center, f"keep_out[{i}] center", self.pos.size)
+        r = float(radius)
+        if not (math.isfinite(r) and r > 0):
+            raise fail(f"keep_out[{i}] radius", "a positive finite radius", radius)
+        d = float(np.linalg.norm(self.goal[self.pos] - c))
+        if d <= r:
+            raise fail(f"keep_out[{i}]", "a sphere that does not contain the goal",
+                       f"goal at distance {d:.6g} <= radius {r:.6g}")
+        return KeepOut(c, r)
+
+    def check(self, x, theta, P_theta) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """Validate a solve's inputs; returns ``(x, theta, prior_information)``."""
+        m = self.model
+        x = as_vector(x, "x", m.nx)
+        theta = as_vector(theta, "theta", m.ntheta)
+        if np.any(theta <= 0):
+            raise fail("theta", "strictly positive mass and inertias", theta)
+        if isinstance(m, RigidBody6):
+            nq = float(np.linalg.norm(x[3:7]))
+            if abs(nq - 1.0) > 1e-3:
+                raise fail("x[3:7]", "a unit quaternion (within 1e-3)", f"norm {nq}")
+        P = as_spd(P_theta, "P_theta", m.ntheta)
+        prior = np.linalg.inv(P)
+        return x, theta, 0.5 * (prior + prior.T)
+
+    def gamma(self, t: float, x: np.ndarray, P_theta: np.ndarray) -> float:
+        """``γ`` of the schedule at ``(t, e(x), P_θ)``; must be finite and >= 0."""
+        e = es.error(self.model, x[None, :], self.goal)[0]
+        g = float(self.schedule(float(t), e, np.asarray(P_theta, dtype=float)))
+        if not (math.isfinite(g) and g >= 0):
+            raise fail("gamma schedule", "a finite value >= 0", g)
+        return g
+
+    def check_inputs(self, U) -> np.ndarray:
+        """Validate an input sequence ``(N, nu)``."""
+        try:
+            U = np.array(U, dtype=float)
+        except (TypeError, ValueError):
+            what = f"an ({self.N}, {self.model.nu}) array"
+            raise fail("u_guess", what, type(U).__name__) from None
+        if U.shape != (self.N, self.model.nu):
+            raise fail("u_guess", f"shape ({self.N}, {self.model.nu})", f"shape {U.shape}")
+        if not np.all(np.isfinite(U)):
+            raise fail("u_guess", "finite values", "non-finite entries")
+        return U
+
+    # ------------------------------------------------------------------ cost
+    def scale_for(self, theta: np.ndarray):
+        """The ``scale`` argument of :func:`fimrs.info_cost` for this estimate."""
+        if isinstance(self.info_scale, str):
+            return theta
+        return self.info_scale
+
+    def tracking(self, X: np.ndarray, U: np.ndarray) -> float:
+        """``Σ_i e_iᵀ Q e_i + u_{i-1}ᵀ R u_{i-1}`` (+ terminal) for states ``X (N+1, nx)``."""
+        e = es.error(self.model, X[1:], self.goal)
+        J = float(np.einsum("ki,ij,kj->", e, self.Q, e)) + float(
+            np.einsum("ki,ij,kj->", U, self.R, U)
+        )
+        if self.Q_terminal is not None:
+            J += float(e[-1] @ self.Q_terminal @ e[-1])
+        return J
+
+    def information(self, x0, U, theta, prior, gradient: bool = False):
+        """``Σ_i crit(F_i)`` (or the terminal criterion) and optionally its input gradient."""
+        return info_cost(
+            self.model, x0, U, theta, self.dt, self.Sigma, prior, self.criterion,
+            self.accumulate, self.substeps, weights=self.weight,
+            scale=self.scale_for(theta), mask=self.info_mask, gradient=gradient,
+        )
+
+    def evaluate(self, x0, U, theta, prior, gamma: float) -> tuple[float, float, float]:
+        """``(J, tracking, Σ crit)`` of inputs ``U`` (``J = tracking + γ Σ crit``)."""
+        X = self.model.propagate(x0, U, theta, self.dt, self.substeps)
+        track = self.tracking(X, U)
+        info, _ = self.information(x0, U, theta, prior)
+        return track + gamma * info, track, info
+
+    def violation(self, X: np.ndarray) -> float:
+        """Total keep-out violation ``Σ_k max(0, radius − |r_k − c|)`` over ``x_1..x_N``."""
+        v = 0.0
+        for ko in self.keep_out:
+            d = np.linalg.norm(X[1:, self.pos] - ko.center, axis=1)
+            v += float(np.sum(np.maximum(ko.radius - d, 0.0)))
+        return v
+
+    # ------------------------------------------------------------------ initial guess
+    def shifted(self, U: np.ndarray, k: int) -> np.ndarray:
+        """``U`` shifted ``k`` intervals ahead, the tail padded with zero input (clipped)."""
+        out = np.zeros_like(U)
+        if k < self.N:
+            out[: self.N - k] = U[k:]
+        return self.clip(out)
+
+    def clip(self, U: np.ndarray) -> np.ndarray:
+        return np.clip(U, self.u_min, self.u_max)
+
+    def seed(self, U: np.ndarray, gamma: float) -> np.ndarray:
+        """The excitation seed against the zero-input pitfall.
+
+        At ``u = 0`` (and rest) the sensitivities and hence the information gradient vanish
+        in every input channel that the goal does not drive, so a gradient-based method
+        never leaves zero there although ``γ > 0`` rewards excitation. When ``γ > 0``,
+        every input channel whose guess is identically zero is replaced by a small
+        zero-mean excitation ``a_j sin(4π (k + ½) / N)`` (two periods over the horizon, so
+        it adds no net momentum), ``a_j = excitation · (u_max − u_min)_j / 2``. The SQP
+        then decides: if the excitation does not pay, it is driven back towards zero.
+        With ``γ = 0`` nothing is added, so an axis the goal does not excite stays at zero
+        exactly.
+        """
+        if gamma <= 0 or self.excitation <= 0:
+            return U
+        span = self.u_max - self.u_min
+        idle = np.all(np.abs(U) <= 1e-12 * np.maximum(span, 1e-300), axis=0)
+        if not idle.any():
+            return U
+        k = np.arange(self.N)
+        s = np.sin(4.0 * np.pi * (k + 0.5) / self.N)
+        out = U.copy()
+        out[:, idle] = np.outer(s, self.excitation * 0.5 * span[idle])
+        return self.clip(out)
