@@ -11,6 +11,7 @@ Identification and Trajectory Optimization: Real-time Planning for Information
 Gain", ASTRA 2019.
 """
 
+from fimrs import gamma, reference
 from fimrs._core import (
     QUATERNION_TOLERANCE,
     FimrsError,
@@ -22,7 +23,6 @@ from fimrs._core import (
     fisher_information,
     info_cost,
 )
-from fimrs import gamma
 from fimrs.nmpc import NMPC, Plan
 from fimrs.scenario import Scenario, load_scenario
 
@@ -38,6 +38,7 @@ __all__ = [
     "NMPC",
     "Plan",
     "gamma",
+    "reference",
     # closed loop
     "Scenario",
     "load_scenario",

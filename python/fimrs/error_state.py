@@ -60,16 +60,14 @@ def quat_left(q: np.ndarray) -> np.ndarray:
 
     ``q`` has shape ``(..., 4)``; the result has shape ``(..., 4, 4)``.
     """
-    x, y, z, w = np.moveaxis(np.asarray(q, dtype=float), -1, 0)
-    return np.stack(
-        [
-            np.stack([w, -z, y, x], -1),
-            np.stack([z, w, -x, y], -1),
-            np.stack([-y, x, w, z], -1),
-            np.stack([-x, -y, -z, w], -1),
-        ],
-        -2,
-    )
+    q = np.asarray(q, dtype=float)
+    x, y, z, w = q[..., 0], q[..., 1], q[..., 2], q[..., 3]
+    L = np.empty(q.shape[:-1] + (4, 4))
+    L[..., 0, 0], L[..., 0, 1], L[..., 0, 2], L[..., 0, 3] = w, -z, y, x
+    L[..., 1, 0], L[..., 1, 1], L[..., 1, 2], L[..., 1, 3] = z, w, -x, y
+    L[..., 2, 0], L[..., 2, 1], L[..., 2, 2], L[..., 2, 3] = -y, x, w, z
+    L[..., 3, 0], L[..., 3, 1], L[..., 3, 2], L[..., 3, 3] = -x, -y, -z, w
+    return L
 
 
 def _conj(q: np.ndarray) -> np.ndarray:

@@ -47,8 +47,11 @@ def as_square(value: Any, what: str, n: int, *, allow_diagonal: bool = True) -> 
     elif allow_diagonal and a.ndim == 0:
         a = float(a) * np.eye(n)
     if a.shape != (n, n):
-        raise fail(what, f"shape ({n}, {n})" + (f" or ({n},)" if allow_diagonal else ""),
-                   f"shape {a.shape}")
+        raise fail(
+            what,
+            f"shape ({n}, {n})" + (f" or ({n},)" if allow_diagonal else ""),
+            f"shape {a.shape}",
+        )
     if not np.all(np.isfinite(a)):
         raise fail(what, "finite values", "non-finite entries")
     scale = max(float(np.max(np.abs(a))), np.finfo(float).tiny)

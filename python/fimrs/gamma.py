@@ -21,8 +21,17 @@ from dataclasses import dataclass
 
 import numpy as np
 
-__all__ = ["Schedule", "Paper", "Constant", "Covariance", "paper", "constant", "zero",
-           "covariance", "as_schedule"]
+__all__ = [
+    "Schedule",
+    "Paper",
+    "Constant",
+    "Covariance",
+    "paper",
+    "constant",
+    "zero",
+    "covariance",
+    "as_schedule",
+]
 
 #: The signature of a schedule.
 Schedule = Callable[[float, np.ndarray, np.ndarray], float]

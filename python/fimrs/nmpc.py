@@ -194,8 +194,8 @@ class NMPC:
         Wall-time budget per call (s): no new QP is started after it; status
         ``"time_limit"``.
     excitation : float, optional
-        Amplitude of the excitation seed against the zero-input pitfall, as a fraction
-        of the half input range (0 disables it); see :meth:`fimrs.problem.Problem.seed`.
+        Amplitude of the excitation probe against the zero-input pitfall, as a fraction
+        of the half input range (0 disables it); see Notes.
     qp_tol : float, optional
         Clarabel tolerance.
     rho : float, optional
@@ -207,9 +207,18 @@ class NMPC:
     -----
     The zero-input pitfall (DESIGN section 3): with a translation-only goal the
     information gradient of an unexcited axis is exactly zero at zero input and rest, so
-    an SQP started there never excites it. fimrs seeds every identically-zero input
-    channel with a small, zero-mean excitation when ``γ > 0`` (see ``excitation``). The
-    reference :class:`fimrs.reference.CasadiNMPC` starts from the same seeded guess.
+    an SQP started there never excites it. fimrs answers with a *probe*, a
+    negative-curvature test along a fixed direction: when ``γ > 0`` and some input
+    channels are identically zero in both the iterate and its QP step (stationary only
+    because their information gradient vanishes), the SQP tries the zero-mean excitation
+    ``a sin(4π (k + ½)/N)`` in those channels (``a`` = ``excitation``, ``excitation/3``,
+    ``excitation/10`` of the half range, see :meth:`fimrs.problem.Problem.probe`) and
+    continues from the best one if it lowers the true ``J``. It is tried once per solve;
+    it never fires with ``γ = 0`` (an axis the goal does not drive then stays exactly
+    zero), and, unlike a seeded initial guess, it does not push channels that tracking
+    drives anyway (a seed on every channel sent the 6DoF problem into a local minimum
+    three times IPOPT's cost). With the shifted warm start, excitation found in one step
+    carries over to the next.
     """
 
     def __init__(
@@ -243,11 +252,24 @@ class NMPC:
         decouple: bool = True,
     ) -> None:
         self.problem = Problem(
-            model, horizon=horizon, dt=dt, Q=Q, R=R, Q_terminal=Q_terminal, u_min=u_min,
-            u_max=u_max, Sigma=Sigma, gamma=gamma, goal=goal, criterion=criterion,
-            accumulate=accumulate, keep_out=keep_out, substeps=substeps,
-            measurements_per_step=measurements_per_step, info_scale=info_scale,
-            info_mask=info_mask, excitation=excitation,
+            model,
+            horizon=horizon,
+            dt=dt,
+            Q=Q,
+            R=R,
+            Q_terminal=Q_terminal,
+            u_min=u_min,
+            u_max=u_max,
+            Sigma=Sigma,
+            gamma=gamma,
+            goal=goal,
+            criterion=criterion,
+            accumulate=accumulate,
+            keep_out=keep_out,
+            substeps=substeps,
+            measurements_per_step=measurements_per_step,
+            info_scale=info_scale,
+            info_mask=info_mask,
         )
         if mode not in ("sqp", "rti"):
             raise fail("mode", "'sqp' or 'rti'", repr(mode))
@@ -260,6 +282,9 @@ class NMPC:
         if time_limit is not None and not (math.isfinite(time_limit) and time_limit > 0):
             raise fail("time_limit", "a positive number of seconds or None", time_limit)
         self.time_limit = time_limit
+        if not (math.isfinite(excitation) and excitation >= 0):
+            raise fail("excitation", "a non-negative fraction of the input range", excitation)
+        self.excitation = float(excitation)
         self.decouple = bool(decouple)
         self._groups = self._build_groups()
         self._warm: tuple[float, np.ndarray, float, float] | None = None
@@ -311,8 +336,9 @@ class NMPC:
             if su.size == 0:
                 continue  # no input reaches these states: their δx stays 0
             groups.append(
-                HorizonQP(p.N, sx, su, H_pat, R_pat, A_pat, B_pat, p.pos, len(p.keep_out),
-                          tol=self.qp_tol)
+                HorizonQP(
+                    p.N, sx, su, H_pat, R_pat, A_pat, B_pat, p.pos, len(p.keep_out), tol=self.qp_tol
+                )
             )
         return groups
 
@@ -326,17 +352,10 @@ class NMPC:
         self._warm = None
 
     # ---------------------------------------------------------------- solve
-    def initial_guess(self, t: float, gamma: float) -> np.ndarray:
-        """The guess of a solve at time ``t``: the previous plan shifted by the elapsed
-        intervals (zero tail), or zeros on a cold start; then the excitation seed."""
-        p = self.problem
-        U = np.zeros((p.N, p.model.nu))
-        if self._warm is not None:
-            t_prev, U_prev, _, _ = self._warm
-            k = round((t - t_prev) / p.dt)
-            if 0 <= k <= p.N:
-                U = p.shifted(U_prev, k)
-        return p.seed(p.clip(U), gamma)
+    def initial_guess(self, t: float) -> np.ndarray:
+        """The guess of a solve at time ``t`` (see :meth:`fimrs.problem.Problem.initial_guess`)."""
+        prev = None if self._warm is None else self._warm[:2]
+        return self.problem.initial_guess(t, prev)
 
     def solve(self, x, theta, P_theta, t: float = 0.0, *, u_guess=None) -> Plan:
         """Plan from state ``x`` with estimate ``theta`` and covariance ``P_theta``.
@@ -352,8 +371,7 @@ class NMPC:
         t : float, optional
             Time of this step (s): feeds the γ schedule and the warm-start shift.
         u_guess : array_like, shape (N, nu), optional
-            Initial inputs (clipped to the bounds) instead of the warm start; the
-            excitation seed is still applied to identically-zero channels.
+            Initial inputs (clipped to the bounds) instead of the warm start.
 
         Returns
         -------
@@ -369,131 +387,145 @@ class NMPC:
         x, theta, prior = p.check(x, theta, P_theta)
         gamma = p.gamma(t, x, P_theta)
         if u_guess is not None:
-            U = p.seed(p.clip(p.check_inputs(u_guess)), gamma)
-        else:
-            U = self.initial_guess(t, gamma)
-        if self._warm is not None and u_guess is None:
-            rho, trust = self._warm[2], self._warm[3]
-        else:
+            U = p.clip(p.check_inputs(u_guess))
             rho, trust = self.rho0, 1.0
+        else:
+            U = self.initial_guess(t)
+            rho, trust = (self.rho0, 1.0) if self._warm is None else self._warm[2:]
         timing = {"rollout": 0.0, "qp_assembly": 0.0, "qp_solve": 0.0, "line_search": 0.0}
         deadline = None if self.time_limit is None else t_start + self.time_limit
         max_iter = 1 if self.mode == "rti" else self.max_iter
         span = p.u_max - p.u_min
         viol_tol = 1e-6 * min((ko.radius for ko in p.keep_out), default=1.0)
 
-        X = model.propagate(x, U, theta, p.dt, p.substeps)
-        track = p.tracking(X, U)
+        def evaluate(Ut):
+            Xt = model.propagate(x, Ut, theta, p.dt, p.substeps)
+            track_t = p.tracking(Xt, Ut)
+            try:
+                info_t, _ = p.information(x, Ut, theta, prior)
+            except NumericalError:
+                return None
+            return Xt, track_t, info_t, track_t + gamma * info_t, p.violation(Xt)
+
+        def linearize(Ut):
+            t0 = time.perf_counter()
+            r = model.rollout(x, Ut, theta, p.dt, p.substeps)
+            info_t, g = p.information(x, Ut, theta, prior, gradient=gamma > 0)
+            g = gamma * g if gamma > 0 else np.zeros_like(Ut)
+            timing["rollout"] += time.perf_counter() - t0
+            return r, info_t, g
+
         try:
-            info, _ = p.information(x, U, theta, prior)
+            roll, info, g_info = linearize(U)
         except NumericalError:
-            return self._finish(U, X, track, math.inf, gamma, Status.NUMERICAL_ERROR, 0, 0,
-                                t, rho, trust, t_start, timing)
+            X = model.propagate(x, U, theta, p.dt, p.substeps)
+            return self._finish(
+                U,
+                X,
+                p.tracking(X, U),
+                math.inf,
+                gamma,
+                Status.NUMERICAL_ERROR,
+                0,
+                0,
+                t,
+                rho,
+                trust,
+                t_start,
+                timing,
+            )
+        X = roll.x
+        track = p.tracking(X, U)
         J = track + gamma * info
         viol = p.violation(X)
+        fresh = True  # roll and g_info belong to U
         status = Status.MAX_ITER
         iterations = qp_iterations = 0
+        probed = gamma <= 0 or self.excitation <= 0
         while iterations < max_iter:
             if deadline is not None and time.perf_counter() > deadline:
                 status = Status.TIME_LIMIT
                 break
             iterations += 1
-            # 1. linearize
-            t0 = time.perf_counter()
-            roll = model.rollout(x, U, theta, p.dt, p.substeps)
-            if gamma > 0:
-                _, g_info = p.information(x, U, theta, prior, gradient=True)
-                g_info = gamma * g_info
-            else:
-                g_info = np.zeros_like(U)
+            if not fresh:
+                try:
+                    roll, _, g_info = linearize(U)
+                except NumericalError:
+                    status = Status.NUMERICAL_ERROR
+                    break
+                fresh = True
             t1 = time.perf_counter()
-            timing["rollout"] += t1 - t0
-            # 2. QP data
-            Xr = roll.x
-            At, Bt = es.tangent_dynamics(model, Xr, roll.A, roll.B)
-            e = es.error(model, Xr[1:], p.goal)
-            E = es.error_jacobian(model, Xr[1:], p.goal)
-            QE = p.Q @ E  # (N, ne, ne)
-            H = 2.0 * np.swapaxes(E, 1, 2) @ QE
-            h = 2.0 * np.einsum("kji,kj->ki", QE, e)
-            if p.Q_terminal is not None:
-                QNE = p.Q_terminal @ E[-1]
-                H[-1] += 2.0 * E[-1].T @ QNE
-                h[-1] += 2.0 * QNE.T @ e[-1]
-            Hu = 2.0 * (p.R + rho * np.eye(model.nu))
-            gu = 2.0 * U @ p.R + g_info
-            delta = trust * span
-            lo = np.maximum(p.u_min - U, -delta)
-            hi = np.minimum(p.u_max - U, delta)
-            ko_n = ko_d = None
-            if p.keep_out:
-                ko_n = np.zeros((len(p.keep_out), p.N, p.ne))
-                ko_d = np.zeros((len(p.keep_out), p.N))
-                for s, ko in enumerate(p.keep_out):
-                    d = Xr[1:, p.pos] - ko.center
-                    dist = np.linalg.norm(d, axis=1)
-                    nrm = d / np.maximum(dist, 1e-12)[:, None]
-                    nrm[dist < 1e-12] = np.eye(p.pos.size)[0]
-                    ko_n[s][:, p.pos] = nrm
-                    # n·(r + δr − c) >= R (1 + 1e-6): the half-space lies outside the sphere
-                    ko_d[s] = np.sum(nrm * d, axis=1) - ko.radius * (1.0 + 1e-6)
+            qp_data = self._qp_data(roll, U, g_info, rho, trust)
             t2 = time.perf_counter()
             timing["qp_assembly"] += t2 - t1
-            # 3. QPs
-            dU = np.zeros_like(U)
-            model_value = 0.0
-            failed = False
-            for grp in self._groups:
-                res, du = grp.solve(H, h, Hu, gu, At, Bt, lo, hi, ko_n, ko_d)
-                qp_iterations += res.iterations
-                if du is None:
-                    failed = True
-                    break
-                dU[:, grp.su] = du
-                model_value += res.objective
+            dU, model_value, its, ok = self._solve_qps(qp_data, U)
+            qp_iterations += its
             t3 = time.perf_counter()
             timing["qp_solve"] += t3 - t2
-            if failed:
+            if not ok:
                 status = Status.QP_FAILED
                 break
             # predicted decrease of J (the proximal term is not part of J's model)
             pred = -(model_value - rho * float(np.sum(dU * dU)))
-            if pred <= self.tol * (1.0 + abs(J)) and viol <= viol_tol:
+            if not probed:
+                # the zero-input pitfall: a channel that is zero and that the QP leaves at
+                # zero is stationary only because its information gradient vanishes there
+                eps = 1e-9 * span
+                idle = np.all(np.abs(U) <= eps, axis=0) & np.all(np.abs(dU) <= eps, axis=0)
+                if idle.any():
+                    probed = True
+                    best = None
+                    for a in (1.0, 1.0 / 3.0, 0.1):
+                        trial = evaluate(p.clip(U + p.probe(idle, a * self.excitation)))
+                        if (
+                            trial is not None
+                            and trial[4] <= max(viol, viol_tol)
+                            and trial[3] < J - 1e-9 * (1.0 + abs(J))
+                            and (best is None or trial[3] < best[3])
+                        ):
+                            best = (p.clip(U + p.probe(idle, a * self.excitation)), *trial)
+                    timing["line_search"] += time.perf_counter() - t3
+                    if best is not None:
+                        U, X, track, info, J, viol = best
+                        fresh = False
+                        status = Status.RTI if self.mode == "rti" else Status.MAX_ITER
+                        continue
+            if (
+                pred <= self.tol * (1.0 + abs(J))
+                and viol <= viol_tol
+                and rho <= max(self.rho0, 1.0)
+            ):
                 status = Status.CONVERGED
                 break
-            # 4. line search on the true J
-            accepted = False
+            # line search on the true J
+            accepted = None
             alpha = 1.0
             while alpha >= 1e-3:
                 Ut = p.clip(U + alpha * dU)
-                Xt = model.propagate(x, Ut, theta, p.dt, p.substeps)
-                vt = p.violation(Xt)
-                if viol <= viol_tol and vt > viol_tol:
-                    alpha *= 0.5
-                    continue
-                track_t = p.tracking(Xt, Ut)
-                try:
-                    info_t, _ = p.information(x, Ut, theta, prior)
-                except NumericalError:
-                    alpha *= 0.5
-                    continue
-                Jt = track_t + gamma * info_t
-                if (viol > viol_tol and vt < viol) or Jt <= J - 1e-4 * alpha * max(pred, 0.0):
-                    accepted = True
-                    break
+                trial = evaluate(Ut)
+                if trial is not None:
+                    Jt, vt = trial[3], trial[4]
+                    if viol <= viol_tol:
+                        ok_t = vt <= viol_tol and Jt <= J - 1e-4 * alpha * max(pred, 0.0)
+                    else:
+                        ok_t = vt < viol
+                    if ok_t:
+                        accepted = (Ut, *trial)
+                        break
                 alpha *= 0.5
             timing["line_search"] += time.perf_counter() - t3
-            if not accepted:
+            if accepted is None:
                 # shrink the step and try again with the next QP, if the budget allows
-                rho *= 10.0
+                rho = min(rho * 10.0, 1e8)
                 trust = max(trust * 0.25, 1e-6)
                 status = Status.LINE_SEARCH_FAILED
-                if self.mode == "rti" or iterations >= max_iter:
-                    break
                 continue
-            ratio = (J - Jt) / pred if pred > 0 else 0.0
-            decrease = J - Jt
-            U, X, track, info, J, viol = Ut, Xt, track_t, info_t, Jt, vt
+            decrease = J - accepted[4]
+            ratio = decrease / pred if pred > 0 else 0.0
+            U, X, track, info, J, viol = accepted
+            fresh = False
+            # Levenberg-Marquardt ρ (DESIGN section 8): ÷3 after a good full step, ×4 after
+            # backtracking or a poor model ratio, floor 1e-4
             if alpha == 1.0 and ratio > 0.5:
                 rho = max(rho / 3.0, 1e-4)
                 trust = min(trust * 2.0, 1.0)
@@ -503,18 +535,101 @@ class NMPC:
             if alpha == 1.0 and decrease <= self.tol * (1.0 + abs(J)) and viol <= viol_tol:
                 status = Status.CONVERGED
                 break
-        return self._finish(U, X, track, info, gamma, status, iterations, qp_iterations, t,
-                            rho, trust, t_start, timing)
+        return self._finish(
+            U,
+            X,
+            track,
+            info,
+            gamma,
+            status,
+            iterations,
+            qp_iterations,
+            t,
+            rho,
+            trust,
+            t_start,
+            timing,
+        )
 
-    def _finish(self, U, X, track, info, gamma, status, iterations, qp_iterations, t, rho,
-                trust, t_start, timing) -> Plan:
+    def _qp_data(self, roll, U: np.ndarray, g_info: np.ndarray, rho: float, trust: float):
+        """The QP's stacked arrays at the rollout ``roll`` of ``U`` (see :class:`HorizonQP`)."""
+        p, model = self.problem, self.problem.model
+        Xr = roll.x
+        At, Bt = es.tangent_dynamics(model, Xr, roll.A, roll.B)
+        e = es.error(model, Xr[1:], p.goal)
+        E = es.error_jacobian(model, Xr[1:], p.goal)
+        QE = p.Q @ E  # (N, ne, ne)
+        H = 2.0 * np.swapaxes(E, 1, 2) @ QE  # Gauss-Newton: 2 Eᵀ Q E
+        h = 2.0 * np.einsum("kji,kj->ki", QE, e)  # 2 Eᵀ Q e
+        if p.Q_terminal is not None:
+            QNE = p.Q_terminal @ E[-1]
+            H[-1] += 2.0 * E[-1].T @ QNE
+            h[-1] += 2.0 * QNE.T @ e[-1]
+        Hu = 2.0 * (p.R + rho * np.eye(model.nu))
+        gu = 2.0 * U @ p.R + g_info
+        delta = trust * (p.u_max - p.u_min)
+        lo = np.maximum(p.u_min - U, -delta)
+        hi = np.minimum(p.u_max - U, delta)
+        ko_n = ko_d = None
+        if p.keep_out:
+            ko_n = np.zeros((len(p.keep_out), p.N, p.ne))
+            ko_d = np.zeros((len(p.keep_out), p.N))
+            for s, ko in enumerate(p.keep_out):
+                d = Xr[1:, p.pos] - ko.center
+                dist = np.linalg.norm(d, axis=1)
+                nrm = d / np.maximum(dist, 1e-12)[:, None]
+                nrm[dist < 1e-12] = np.eye(p.pos.size)[0]
+                ko_n[s][:, p.pos] = nrm
+                # n·(r + δr − c) >= radius (1 + 1e-6): the half-space lies outside the sphere
+                ko_d[s] = np.sum(nrm * d, axis=1) - ko.radius * (1.0 + 1e-6)
+        return H, h, Hu, gu, At, Bt, lo, hi, ko_n, ko_d
+
+    def _solve_qps(self, qp_data, U: np.ndarray):
+        """Solve every group's QP: ``(δU, model value, IPM iterations, ok)``."""
+        dU = np.zeros_like(U)
+        value = 0.0
+        its = 0
+        for grp in self._groups:
+            res, du = grp.solve(*qp_data)
+            its += res.iterations
+            if du is None:
+                return dU, value, its, False
+            dU[:, grp.su] = du
+            value += res.objective
+        return dU, value, its, True
+
+    def _finish(
+        self,
+        U,
+        X,
+        track,
+        info,
+        gamma,
+        status,
+        iterations,
+        qp_iterations,
+        t,
+        rho,
+        trust,
+        t_start,
+        timing,
+    ) -> Plan:
         self._warm = (float(t), U.copy(), rho, trust)
         info_term = gamma * info if gamma > 0 else 0.0
         return Plan(
-            u=U, x=X, cost=track + info_term, tracking_cost=track, info_cost=info_term,
-            information=info, gamma=gamma, status=status, iterations=iterations,
-            qp_iterations=qp_iterations, solve_time=time.perf_counter() - t_start,
-            timing=timing, violation=self.problem.violation(X),
+            u=U,
+            x=X,
+            cost=track + info_term,
+            tracking_cost=track,
+            info_cost=info_term,
+            information=info,
+            gamma=gamma,
+            status=status,
+            iterations=iterations,
+            qp_iterations=qp_iterations,
+            solve_time=time.perf_counter() - t_start,
+            timing=timing,
+            violation=self.problem.violation(X),
         )
 
     def evaluate(self, x, theta, P_theta, U, t: float = 0.0) -> tuple[float, float, float]:

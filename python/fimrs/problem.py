@@ -15,8 +15,8 @@ keep-out spheres on the nodes' positions, with
 
 :class:`Problem` validates the settings once, evaluates ``J`` (tracking in numpy, the
 information term in Rust through :func:`fimrs.info_cost`), and owns the warm start
-(shift of the previous plan) and the excitation seed, so that fimrs's SQP and the
-casadi/IPOPT reference start from the same guess.
+(shift of the previous plan), so that fimrs's SQP and the casadi/IPOPT reference start
+from the same guess.
 """
 
 from __future__ import annotations
@@ -73,7 +73,6 @@ class Problem:
         measurements_per_step: float = 1.0,
         info_scale=None,
         info_mask=None,
-        excitation: float = 0.1,
     ) -> None:
         if not isinstance(model, (RigidBody6, Planar3)):
             raise fail("model", "fimrs.RigidBody6 or fimrs.Planar3", type(model).__name__)
@@ -119,9 +118,6 @@ class Problem:
             if m.shape != (nth,) or m.dtype != bool or not m.any():
                 raise fail("info_mask", f"{nth} booleans, at least one True", info_mask)
             self.info_mask = [bool(v) for v in m]
-        if not (math.isfinite(excitation) and excitation >= 0):
-            raise fail("excitation", "a non-negative fraction of the input range", excitation)
-        self.excitation = float(excitation)
         self.pos = es.position_indices(model)
         self.keep_out = tuple(self._keep_out(k, i) for i, k in enumerate(keep_out))
 
@@ -137,8 +133,11 @@ class Problem:
             raise fail(f"keep_out[{i}] radius", "a positive finite radius", radius)
         d = float(np.linalg.norm(self.goal[self.pos] - c))
         if d <= r:
-            raise fail(f"keep_out[{i}]", "a sphere that does not contain the goal",
-                       f"goal at distance {d:.6g} <= radius {r:.6g}")
+            raise fail(
+                f"keep_out[{i}]",
+                "a sphere that does not contain the goal",
+                f"goal at distance {d:.6g} <= radius {r:.6g}",
+            )
         return KeepOut(c, r)
 
     def check(self, x, theta, P_theta) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
@@ -197,9 +196,20 @@ class Problem:
     def information(self, x0, U, theta, prior, gradient: bool = False):
         """``Σ_i crit(F_i)`` (or the terminal criterion) and optionally its input gradient."""
         return info_cost(
-            self.model, x0, U, theta, self.dt, self.Sigma, prior, self.criterion,
-            self.accumulate, self.substeps, weights=self.weight,
-            scale=self.scale_for(theta), mask=self.info_mask, gradient=gradient,
+            self.model,
+            x0,
+            U,
+            theta,
+            self.dt,
+            self.Sigma,
+            prior,
+            self.criterion,
+            self.accumulate,
+            self.substeps,
+            weights=self.weight,
+            scale=self.scale_for(theta),
+            mask=self.info_mask,
+            gradient=gradient,
         )
 
     def evaluate(self, x0, U, theta, prior, gamma: float) -> tuple[float, float, float]:
@@ -218,6 +228,21 @@ class Problem:
         return v
 
     # ------------------------------------------------------------------ initial guess
+    def initial_guess(self, t: float, previous: tuple[float, np.ndarray] | None) -> np.ndarray:
+        """The guess of a solve at time ``t``.
+
+        The previous plan ``(t_prev, U_prev)`` shifted by the elapsed intervals
+        ``round((t − t_prev)/dt)`` (zero tail); zeros on a cold start or when the
+        elapsed time is negative or beyond the horizon; clipped to the bounds.
+        """
+        U = np.zeros((self.N, self.model.nu))
+        if previous is not None:
+            t_prev, U_prev = previous
+            k = round((t - t_prev) / self.dt)
+            if 0 <= k <= self.N:
+                U = self.shifted(U_prev, k)
+        return self.clip(U)
+
     def shifted(self, U: np.ndarray, k: int) -> np.ndarray:
         """``U`` shifted ``k`` intervals ahead, the tail padded with zero input (clipped)."""
         out = np.zeros_like(U)
@@ -228,27 +253,16 @@ class Problem:
     def clip(self, U: np.ndarray) -> np.ndarray:
         return np.clip(U, self.u_min, self.u_max)
 
-    def seed(self, U: np.ndarray, gamma: float) -> np.ndarray:
-        """The excitation seed against the zero-input pitfall.
+    def probe(self, idle: np.ndarray, amplitude: float) -> np.ndarray:
+        """The excitation probe of the idle input channels ``idle`` (boolean ``(nu,)``).
 
-        At ``u = 0`` (and rest) the sensitivities and hence the information gradient vanish
-        in every input channel that the goal does not drive, so a gradient-based method
-        never leaves zero there although ``γ > 0`` rewards excitation. When ``γ > 0``,
-        every input channel whose guess is identically zero is replaced by a small
-        zero-mean excitation ``a_j sin(4π (k + ½) / N)`` (two periods over the horizon, so
-        it adds no net momentum), ``a_j = excitation · (u_max − u_min)_j / 2``. The SQP
-        then decides: if the excitation does not pay, it is driven back towards zero.
-        With ``γ = 0`` nothing is added, so an axis the goal does not excite stays at zero
-        exactly.
+        A zero-mean pattern ``a_j sin(4π (k + ½) / N)`` (two periods over the horizon, so
+        it adds no net momentum) with ``a_j = amplitude · (u_max − u_min)_j / 2``, zero in
+        the other channels. See :class:`fimrs.NMPC` (the zero-input pitfall).
         """
-        if gamma <= 0 or self.excitation <= 0:
-            return U
-        span = self.u_max - self.u_min
-        idle = np.all(np.abs(U) <= 1e-12 * np.maximum(span, 1e-300), axis=0)
-        if not idle.any():
-            return U
         k = np.arange(self.N)
         s = np.sin(4.0 * np.pi * (k + 0.5) / self.N)
-        out = U.copy()
-        out[:, idle] = np.outer(s, self.excitation * 0.5 * span[idle])
-        return self.clip(out)
+        out = np.zeros((self.N, self.model.nu))
+        half = 0.5 * (self.u_max - self.u_min)
+        out[:, idle] = np.outer(s, amplitude * half[idle])
+        return out

@@ -116,6 +116,9 @@ class SparseQP:
         settings.presolve_enable = False
         settings.input_sparse_dropzeros = False
         settings.chordal_decomposition_enable = False
+        # Iterative refinement costs ~30% of the solve on these QPs and changes nothing at
+        # the SQP's tolerances (measured in benches/bench_nmpc.py).
+        settings.iterative_refinement_enable = False
         settings.max_iter = max_iter
         for name in ("tol_gap_abs", "tol_gap_rel", "tol_feas", "tol_ktratio"):
             setattr(settings, name, tol)
@@ -230,10 +233,12 @@ class HorizonQP:
         xoff = k * nb + ni  # δx_{k+1}
         uoff = k * nb  # δu_k
         # P: H_k on δx_{k+1} (k = 0..N-1 ↔ stage 1..N), H_u on δu_k
-        hr, hc, self._hr, self._hc = sub(Hx_pat | np.eye(len(Hx_pat), dtype=bool), self.sx,
-                                         self.sx, upper=True)
-        ur, uc, self._ur, self._uc = sub(Hu_pat | np.eye(len(Hu_pat), dtype=bool), self.su,
-                                         self.su, upper=True)
+        hr, hc, self._hr, self._hc = sub(
+            Hx_pat | np.eye(len(Hx_pat), dtype=bool), self.sx, self.sx, upper=True
+        )
+        ur, uc, self._ur, self._uc = sub(
+            Hu_pat | np.eye(len(Hu_pat), dtype=bool), self.su, self.su, upper=True
+        )
         P_rows = np.concatenate([(xoff[:, None] + hr).ravel(), (uoff[:, None] + ur).ravel()])
         P_cols = np.concatenate([(xoff[:, None] + hc).ravel(), (uoff[:, None] + uc).ravel()])
         # A: dynamics rows (ns per stage), then box rows, then keep-out rows
@@ -241,10 +246,16 @@ class HorizonQP:
         br, bc, self._br, self._bc = sub(B_pat, self.sx, self.su)
         row = k * ns
         eye = np.arange(ns)
-        rows = [(row[:, None] + eye).ravel(), (row[1:, None] + ar).ravel(),
-                (row[:, None] + br).ravel()]
-        cols = [(xoff[:, None] + eye).ravel(), (xoff[:-1, None] + ac).ravel(),
-                (uoff[:, None] + bc).ravel()]
+        rows = [
+            (row[:, None] + eye).ravel(),
+            (row[1:, None] + ar).ravel(),
+            (row[:, None] + br).ravel(),
+        ]
+        cols = [
+            (xoff[:, None] + eye).ravel(),
+            (xoff[:-1, None] + ac).ravel(),
+            (uoff[:, None] + bc).ravel(),
+        ]
         n_eq = N * ns
         ub = n_eq + np.arange(N * ni)
         ucols = (uoff[:, None] + np.arange(ni)).ravel()
@@ -258,8 +269,15 @@ class HorizonQP:
             rows.append(np.repeat(r, self._pos_local.size))
             cols.append((xoff[:, None] + self._pos_local).ravel())
         self.qp = SparseQP(
-            n, P_rows, P_cols, np.concatenate(rows), np.concatenate(cols), n_eq,
-            2 * N * ni + self.n_keep_out * N, tol=tol, max_iter=max_iter,
+            n,
+            P_rows,
+            P_cols,
+            np.concatenate(rows),
+            np.concatenate(cols),
+            n_eq,
+            2 * N * ni + self.n_keep_out * N,
+            tol=tol,
+            max_iter=max_iter,
         )
         self._box_vals = np.concatenate([np.ones(N * ni), -np.ones(N * ni)])
         self._eye_vals = np.ones(N * ns)
@@ -305,17 +323,27 @@ class HorizonQP:
         du : ndarray (N, ni) or None
             The group's input steps (``None`` when the QP failed).
         """
-        P_values = np.concatenate([H[:, self._hr, self._hc].ravel(),
-                                   np.tile(Hu[self._ur, self._uc], self.N)])
+        P_values = np.concatenate(
+            [H[:, self._hr, self._hc].ravel(), np.tile(Hu[self._ur, self._uc], self.N)]
+        )
         q = np.zeros((self.N, self.nb))
         q[:, : self.ni] = g[:, self.su]
         q[:, self.ni :] = h[:, self.sx]
-        A_values = [self._eye_vals, -At[1:, self._ar, self._ac].ravel(),
-                    -Bt[:, self._br, self._bc].ravel(), self._box_vals]
+        A_values = [
+            self._eye_vals,
+            -At[1:, self._ar, self._ac].ravel(),
+            -Bt[:, self._br, self._bc].ravel(),
+            self._box_vals,
+        ]
         b = [self._b_eq, hi[:, self.su].ravel(), -lo[:, self.su].ravel()]
         if self.n_keep_out:
             A_values.append(-ko_normals[:, :, self.sx[self._pos_local]].ravel())
             b.append(ko_rhs.ravel())
+        if not q.any() and all(np.all(bi >= 0.0) for bi in b[1:]):
+            # z = 0 is feasible and P is PSD: 0 is optimal (an axis nothing drives stays
+            # exactly at zero instead of at an interior-point approximation of it)
+            zero = QPResult(np.zeros(self.qp.n), clarabel.SolverStatus.Solved, True, 0, 0.0, 0.0)
+            return zero, np.zeros((self.N, self.ni))
         res = self.qp.solve(P_values, q.ravel(), np.concatenate(A_values), np.concatenate(b))
         if not res.ok:
             return res, None
