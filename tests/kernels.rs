@@ -54,6 +54,13 @@ fn check_vjp<M: Model, const D: usize>(model: &M, x: &[f64], u: &[f64], th: &[f6
         );
     }
     let _ = MAXN;
+    // f must not depend on the states the rollout treats as cyclic
+    for i in 0..nx {
+        let g = out[i].eps.unwrap_generic(Const::<D>, U1);
+        for &c in M::CYCLIC {
+            assert_eq!(g[c], 0.0, "f[{i}] depends on cyclic state {c}");
+        }
+    }
 }
 
 #[test]

@@ -25,6 +25,7 @@ pub mod fisher;
 pub mod integrate;
 pub mod model;
 pub mod sensitivity;
+mod simd;
 
 #[cfg(feature = "python")]
 mod python;

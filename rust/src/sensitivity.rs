@@ -95,7 +95,10 @@ pub fn propagate<M: Model>(
     Ok(x)
 }
 
-/// Rollout with derivatives. `D` must equal `nx + nu + nθ` of the model.
+/// Rollout with derivatives. `D` must equal `nx − |CYCLIC| + nu + nθ` of the model.
+///
+/// On x86-64 CPUs with AVX2 and FMA (detected at run time) a copy of the kernel
+/// compiled for them runs; elsewhere the portable build.
 pub fn rollout<M: Model, const D: usize>(
     model: &M,
     x0: &[f64],
@@ -104,8 +107,35 @@ pub fn rollout<M: Model, const D: usize>(
     dt: f64,
     substeps: usize,
 ) -> Result<Rollout> {
+    crate::simd::dispatch!(rollout_impl::<M, D>(model, x0, u, theta, dt, substeps))
+}
+
+#[inline(always)]
+fn rollout_impl<M: Model, const D: usize>(
+    model: &M,
+    x0: &[f64],
+    u: &[f64],
+    theta: &[f64],
+    dt: f64,
+    substeps: usize,
+) -> Result<Rollout> {
     let (nx, nu, np) = (M::NX, M::NU, M::NP);
-    assert_eq!(D, nx + nu + np, "dual dimension must be nx + nu + np");
+    let nc = M::CYCLIC.len();
+    assert_eq!(
+        D,
+        nx - nc + nu + np,
+        "dual dimension must be nx - |CYCLIC| + nu + np"
+    );
+    // dual direction of each state (None: cyclic, its column of A is a unit vector)
+    let mut dir = [None; MAXN];
+    let mut next = 0;
+    for i in 0..nx {
+        if !M::CYCLIC.contains(&i) {
+            dir[i] = Some(next);
+            next += 1;
+        }
+    }
+    let (du, dp) = (nx - nc, nx - nc + nu);
     let n = check_horizon::<M>(x0, u, theta, dt, substeps)?;
     let mut out = Rollout {
         n,
@@ -122,17 +152,18 @@ pub fn rollout<M: Model, const D: usize>(
     let seed = |re: f64, i: usize| DualSVec64::<D>::from_re(re).derivative(i);
     let mut td = [DualSVec64::<D>::from_re(0.0); MAXN];
     for (j, &t) in theta.iter().enumerate() {
-        td[j] = seed(t, nx + nu + j);
+        td[j] = seed(t, dp + j);
     }
     let mut xd = [DualSVec64::<D>::from_re(0.0); MAXN];
     let mut ud = [DualSVec64::<D>::from_re(0.0); MAXN];
     let mut yd = [DualSVec64::<D>::from_re(0.0); MAXN];
     for k in 0..n {
         for i in 0..nx {
-            xd[i] = seed(out.x[k * nx + i], i);
+            let re = out.x[k * nx + i];
+            xd[i] = dir[i].map_or(DualSVec64::<D>::from_re(re), |d| seed(re, d));
         }
         for j in 0..nu {
-            ud[j] = seed(u[k * nu + j], nx + j);
+            ud[j] = seed(u[k * nu + j], du + j);
         }
         rk4(
             model,
@@ -147,11 +178,16 @@ pub fn rollout<M: Model, const D: usize>(
         for i in 0..nx {
             out.x[(k + 1) * nx + i] = yd[i].re;
             let g = yd[i].eps.unwrap_generic(Const::<D>, U1);
-            out.a[(k * nx + i) * nx..(k * nx + i + 1) * nx].copy_from_slice(&g.as_slice()[..nx]);
-            out.b[(k * nx + i) * nu..(k * nx + i + 1) * nu]
-                .copy_from_slice(&g.as_slice()[nx..nx + nu]);
-            out.theta_jac[(k * nx + i) * np..(k * nx + i + 1) * np]
-                .copy_from_slice(&g.as_slice()[nx + nu..]);
+            let g = g.as_slice();
+            let row = k * nx + i;
+            for l in 0..nx {
+                out.a[row * nx + l] = match dir[l] {
+                    Some(d) => g[d],
+                    None => (l == i) as u8 as f64,
+                };
+            }
+            out.b[row * nu..(row + 1) * nu].copy_from_slice(&g[du..dp]);
+            out.theta_jac[row * np..(row + 1) * np].copy_from_slice(&g[dp..]);
         }
         // φ_{k+1} = A_k φ_k + Θ_k
         for i in 0..nx {

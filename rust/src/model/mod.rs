@@ -17,7 +17,7 @@ pub use planar3::Planar3;
 pub use rigid_body6::{ForceFrame, RigidBody6};
 
 /// Implements the const-generic kernels of [`Model`] for a model whose dual
-/// dimensions are `nx + nu + nθ = $d` and `nθ = $p`.
+/// dimensions are `nx − |CYCLIC| + nu + nθ = $d` and `nθ = $p`.
 macro_rules! dual_kernels {
     ($d:literal, $p:literal) => {
         fn rollout(
@@ -86,6 +86,9 @@ pub trait Model: Clone + Send + Sync + 'static {
     const MEASURED: &'static [usize];
     /// Index of the first of four quaternion components `(x, y, z, w)`, if any.
     const QUATERNION: Option<usize>;
+    /// States that `f` does not depend on (positions of a free flyer): their
+    /// columns of `A_k` are unit vectors, so the rollout does not seed them.
+    const CYCLIC: &'static [usize];
 
     /// Continuous dynamics `ẋ = f(x, u, θ)`.
     fn f<T: Scalar>(&self, x: &[T], u: &[T], theta: &[T], xdot: &mut [T]);

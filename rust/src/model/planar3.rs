@@ -20,7 +20,9 @@ impl Model for Planar3 {
     const MEASURED: &'static [usize] = &[3, 4, 5];
     const QUATERNION: Option<usize> = None;
 
-    super::dual_kernels!(11, 2);
+    const CYCLIC: &'static [usize] = &[0, 1, 2];
+
+    super::dual_kernels!(8, 2);
 
     fn f<T: Scalar>(&self, x: &[T], u: &[T], theta: &[T], xdot: &mut [T]) {
         xdot[0] = x[3];

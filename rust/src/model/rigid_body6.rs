@@ -50,7 +50,9 @@ impl Model for RigidBody6 {
     const MEASURED: &'static [usize] = &[7, 8, 9, 10, 11, 12];
     const QUATERNION: Option<usize> = Some(3);
 
-    super::dual_kernels!(23, 4);
+    const CYCLIC: &'static [usize] = &[0, 1, 2];
+
+    super::dual_kernels!(20, 4);
 
     fn f<T: Scalar>(&self, x: &[T], u: &[T], theta: &[T], xdot: &mut [T]) {
         let q = load(&x[3..7]);
