@@ -24,7 +24,26 @@ fn prior(obj: Option<&Bound<'_, PyAny>>, np: usize) -> PyResult<Option<Vec<f64>>
     }
 }
 
-/// The accumulated Fisher information `F_1..F_N` of a rollout, shape `(N, ntheta, ntheta)`.
+/// Accumulated Fisher information of the parameters along a rollout.
+///
+/// ``F_i = prior + sum_{k=1..i} w_k phi_k^T C^T Sigma^-1 C phi_k`` where ``C`` selects
+/// the model's measured states (``model.measured``: the velocities).
+///
+/// Parameters
+/// ----------
+/// rollout : Rollout
+///     From ``model.rollout``.
+/// Sigma : array_like, shape (m, m)
+///     Measurement noise covariance (symmetric positive definite), m = len(model.measured).
+/// prior_information : array_like, shape (ntheta, ntheta), optional
+///     Prior information (e.g. the estimator's ``inv(P_theta)``); symmetric PSD. Zero if None.
+/// weights : float or array_like, shape (N,), optional
+///     Measurement weights ``w_k`` (measurements per interval). Ones if None.
+///
+/// Returns
+/// -------
+/// ndarray, shape (N, ntheta, ntheta)
+///     ``F_1..F_N``.
 #[pyfunction]
 #[pyo3(signature = (rollout, Sigma, prior_information=None, weights=None))]
 #[allow(non_snake_case)]
@@ -58,7 +77,56 @@ pub fn fisher_information<'py>(
     Ok(array(py, flat, &[n, np, np]))
 }
 
-/// Information cost and its exact input gradient (one adjoint sweep in Rust).
+/// Information cost of an input sequence and its exact gradient.
+///
+/// ``value = sum_{i=1..N} crit(F_i)`` (``accumulate="sum"``, the paper's cost) or
+/// ``crit(F_N)`` (``"terminal"``), with ``F_i`` as in :func:`fisher_information`.
+/// The gradient ``d value / dU`` is computed in Rust by one forward pass and one
+/// reverse (adjoint) sweep per parameter, differentiated forward in that parameter:
+/// exact, O(N), no finite differences.
+///
+/// Parameters
+/// ----------
+/// model : RigidBody6 or Planar3
+/// x0 : array_like, shape (nx,)
+/// U : array_like, shape (N, nu)
+/// theta : array_like, shape (ntheta,)
+///     Parameters at which the sensitivities are evaluated (all > 0).
+/// dt : float
+///     Interval length [s].
+/// Sigma : array_like, shape (m, m)
+///     Measurement noise covariance of the measured states.
+/// prior_information : array_like, shape (ntheta, ntheta), optional
+///     Prior information, e.g. ``inv(P_theta)``. Without it the FIM must become
+///     positive definite from the motion alone.
+/// criterion : {"A", "D", "E"}
+///     A: trace of the covariance bound ``F^-1``; D: log det of it (``-log det F``);
+///     E: its largest eigenvalue (the gradient of a repeated eigenvalue is that of
+///     one eigenvector: a subgradient).
+/// accumulate : {"sum", "terminal"}
+/// substeps : int
+///     RK4 substeps per interval.
+/// weights : float or array_like, shape (N,), optional
+///     Measurement weights ``w_k`` (e.g. ``dt / dt_meas``).
+/// scale : array_like, shape (ntheta,), optional
+///     ``D`` in ``F~ = D F D``; ``1 / theta`` makes the criterion relative uncertainty.
+/// mask : sequence of bool, shape (ntheta,), optional
+///     Parameters that count: the criterion is taken of their marginal covariance
+///     ``(F^-1)_SS`` (the others remain unknown nuisance parameters).
+/// gradient : bool
+///     Compute the gradient (otherwise ``None`` is returned for it).
+///
+/// Returns
+/// -------
+/// value : float
+/// grad : ndarray, shape (N, nu), or None
+///
+/// Raises
+/// ------
+/// FimrsError
+///     Bad shapes, non-finite values, non-positive parameters, Sigma not SPD.
+/// NumericalError
+///     An ``F_i`` is not positive definite (no prior and too little excitation).
 #[pyfunction]
 #[pyo3(signature = (model, x0, U, theta, dt, Sigma, prior_information=None, criterion="A",
     accumulate="sum", substeps=1, *, weights=None, scale=None, mask=None, gradient=true))]

@@ -204,8 +204,23 @@ macro_rules! model_methods {
                 Ok(array(py, out, &[M::NX]))
             }
 
-            /// One RK4 interval of length `dt` (quaternion re-normalized before
-            /// and after when `renormalize`).
+            /// One RK4 interval of length ``dt`` for simulation.
+            ///
+            /// Parameters
+            /// ----------
+            /// x : array_like, shape (nx,)
+            ///     State; a quaternion within ``QUATERNION_TOLERANCE`` of unit norm.
+            /// u : array_like, shape (nu,)
+            /// theta : array_like, shape (ntheta,)
+            /// dt : float
+            /// substeps : int
+            /// renormalize : bool
+            ///     Normalize the quaternion before and after the step (simulation). With
+            ///     False the step is the plain RK4 map that ``rollout`` differentiates.
+            ///
+            /// Returns
+            /// -------
+            /// ndarray, shape (nx,)
             #[pyo3(signature = (x, u, theta, dt, substeps=1, renormalize=true))]
             #[allow(clippy::too_many_arguments)]
             fn step<'py>(
@@ -249,7 +264,27 @@ macro_rules! model_methods {
                 Ok(array(py, x, &[shape[0] + 1, M::NX]))
             }
 
-            /// Rollout with the exact derivatives of the discrete map.
+            /// Rollout with the exact derivatives of the discrete RK4 map.
+            ///
+            /// Parameters
+            /// ----------
+            /// x0 : array_like, shape (nx,)
+            /// U : array_like, shape (N, nu)
+            ///     Inputs, held constant over each interval.
+            /// theta : array_like, shape (ntheta,)
+            /// dt : float
+            /// substeps : int
+            ///     RK4 substeps per interval.
+            ///
+            /// Returns
+            /// -------
+            /// Rollout
+            ///     ``x (N+1, nx)``, ``A (N, nx, nx)``, ``B (N, nx, nu)``,
+            ///     ``theta_jac (N, nx, ntheta)``, ``phi (N+1, nx, ntheta)`` with
+            ///     ``phi[k+1] = A[k] @ phi[k] + theta_jac[k]``, ``phi[0] = 0``: the
+            ///     discrete form of the sensitivity equation ``phi' = f_x phi + f_theta``.
+            ///     The quaternion is not re-normalized inside the horizon, so these are
+            ///     the derivatives of exactly the map that produced ``x``.
             #[pyo3(signature = (x0, U, theta, dt, substeps=1))]
             #[allow(non_snake_case)]
             fn rollout(
