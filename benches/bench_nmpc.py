@@ -2,17 +2,23 @@
 
 The paper's 6DoF problem (RigidBody6 with inertial-frame forces, N = 40, dt = 1 s, γ > 0
 from the paper's schedule with τ = 20 s, A-optimality scaled by the nominal parameters,
-10 measurements per planning interval) in a closed loop of ``--steps`` planning steps:
-the truth (θ = [9.7, 7, 7, 10]) is driven by the first input of fimrs's ``sqp`` plan, and at
-every visited state each planner solves from its own warm start (its previous plan shifted
-by one interval): fimrs ``rti``, fimrs ``sqp`` and ``fimrs.reference.CasadiNMPC``
-(IPOPT, exact Hessian, multiple shooting). The estimate stays at the poor initial guess
-θ̂ = [12, 5, 5, 13] with σ = 3 (no estimator: this times the planner alone, and keeps the
-information term active over the whole loop).
+10 measurements per planning interval), in two closed loops of ``--steps`` planning steps
+each. The truth (θ = [9.7, 7, 7, 10]) starts at the paper-6dof start; the planners start
+from θ̂ = [12, 5, 5, 13] with σ = 3.
 
-The first step (the cold start) is reported separately; medians are over the warm steps.
-Run ``python benches/bench_nmpc.py [--steps 30] [--no-ipopt] [--coupled]``.
-Targets (issue 4): rti ≤ 5 ms, sqp ≤ 20 ms median, ≥ 6x faster than warm-started IPOPT.
+* loop A is driven by the first input of fimrs ``sqp``; at every visited state fimrs ``sqp``,
+  ``sqp`` with a 20 ms budget and ``fimrs.reference.CasadiNMPC`` (IPOPT, exact Hessian,
+  multiple shooting, primal-dual warm start) each solve from their own warm start (their
+  previous plan shifted by one interval), so times and costs compare at the same states;
+* loop B is driven by fimrs ``rti`` (one QP per step along its own trajectory, as in a real
+  RTI loop); a tightly converged ``sqp`` solves at the same states as the quality reference.
+
+``--estimator frozen`` keeps θ̂ and P_θ at the initial guess (the paper's no-update case: the
+information term keeps pulling, the hard case); ``proxy`` (default) stands in for the UKF
+(see :func:`run_loop`). The first step (the cold start) is reported separately; medians are
+over the warm steps. Run ``python benches/bench_nmpc.py [--steps 30] [--estimator proxy|frozen]
+[--no-ipopt] [--coupled]``. Targets (issue 4): rti <= 5 ms, sqp <= 20 ms median, >= 6x faster
+than warm-started IPOPT.
 """
 
 from __future__ import annotations
@@ -57,6 +63,82 @@ def start_state() -> np.ndarray:
     return x
 
 
+def run_loop(driver: str, planners: dict, steps: int, model, estimator: str) -> dict:
+    """A closed loop driven by ``planners[driver]``; every planner solves at every state.
+
+    ``estimator="frozen"`` keeps ``θ̂ = THETA0`` and ``P_θ = P0`` (the paper's no-update case:
+    the prior stays small and the information term keeps pulling). ``"proxy"`` stands in for
+    the UKF: ``P_θ⁻¹`` gains the Fisher information of every executed interval (one-interval
+    sensitivities, 10 measurements) and ``θ̂`` approaches the truth as ``σ`` shrinks,
+    ``θ̂ = θ + (θ0 − θ) σ/σ0``, so γ's information pull fades as in the updating loop.
+    """
+    rec = {k: {"time": [], "cost": [], "iters": [], "status": [], "timing": []} for k in planners}
+    x = start_state()
+    theta, P = THETA0.copy(), P0.copy()
+    sigma = problem()["Sigma"]
+    for k in range(steps):
+        for name, pl in planners.items():
+            plan = pl.solve(x, theta, P, t=float(k))
+            r = rec[name]
+            r["time"].append(plan.solve_time)
+            r["cost"].append(plan.cost)
+            r["iters"].append(plan.iterations)
+            r["status"].append(str(plan.status))
+            r["timing"].append(plan.timing)
+            if name == driver:
+                u0 = plan.u0
+        if estimator == "proxy":
+            roll = model.rollout(x, u0[None, :], theta, 1.0)
+            F = fimrs.fisher_information(roll, sigma, np.linalg.inv(P), weights=10.0)[0]
+            P = np.linalg.inv(F)
+            P = 0.5 * (P + P.T)
+            ratio = np.sqrt(np.diag(P) / np.diag(P0))
+            theta = THETA_TRUE + (THETA0 - THETA_TRUE) * ratio
+        x = model.step(x, u0, THETA_TRUE, 1.0, substeps=10)
+    return rec
+
+
+def report(title: str, rec: dict, reference: str | None) -> dict[str, float]:
+    """Print the timing table, the breakdown and the cost relative to ``reference``."""
+    print(f"\n== {title} ==")
+    print(
+        f"{'planner':14s} {'cold (ms)':>10s} {'median (ms)':>12s} {'p90 (ms)':>9s} "
+        f"{'iters':>6s}  statuses"
+    )
+    med = {}
+    for name, r in rec.items():
+        warm = np.array(r["time"][1:]) * 1e3
+        med[name] = float(np.median(warm))
+        sts = {s: r["status"].count(s) for s in sorted(set(r["status"]))}
+        print(
+            f"{name:14s} {r['time'][0] * 1e3:10.1f} {med[name]:12.2f} "
+            f"{np.percentile(warm, 90):9.2f} {statistics.median(r['iters'][1:]):6.0f}  {sts}"
+        )
+    print("time breakdown of fimrs (median ms per solve):")
+    for name, r in rec.items():
+        if "rollout" not in r["timing"][0]:
+            continue
+        parts = {kk: np.median([tm[kk] for tm in r["timing"][1:]]) * 1e3 for kk in r["timing"][0]}
+        other = med[name] - sum(parts.values())
+        print(
+            f"  {name:14s} "
+            + ", ".join(f"{kk} {v:.2f}" for kk, v in parts.items())
+            + f", rest {other:.2f}"
+        )
+    if reference is not None:
+        ref = np.array(rec[reference]["cost"])
+        print(f"cost relative to {reference} at the same state, (J − J_ref)/|J_ref|, all steps:")
+        for name, r in rec.items():
+            if name == reference:
+                continue
+            rel = (np.array(r["cost"]) - ref) / np.abs(ref)
+            print(
+                f"  {name:14s} median {np.median(rel):+.2e}, max {np.max(rel):+.2e}, "
+                f"min {np.min(rel):+.2e}"
+            )
+    return med
+
+
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     ap.add_argument("--steps", type=int, default=30)
@@ -66,88 +148,57 @@ def main() -> None:
         action="store_true",
         help="also time fimrs with one coupled QP instead of the decoupled groups",
     )
+    ap.add_argument(
+        "--estimator",
+        choices=("proxy", "frozen"),
+        default="proxy",
+        help="how θ̂ and P_θ evolve over the loop (see run_loop)",
+    )
     args = ap.parse_args()
+    print(f"estimator: {args.estimator}")
 
+    print(
+        f"machine: {platform.platform()}, {platform.processor() or platform.machine()}, "
+        f"{os.cpu_count()} CPUs, Python {platform.python_version()}"
+    )
     model = fimrs.RigidBody6("inertial")
+    print(
+        "fimrs QP groups (error-state idx, input idx):",
+        [(g[0].tolist(), g[1].tolist()) for g in fimrs.NMPC(model, **problem()).groups],
+    )
+
+    # loop A: driven by fimrs sqp; IPOPT at the same states
     planners: dict[str, object] = {
-        "rti": fimrs.NMPC(model, mode="rti", **problem()),
         "sqp": fimrs.NMPC(model, mode="sqp", **problem()),
+        "sqp-20ms": fimrs.NMPC(model, mode="sqp", time_limit=0.02, **problem()),
     }
     if args.coupled:
-        planners["rti-coupled"] = fimrs.NMPC(model, mode="rti", decouple=False, **problem())
         planners["sqp-coupled"] = fimrs.NMPC(model, mode="sqp", decouple=False, **problem())
     if not args.no_ipopt:
         t0 = time.perf_counter()
         planners["ipopt"] = fimrs.reference.CasadiNMPC(model, **problem())
         print(f"CasadiNMPC build: {time.perf_counter() - t0:.2f} s")
-    groups = planners["sqp"].groups
-    print(
-        "fimrs QP groups (error-state idx, input idx):",
-        [(g[0].tolist(), g[1].tolist()) for g in groups],
-    )
-
-    rec: dict[str, dict[str, list]] = {
-        k: {"time": [], "cost": [], "iters": [], "status": [], "timing": []} for k in planners
+    rec_a = run_loop("sqp", planners, args.steps, model, args.estimator)
+    # loop B: driven by fimrs rti (its own warm starts along its own trajectory)
+    planners_b: dict[str, object] = {
+        "rti": fimrs.NMPC(model, mode="rti", **problem()),
+        "sqp (ref)": fimrs.NMPC(model, mode="sqp", tol=1e-7, max_iter=100, **problem()),
     }
-    x = start_state()
-    for k in range(args.steps):
-        t = float(k)
-        for name, pl in planners.items():
-            plan = pl.solve(x, THETA0, P0, t=t)
-            r = rec[name]
-            r["time"].append(plan.solve_time)
-            r["cost"].append(plan.cost)
-            r["iters"].append(plan.iterations)
-            r["status"].append(str(plan.status))
-            r["timing"].append(plan.timing)
-            if name == "sqp":
-                u0 = plan.u0
-        x = model.step(x, u0, THETA_TRUE, 1.0, substeps=10)
+    if args.coupled:
+        planners_b["rti-coupled"] = fimrs.NMPC(model, mode="rti", decouple=False, **problem())
+    rec_b = run_loop("rti", planners_b, args.steps, model, args.estimator)
 
     print(
-        f"\nmachine: {platform.platform()}, {platform.processor() or platform.machine()}, "
-        f"{os.cpu_count()} CPUs, Python {platform.python_version()}"
+        f"\nclosed loops of {args.steps} planning steps; medians over steps 2..{args.steps} "
+        "(step 1 is the cold start)"
     )
-    print(
-        f"closed loop: {args.steps} planning steps; medians over steps 2..{args.steps} "
-        "(step 1 is the cold start)\n"
-    )
-    med = {}
-    hdr = (
-        f"{'planner':12s} {'cold (ms)':>10s} {'median (ms)':>12s} {'p90 (ms)':>9s} "
-        f"{'iters':>6s}  statuses"
-    )
-    print(hdr)
-    for name, r in rec.items():
-        warm = np.array(r["time"][1:]) * 1e3
-        med[name] = float(np.median(warm))
-        sts = {s: r["status"].count(s) for s in sorted(set(r["status"]))}
-        print(
-            f"{name:12s} {r['time'][0] * 1e3:10.1f} {med[name]:12.2f} "
-            f"{np.percentile(warm, 90):9.2f} {statistics.median(r['iters'][1:]):6.0f}  {sts}"
-        )
-    print("\nfimrs time breakdown (median ms per solve):")
-    for name in planners:
-        if name == "ipopt":
-            continue
-        keys = rec[name]["timing"][0].keys()
-        parts = {kk: np.median([tm[kk] for tm in rec[name]["timing"][1:]]) * 1e3 for kk in keys}
-        print(f"  {name:12s} " + ", ".join(f"{kk} {v:.2f}" for kk, v in parts.items()))
-    if "ipopt" in rec:
-        ref = np.array(rec["ipopt"]["cost"])
+    med_a = report("loop A, driven by fimrs sqp", rec_a, None if args.no_ipopt else "ipopt")
+    med_b = report("loop B, driven by fimrs rti", rec_b, "sqp (ref)")
+    if not args.no_ipopt:
         print("\nspeed-up over warm-started IPOPT (ratio of medians):")
-        for name in planners:
-            if name != "ipopt":
-                print(f"  {name:12s} {med['ipopt'] / med[name]:6.1f}x")
-        print("\ncost relative to IPOPT at the same state, (J_fimrs − J_ipopt)/|J_ipopt|:")
-        for name in planners:
-            if name == "ipopt":
-                continue
-            rel = (np.array(rec[name]["cost"]) - ref) / np.abs(ref)
-            print(
-                f"  {name:12s} median {np.median(rel):+.2e}, max {np.max(rel):+.2e}, "
-                f"min {np.min(rel):+.2e}"
-            )
+        for name, m in [*med_a.items(), *med_b.items()]:
+            if name not in ("ipopt", "sqp (ref)"):
+                print(f"  {name:14s} {med_a['ipopt'] / m:6.1f}x")
     print("\ntargets: rti <= 5 ms, sqp <= 20 ms median, >= 6x faster than warm-started IPOPT")
 
 

@@ -79,11 +79,9 @@ def error(model: RigidBody6 | Planar3, X: np.ndarray, goal: np.ndarray) -> np.nd
     X = np.atleast_2d(X)
     if isinstance(model, RigidBody6):
         qe = X[:, 3:7] @ quat_left(_conj(goal[3:7])).T
-        s = np.where(qe[:, 3] >= 0.0, 1.0, -1.0)
-        e = np.empty((X.shape[0], 12))
-        e[:, _RB_T] = X[:, _RB_F] - goal[_RB_F]
-        e[:, 3:6] = s[:, None] * qe[:, :3]
-        return e
+        s = np.where(qe[:, 3:4] >= 0.0, 1.0, -1.0)
+        d = X - goal
+        return np.concatenate([d[:, 0:3], s * qe[:, :3], d[:, 7:13]], axis=1)
     e = X - goal
     e[:, 2] = np.arctan2(np.sin(e[:, 2]), np.cos(e[:, 2]))
     return e

@@ -178,7 +178,11 @@ class NMPC:
     max_iter : int, optional
         QP budget per call in ``"sqp"`` mode (ignored by ``"rti"``).
     tol : float, optional
-        Convergence: relative predicted and actual decrease of ``J`` below ``tol``.
+        Convergence: the QP's predicted decrease of ``J`` (with ``ρ`` back at its initial
+        value or lower), or the decrease of a full accepted step, below ``tol·(1 + |J|)``.
+        The information term makes the SQP converge linearly near the optimum, so each
+        decade of ``tol`` costs a few iterations; ``1e-5`` is within ~1e-5 of IPOPT's
+        optimum on the shared problems.
     substeps : int, optional
         RK4 substeps per interval.
     measurements_per_step : float, optional
@@ -211,9 +215,11 @@ class NMPC:
     negative-curvature test along a fixed direction: when ``γ > 0`` and some input
     channels are identically zero in both the iterate and its QP step (stationary only
     because their information gradient vanishes), the SQP tries the zero-mean excitation
-    ``a sin(4π (k + ½)/N)`` in those channels (``a`` = ``excitation``, ``excitation/3``,
-    ``excitation/10`` of the half range, see :meth:`fimrs.problem.Problem.probe`) and
-    continues from the best one if it lowers the true ``J``. It is tried once per solve;
+    ``a sin(4π (k + ½)/N)`` in those channels (``a`` = ``excitation/10``, ``excitation/3``,
+    ``excitation`` of the half range, see :meth:`fimrs.problem.Problem.probe`) and
+    continues from the first (smallest) one that lowers the true ``J``; the SQP then grows
+    the excitation if it pays. Taking the probe with the lowest ``J`` instead jumped the
+    6DoF problem into a local minimum 3x IPOPT's cost. It is tried once per solve;
     it never fires with ``γ = 0`` (an axis the goal does not drive then stays exactly
     zero), and, unlike a seeded initial guess, it does not push channels that tracking
     drives anyway (a seed on every channel sent the 6DoF problem into a local minimum
@@ -240,7 +246,7 @@ class NMPC:
         keep_out: Sequence = (),
         mode: str = "sqp",
         max_iter: int = 30,
-        tol: float = 1e-6,
+        tol: float = 1e-5,
         substeps: int = 1,
         measurements_per_step: float = 1.0,
         info_scale=None,
@@ -415,32 +421,30 @@ class NMPC:
             timing["rollout"] += time.perf_counter() - t0
             return r, info_t, g
 
+        def finish(status: Status) -> Plan:
+            # the late-bound locals are the best (last accepted) iterate
+            self._warm = (float(t), U.copy(), rho, trust)
+            info_term = gamma * info if gamma > 0 else 0.0
+            return Plan(
+                u=U, x=X, cost=track + info_term, tracking_cost=track, info_cost=info_term,
+                information=info, gamma=gamma, status=status, iterations=iterations,
+                qp_iterations=qp_iterations, solve_time=time.perf_counter() - t_start,
+                timing=timing, violation=p.violation(X),
+            )  # fmt: skip
+
+        iterations = qp_iterations = 0
         try:
             roll, info, g_info = linearize(U)
         except NumericalError:
             X = model.propagate(x, U, theta, p.dt, p.substeps)
-            return self._finish(
-                U,
-                X,
-                p.tracking(X, U),
-                math.inf,
-                gamma,
-                Status.NUMERICAL_ERROR,
-                0,
-                0,
-                t,
-                rho,
-                trust,
-                t_start,
-                timing,
-            )
+            track, info = p.tracking(X, U), math.inf
+            return finish(Status.NUMERICAL_ERROR)
         X = roll.x
         track = p.tracking(X, U)
         J = track + gamma * info
         viol = p.violation(X)
         fresh = True  # roll and g_info belong to U
         status = Status.MAX_ITER
-        iterations = qp_iterations = 0
         probed = gamma <= 0 or self.excitation <= 0
         while iterations < max_iter:
             if deadline is not None and time.perf_counter() > deadline:
@@ -475,15 +479,18 @@ class NMPC:
                 if idle.any():
                     probed = True
                     best = None
-                    for a in (1.0, 1.0 / 3.0, 0.1):
-                        trial = evaluate(p.clip(U + p.probe(idle, a * self.excitation)))
+                    # the smallest amplitude that lowers J: escape the stationary point
+                    # without jumping into a far basin
+                    for a in (0.1, 1.0 / 3.0, 1.0):
+                        Ut = p.clip(U + p.probe(idle, a * self.excitation))
+                        trial = evaluate(Ut)
                         if (
                             trial is not None
                             and trial[4] <= max(viol, viol_tol)
                             and trial[3] < J - 1e-9 * (1.0 + abs(J))
-                            and (best is None or trial[3] < best[3])
                         ):
-                            best = (p.clip(U + p.probe(idle, a * self.excitation)), *trial)
+                            best = (Ut, *trial)
+                            break
                     timing["line_search"] += time.perf_counter() - t3
                     if best is not None:
                         U, X, track, info, J, viol = best
@@ -535,21 +542,7 @@ class NMPC:
             if alpha == 1.0 and decrease <= self.tol * (1.0 + abs(J)) and viol <= viol_tol:
                 status = Status.CONVERGED
                 break
-        return self._finish(
-            U,
-            X,
-            track,
-            info,
-            gamma,
-            status,
-            iterations,
-            qp_iterations,
-            t,
-            rho,
-            trust,
-            t_start,
-            timing,
-        )
+        return finish(status)
 
     def _qp_data(self, roll, U: np.ndarray, g_info: np.ndarray, rho: float, trust: float):
         """The QP's stacked arrays at the rollout ``roll`` of ``U`` (see :class:`HorizonQP`)."""
@@ -597,40 +590,6 @@ class NMPC:
             dU[:, grp.su] = du
             value += res.objective
         return dU, value, its, True
-
-    def _finish(
-        self,
-        U,
-        X,
-        track,
-        info,
-        gamma,
-        status,
-        iterations,
-        qp_iterations,
-        t,
-        rho,
-        trust,
-        t_start,
-        timing,
-    ) -> Plan:
-        self._warm = (float(t), U.copy(), rho, trust)
-        info_term = gamma * info if gamma > 0 else 0.0
-        return Plan(
-            u=U,
-            x=X,
-            cost=track + info_term,
-            tracking_cost=track,
-            info_cost=info_term,
-            information=info,
-            gamma=gamma,
-            status=status,
-            iterations=iterations,
-            qp_iterations=qp_iterations,
-            solve_time=time.perf_counter() - t_start,
-            timing=timing,
-            violation=self.problem.violation(X),
-        )
 
     def evaluate(self, x, theta, P_theta, U, t: float = 0.0) -> tuple[float, float, float]:
         """``(J, tracking cost, Σ crit)`` of the inputs ``U`` from ``x`` (γ from the schedule)."""
