@@ -1,4 +1,5 @@
 //! Core kernels against finite differences and dual-number Jacobians.
+#![allow(clippy::needless_range_loop)]
 
 use fimrs::model::MAXN;
 use fimrs::{Accumulate, Criterion, ForceFrame, InfoSpec, Model, Planar3, RigidBody6};

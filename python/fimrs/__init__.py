@@ -19,6 +19,8 @@ from fimrs._core import (
     Planar3,
     RigidBody6,
     Rollout,
+    UKF,
+    UKFHistory,
     __version__,
     fisher_information,
     info_cost,
@@ -34,6 +36,9 @@ __all__ = [
     # information
     "fisher_information",
     "info_cost",
+    # estimation
+    "UKF",
+    "UKFHistory",
     # planning
     "NMPC",
     "Plan",

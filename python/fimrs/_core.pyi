@@ -132,3 +132,120 @@ def info_cost(
     gradient: bool = True,
 ) -> tuple[float, NDArray[np.float64] | None]:
     """Information cost and its exact gradient ``d value / dU``, shape ``(N, nu)``."""
+
+class UKFHistory:
+    """Estimates after each step of ``UKF.batch_filter`` (row ``k``: after update ``k``)."""
+
+    @property
+    def x(self) -> NDArray[np.float64]:
+        """Joint means ``[v, theta]``, shape ``(K, n)``."""
+    @property
+    def P(self) -> NDArray[np.float64]:
+        """Joint covariances, shape ``(K, n, n)``."""
+    @property
+    def theta(self) -> NDArray[np.float64]:
+        """Parameter estimates, shape ``(K, ntheta)``."""
+    @property
+    def P_theta(self) -> NDArray[np.float64]:
+        """Parameter covariances, shape ``(K, ntheta, ntheta)``."""
+    @property
+    def theta_std(self) -> NDArray[np.float64]:
+        """Parameter standard deviations, shape ``(K, ntheta)``."""
+    @property
+    def nis(self) -> NDArray[np.float64]: ...
+    @property
+    def log_likelihood(self) -> NDArray[np.float64]: ...
+    @property
+    def accepted(self) -> NDArray[np.bool_]:
+        """False where the gate rejected the measurement."""
+    @property
+    def steps(self) -> int: ...
+    def __len__(self) -> int: ...
+
+class UKF:
+    """Unscented Kalman filter for the velocities and mass/inertia parameters of a model.
+
+    Joint state ``x = [v, theta]`` (RigidBody6: 10, Planar3: 5); the filter runs on
+    ``[v, log theta]`` and projects the mean onto violated triangle inequalities.
+    """
+
+    def __init__(
+        self,
+        model: RigidBody6 | Planar3,
+        theta0: ArrayLike,
+        P_theta0: ArrayLike,
+        *,
+        velocity0: ArrayLike | None = None,
+        P_velocity0: ArrayLike | None = None,
+        Q: ArrayLike | None = None,
+        R: ArrayLike,
+        alpha: float = 1.0,
+        beta: float = 2.0,
+        kappa: float = 0.0,
+        substeps: int = 1,
+        gate: float | None = None,
+    ) -> None: ...
+    def predict(self, u: ArrayLike, dt: float, pose: ArrayLike) -> None:
+        """Time update over ``dt`` from the known pose at the start of the interval."""
+    def update(self, y: ArrayLike) -> bool:
+        """Measurement update; False if the gate rejected ``y`` (state unchanged)."""
+    def batch_filter(
+        self, U: ArrayLike, poses: ArrayLike, Y: ArrayLike, dt: ArrayLike | float
+    ) -> UKFHistory:
+        """``predict``/``update`` over a recorded sequence without the GIL; all or nothing."""
+    def nees(self, x_true: ArrayLike) -> float:
+        """Normalized estimation error squared of a true ``[v, theta]``."""
+    def copy(self) -> UKF: ...
+    def __copy__(self) -> UKF: ...
+    @property
+    def theta(self) -> NDArray[np.float64]: ...
+    @property
+    def P_theta(self) -> NDArray[np.float64]: ...
+    @property
+    def theta_std(self) -> NDArray[np.float64]: ...
+    @property
+    def x(self) -> NDArray[np.float64]: ...
+    @property
+    def P(self) -> NDArray[np.float64]: ...
+    @property
+    def x_filter(self) -> NDArray[np.float64]:
+        """Mean in the filter's coordinates ``[v, log theta]``."""
+    @property
+    def P_filter(self) -> NDArray[np.float64]: ...
+    @property
+    def nis(self) -> float:
+        """NIS of the last update (NaN before the first)."""
+    @property
+    def log_likelihood(self) -> float: ...
+    @property
+    def gated(self) -> bool: ...
+    @property
+    def n_gated(self) -> int: ...
+    @property
+    def n_projected(self) -> int: ...
+    @property
+    def gate(self) -> float | None: ...
+    @property
+    def gate_threshold(self) -> float | None: ...
+    @property
+    def Wm(self) -> NDArray[np.float64]: ...
+    @property
+    def Wc(self) -> NDArray[np.float64]: ...
+    @property
+    def alpha(self) -> float: ...
+    @property
+    def beta(self) -> float: ...
+    @property
+    def kappa(self) -> float: ...
+    @property
+    def substeps(self) -> int: ...
+    @property
+    def Q(self) -> NDArray[np.float64]: ...
+    @property
+    def R(self) -> NDArray[np.float64]: ...
+    @property
+    def model(self) -> RigidBody6 | Planar3: ...
+    @property
+    def dim_x(self) -> int: ...
+    @property
+    def dim_y(self) -> int: ...

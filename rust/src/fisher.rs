@@ -16,10 +16,14 @@
 
 use crate::error::{FimError, Result};
 use crate::integrate::{rk4, rk4_vjp, Stages};
+use crate::lanes::Lanes;
 use crate::model::{Model, MAXN};
 use crate::sensitivity::check_horizon;
 use nalgebra::{Const, DMatrix, SMatrix, SVector, U1};
-use num_dual::{Dual64, DualSVec64};
+use num_dual::DualSVec64;
+
+/// Largest `measurements x parameters` product (stack buffers of the FIM kernel).
+const MAXMP: usize = 64;
 
 /// Scalar optimality criterion of a FIM.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
@@ -109,6 +113,10 @@ impl InfoSpec {
         mask: Option<&[bool]>,
     ) -> Result<Self> {
         let m = measured.len();
+        assert!(
+            m * np <= MAXMP,
+            "measurements x parameters exceeds the kernel's buffers"
+        );
         let sig = crate::error::check_spd("Sigma", sigma, m)?;
         let sigma_inv = sig
             .cholesky()
@@ -204,26 +212,39 @@ impl InfoSpec {
         })
     }
 
-    /// Adds `w φᵀ M φ` to the row-major `nθ x nθ` buffer `f` (`φ` is row-major `nx x nθ`).
-    pub fn add_increment(&self, phi: &[f64], np: usize, w: f64, f: &mut [f64]) {
-        let mut tmp = [0.0; MAXN * MAXN];
-        // tmp = Σ⁻¹ C φ  (m x nθ)
-        for r in 0..self.measured.len() {
-            for j in 0..np {
-                let mut acc = 0.0;
-                for (s, &row) in self.measured.iter().enumerate() {
-                    acc += self.sigma_inv[(r, s)] * phi[row * np + j];
+    /// `Σ⁻¹ C φ` into `out` (row-major `m x nθ`); returns `C φ` likewise.
+    #[inline]
+    fn weighted_rows(&self, phi: &[f64], np: usize, out: &mut [f64; MAXMP]) -> [f64; MAXMP] {
+        let m = self.measured.len();
+        let mut cphi = [0.0; MAXMP];
+        for (r, &row) in self.measured.iter().enumerate() {
+            cphi[r * np..(r + 1) * np].copy_from_slice(&phi[row * np..(row + 1) * np]);
+        }
+        let sinv = self.sigma_inv.as_slice(); // symmetric: column-major = row-major
+        for r in 0..m {
+            let o = &mut out[r * np..(r + 1) * np];
+            o.iter_mut().for_each(|v| *v = 0.0);
+            for q in 0..m {
+                let a = sinv[r * m + q];
+                for (oj, cj) in o.iter_mut().zip(&cphi[q * np..(q + 1) * np]) {
+                    *oj += a * cj;
                 }
-                tmp[r * np + j] = acc;
             }
         }
-        for i in 0..np {
-            for j in 0..np {
-                let mut acc = 0.0;
-                for (r, &row) in self.measured.iter().enumerate() {
-                    acc += phi[row * np + i] * tmp[r * np + j];
+        cphi
+    }
+
+    /// Adds `w φᵀ M φ` to the row-major `nθ x nθ` buffer `f` (`φ` is row-major `nx x nθ`).
+    pub fn add_increment(&self, phi: &[f64], np: usize, w: f64, f: &mut [f64]) {
+        let mut tmp = [0.0; MAXMP];
+        let cphi = self.weighted_rows(phi, np, &mut tmp);
+        for r in 0..self.measured.len() {
+            let (c, t) = (&cphi[r * np..(r + 1) * np], &tmp[r * np..(r + 1) * np]);
+            for i in 0..np {
+                let ci = w * c[i];
+                for (fij, tj) in f[i * np..(i + 1) * np].iter_mut().zip(t) {
+                    *fij += ci * tj;
                 }
-                f[i * np + j] += w * acc;
             }
         }
     }
@@ -231,16 +252,11 @@ impl InfoSpec {
     /// `G = c M φ S` (row-major `nx x nθ`, zero outside the measured rows).
     fn m_phi_s<const P: usize>(&self, phi: &[f64], s: &SMatrix<f64, P, P>, c: f64, g: &mut [f64]) {
         g.iter_mut().for_each(|v| *v = 0.0);
-        for r in 0..self.measured.len() {
-            let mut row = [0.0; P]; // row r of Σ⁻¹ C φ
-            for (q, &src) in self.measured.iter().enumerate() {
-                for j in 0..P {
-                    row[j] += self.sigma_inv[(r, q)] * phi[src * P + j];
-                }
-            }
-            let dst = self.measured[r];
+        let mut tmp = [0.0; MAXMP];
+        self.weighted_rows(phi, P, &mut tmp);
+        for (r, &dst) in self.measured.iter().enumerate() {
             for j in 0..P {
-                let acc: f64 = (0..P).map(|l| row[l] * s[(l, j)]).sum();
+                let acc: f64 = (0..P).map(|l| tmp[r * P + l] * s[(l, j)]).sum();
                 g[dst * P + j] = c * acc;
             }
         }
@@ -317,9 +333,34 @@ pub fn fim_stack(phi: &[f64], n: usize, nx: usize, np: usize, spec: &InfoSpec) -
 }
 
 /// Information cost `J(U)` and, if `with_gradient`, `∂J/∂U` (flat `N x nu`).
-/// `P` must equal the model's `nθ`.
+/// `P` must equal the model's `nθ`. Dispatches to an AVX2/FMA build at run time
+/// where the CPU has it (the `P` lanes of the reverse sweep vectorize).
 #[allow(clippy::too_many_arguments)]
 pub fn info_cost<M: Model, const P: usize>(
+    model: &M,
+    x0: &[f64],
+    u: &[f64],
+    theta: &[f64],
+    dt: f64,
+    substeps: usize,
+    spec: &InfoSpec,
+    with_gradient: bool,
+) -> Result<(f64, Option<Vec<f64>>)> {
+    crate::simd::dispatch!(info_cost_impl::<M, P>(
+        model,
+        x0,
+        u,
+        theta,
+        dt,
+        substeps,
+        spec,
+        with_gradient
+    ))
+}
+
+#[inline(always)]
+#[allow(clippy::too_many_arguments)]
+fn info_cost_impl<M: Model, const P: usize>(
     model: &M,
     x0: &[f64],
     u: &[f64],
@@ -413,57 +454,52 @@ pub fn info_cost<M: Model, const P: usize>(
         let (lo, hi) = (k * nx * P, (k + 1) * nx * P);
         spec.m_phi_s(&phi[lo..hi], &s, c, &mut g[lo..hi]);
     }
-    // Reverse sweeps, one per parameter, differentiated forward in θ_j.
+    // Reverse sweeps, one per parameter j, differentiated forward in θ_j: run as
+    // one sweep on `Lanes<P>`, lane j carrying sweep j.
     let per = 4 * substeps;
     let mut grad = vec![0.0; n * nu];
-    let dzero = Dual64::from_re(0.0);
-    let mut st_j: Vec<[Dual64; MAXN]> = vec![[dzero; MAXN]; per];
-    let tangents: Vec<[[f64; P]; MAXN]> = stages
-        .iter()
-        .map(|st| {
-            let mut t = [[0.0; P]; MAXN];
-            for i in 0..nx {
-                t[i].copy_from_slice(st[i].eps.unwrap_generic(Const::<P>, U1).as_slice());
+    let zero = Lanes::<P>::splat(0.0);
+    let mut tl = [zero; MAXN];
+    for l in 0..P {
+        tl[l] = Lanes::splat(theta[l]);
+        tl[l].eps[l] = 1.0;
+    }
+    let mut st: Vec<[Lanes<P>; MAXN]> = vec![[zero; MAXN]; per];
+    let mut lam = [zero; MAXN];
+    let mut ul = [zero; MAXN];
+    let (mut gu, mut gt) = ([zero; MAXN], [zero; MAXN]); // gt: ∂/∂θ, unused
+    for k in (0..n).rev() {
+        for i in 0..nx {
+            for j in 0..P {
+                lam[i].re[j] += g[((k + 1) * nx + i) * P + j];
             }
-            t
-        })
-        .collect();
-    for j in 0..P {
-        let mut tj = [dzero; MAXN];
-        for l in 0..P {
-            tj[l] = Dual64::new(theta[l], if l == j { 1.0 } else { 0.0 });
         }
-        let mut lam = [dzero; MAXN];
-        let mut uj = [dzero; MAXN];
-        for k in (0..n).rev() {
+        for (s, dst) in st.iter_mut().enumerate() {
+            let src = &stages[k * per + s];
             for i in 0..nx {
-                lam[i] += g[((k + 1) * nx + i) * P + j];
+                dst[i] = Lanes {
+                    re: [src[i].re; P],
+                    eps: src[i].eps.unwrap_generic(Const::<P>, U1).into(),
+                };
             }
-            for (s, dst) in st_j.iter_mut().enumerate() {
-                let (src, tan) = (&stages[k * per + s], &tangents[k * per + s]);
-                for i in 0..nx {
-                    dst[i] = Dual64::new(src[i].re, tan[i][j]);
-                }
-            }
-            for l in 0..nu {
-                uj[l] = Dual64::from_re(u[k * nu + l]);
-            }
-            let mut gu = [dzero; MAXN];
-            let mut gt = [dzero; MAXN];
-            rk4_vjp(
-                model,
-                &st_j,
-                &uj[..nu],
-                &tj[..P],
-                dt,
-                substeps,
-                &mut lam[..nx],
-                &mut gu[..nu],
-                &mut gt[..P],
-            );
-            for l in 0..nu {
-                grad[k * nu + l] += gu[l].eps;
-            }
+        }
+        for l in 0..nu {
+            ul[l] = Lanes::splat(u[k * nu + l]);
+        }
+        gu[..nu].iter_mut().for_each(|v| *v = zero);
+        rk4_vjp(
+            model,
+            &st,
+            &ul[..nu],
+            &tl[..P],
+            dt,
+            substeps,
+            &mut lam[..nx],
+            &mut gu[..nu],
+            &mut gt[..P],
+        );
+        for l in 0..nu {
+            grad[k * nu + l] += gu[l].eps.iter().sum::<f64>();
         }
     }
     Ok((value, Some(grad)))

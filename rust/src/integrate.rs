@@ -13,6 +13,7 @@ pub type Stages<T> = Vec<[T; MAXN]>;
 /// `out`; if `stages` is given, the four stage states of each substep are
 /// appended to it.
 #[allow(clippy::too_many_arguments)]
+#[inline(always)]
 pub fn rk4<M: Model, T: Scalar>(
     model: &M,
     x: &[T],
@@ -54,6 +55,7 @@ pub fn rk4<M: Model, T: Scalar>(
 /// of `x⁺`; on exit it is the adjoint of `x`, and `gu`, `gtheta` have the
 /// interval's contributions added.
 #[allow(clippy::too_many_arguments)]
+#[inline(always)]
 pub fn rk4_vjp<M: Model, T: Scalar>(
     model: &M,
     stages: &[[T; MAXN]],
@@ -69,16 +71,17 @@ pub fn rk4_vjp<M: Model, T: Scalar>(
     let h = dt / substeps as f64;
     let w = [h / 6.0, h / 3.0, h / 3.0, h / 6.0];
     let back = [0.0, 0.5 * h, 0.5 * h, h];
+    let mut kbar = [[T::zero(); MAXN]; 4];
+    let mut gx = [T::zero(); MAXN];
     for sub in (0..substeps).rev() {
         let st = &stages[4 * sub..4 * sub + 4];
-        let mut kbar = [[T::zero(); MAXN]; 4];
         for s in 0..4 {
             for i in 0..n {
                 kbar[s][i] = lambda[i] * w[s];
             }
         }
         for s in (0..4).rev() {
-            let mut gx = [T::zero(); MAXN];
+            gx[..n].iter_mut().for_each(|g| *g = T::zero());
             let kb = kbar[s];
             model.vjp(&st[s][..n], u, theta, &kb[..n], &mut gx[..n], gu, gtheta);
             for i in 0..n {

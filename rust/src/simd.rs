@@ -1,12 +1,10 @@
-//! Run-time CPU feature dispatch for the wide dual-number kernel (the rollout).
+//! Run-time CPU feature dispatch for the dual-number kernels.
 //!
 //! The kernels are generic and fully inlined; compiling one more copy inside a
 //! `#[target_feature(enable = "avx2,fma")]` function lets the compiler use
 //! 256-bit vectors for the derivative lanes (about 1.5-2x on the rollout)
 //! without making the build require those features: the copy runs only when
-//! the CPU reports them. (An AVX-512 copy measured no faster here; the
-//! information kernel, with 4 derivative lanes and a scalar reverse sweep,
-//! gained nothing measurable from either.)
+//! the CPU reports them. (An AVX-512 copy measured no faster here.)
 
 /// Evaluate `$call` through an AVX2+FMA-compiled copy when available.
 macro_rules! dispatch {

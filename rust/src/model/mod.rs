@@ -12,6 +12,7 @@ pub mod rigid_body6;
 
 use crate::error::{check_finite, check_len, FimError, Result};
 use num_dual::DualNum;
+use std::ops::{Add, AddAssign, Div, Mul, MulAssign, Neg, Sub, SubAssign};
 
 pub use planar3::Planar3;
 pub use rigid_body6::{ForceFrame, RigidBody6};
@@ -59,9 +60,37 @@ pub(crate) use dual_kernels;
 /// Largest state, input or parameter dimension of any model (stack buffers).
 pub const MAXN: usize = 16;
 
-/// Scalar types the models run on: `f64` and `num-dual` numbers.
-pub trait Scalar: DualNum<f64> + Copy {}
+/// Scalar types the models run on: `f64`, `num-dual` numbers (forward-mode
+/// derivatives) and [`crate::lanes::Lanes`] (batched reverse sweeps). Only field
+/// arithmetic is needed: the models are rational in `(x, u, θ)`.
+pub trait Scalar:
+    Copy
+    + Add<Output = Self>
+    + Sub<Output = Self>
+    + Mul<Output = Self>
+    + Div<Output = Self>
+    + Neg<Output = Self>
+    + AddAssign
+    + SubAssign
+    + MulAssign
+    + Mul<f64, Output = Self>
+    + From<f64>
+    + 'static
+{
+    /// The additive identity.
+    #[inline(always)]
+    fn zero() -> Self {
+        Self::from(0.0)
+    }
+    /// `1 / self`.
+    #[inline(always)]
+    fn recip(self) -> Self {
+        Self::from(1.0) / self
+    }
+}
+
 impl<T: DualNum<f64> + Copy> Scalar for T {}
+impl<const P: usize> Scalar for crate::lanes::Lanes<P> {}
 
 /// Accepted deviation of a state quaternion from unit norm, `| |q| - 1 |`.
 ///

@@ -24,6 +24,7 @@ impl Model for Planar3 {
 
     super::dual_kernels!(8, 2);
 
+    #[inline(always)]
     fn f<T: Scalar>(&self, x: &[T], u: &[T], theta: &[T], xdot: &mut [T]) {
         xdot[0] = x[3];
         xdot[1] = x[4];
@@ -33,6 +34,7 @@ impl Model for Planar3 {
         xdot[5] = u[2] / theta[1];
     }
 
+    #[inline(always)]
     fn vjp<T: Scalar>(
         &self,
         _x: &[T],

@@ -4,7 +4,7 @@
 use super::Scalar;
 
 /// Hamilton product `p ⊗ q`.
-#[inline]
+#[inline(always)]
 pub fn mul<T: Scalar>(p: &[T; 4], q: &[T; 4]) -> [T; 4] {
     let [px, py, pz, pw] = *p;
     let [qx, qy, qz, qw] = *q;
@@ -17,33 +17,33 @@ pub fn mul<T: Scalar>(p: &[T; 4], q: &[T; 4]) -> [T; 4] {
 }
 
 /// Conjugate `q*`.
-#[inline]
+#[inline(always)]
 pub fn conj<T: Scalar>(q: &[T; 4]) -> [T; 4] {
     [-q[0], -q[1], -q[2], q[3]]
 }
 
 /// Pure quaternion `(v, 0)`.
-#[inline]
+#[inline(always)]
 pub fn pure<T: Scalar>(v: &[T]) -> [T; 4] {
     [v[0], v[1], v[2], T::zero()]
 }
 
 /// Copy four entries of a slice into an array.
-#[inline]
+#[inline(always)]
 pub fn load<T: Scalar>(s: &[T]) -> [T; 4] {
     [s[0], s[1], s[2], s[3]]
 }
 
 /// Rotate `v` by `q`: the vector part of `q ⊗ (v, 0) ⊗ q*` (equals `R(q) v`
 /// for unit `q`; scales by `|q|²` otherwise, which keeps the map polynomial).
-#[inline]
+#[inline(always)]
 pub fn rotate<T: Scalar>(q: &[T; 4], v: &[T]) -> [T; 3] {
     let r = mul(&mul(q, &pure(v)), &conj(q));
     [r[0], r[1], r[2]]
 }
 
 /// Euclidean norm of a 4-vector.
-#[inline]
+#[inline(always)]
 pub fn norm(q: &[f64]) -> f64 {
     q.iter().map(|a| a * a).sum::<f64>().sqrt()
 }

@@ -54,6 +54,7 @@ impl Model for RigidBody6 {
 
     super::dual_kernels!(20, 4);
 
+    #[inline(always)]
     fn f<T: Scalar>(&self, x: &[T], u: &[T], theta: &[T], xdot: &mut [T]) {
         let q = load(&x[3..7]);
         let w = &x[10..13];
@@ -82,6 +83,7 @@ impl Model for RigidBody6 {
         }
     }
 
+    #[inline(always)]
     fn vjp<T: Scalar>(
         &self,
         x: &[T],
@@ -162,7 +164,7 @@ impl Model for RigidBody6 {
     }
 }
 
-#[inline]
+#[inline(always)]
 fn cross<T: Scalar>(a: &[T], b: &[T]) -> [T; 3] {
     [
         a[1] * b[2] - a[2] * b[1],

@@ -1,0 +1,533 @@
+//! Python class `fimrs.UKF` over the core filter of each model.
+
+use super::convert::{array, read, square, vector, IntoPyResult};
+use super::models::AnyModel;
+use crate::model::Model;
+use crate::ukf::{History, Planar3Ukf, RigidBody6Ukf, UkfOptions, DEFAULT_ALPHA};
+use numpy::PyArrayDyn;
+use pyo3::prelude::*;
+
+/// The core filter behind a `fimrs.UKF`. Both variants stay inline: one is
+/// allocated per Python object and the hot path should not chase a pointer.
+#[derive(Clone)]
+#[allow(clippy::large_enum_variant)]
+enum AnyUkf {
+    RigidBody6(RigidBody6Ukf),
+    Planar3(Planar3Ukf),
+}
+
+/// Run `$body` with `$f` bound to the concrete filter.
+macro_rules! with_ukf {
+    ($any:expr, |$f:ident| $body:expr) => {
+        match $any {
+            AnyUkf::RigidBody6($f) => $body,
+            AnyUkf::Planar3($f) => $body,
+        }
+    };
+}
+
+/// Unscented Kalman filter for the velocities and the mass and inertia
+/// parameters of a model, from measured velocities and a known pose.
+///
+/// The joint state is ``x = [v, theta]``: the model's measured (velocity)
+/// states in ``model.measured`` order, then its parameters (RigidBody6:
+/// ``[v, w, m, Ixx, Iyy, Izz]``, 10 states; Planar3: ``[vx, vy, wz, m, Izz]``,
+/// 5 states). ``predict`` propagates every sigma point with the model's RK4
+/// from the given pose and the point's velocities; the parameters follow a
+/// random walk. ``update`` uses ``y = v + w``, ``w ~ N(0, R)``.
+///
+/// Parameters
+/// ----------
+/// model : RigidBody6 or Planar3
+///     The dynamics model.
+/// theta0 : array_like, shape (ntheta,)
+///     Initial parameter estimate. Must be physical: positive, and for
+///     RigidBody6 the triangle inequalities ``Ixx + Iyy >= Izz`` (cyclic).
+/// P_theta0 : array_like, shape (ntheta, ntheta)
+///     Prior covariance of ``theta`` (symmetric positive definite).
+/// velocity0 : array_like, shape (ny,), optional
+///     Initial velocity estimate (default zeros).
+/// P_velocity0 : array_like, shape (ny, ny), optional
+///     Initial velocity covariance (default ``R``).
+/// Q : array_like, shape (n, n), optional
+///     Process noise of the joint state ``[v, theta]`` added per ``predict``
+///     call (symmetric positive semi-definite). Default
+///     ``diag(1e-4 * R, (1e-5 * theta0)**2)``.
+/// R : array_like, shape (ny, ny)
+///     Measurement noise covariance (symmetric positive definite). Required.
+/// alpha, beta, kappa : float, optional
+///     Van der Merwe sigma-point parameters, ``0 < alpha <= 1``, ``beta >= 0``,
+///     ``n + kappa > 0``. The default ``alpha=1, kappa=0`` has no negative
+///     weight (tiny alpha gives a centre weight near ``1 - 1/alpha**2``).
+/// substeps : int, optional
+///     RK4 substeps per ``predict`` interval.
+/// gate : float, optional
+///     Innovation gate: a measurement whose NIS exceeds the chi-square
+///     quantile of this probability (``ny`` degrees of freedom) is rejected.
+///     None (default) accepts every measurement.
+///
+/// Notes
+/// -----
+/// Physical consistency: the filter runs on ``[v, eta]`` with
+/// ``eta = log(theta)``, so every sigma point and every estimate has positive
+/// mass and inertias. After an update whose mean violates a triangle
+/// inequality of the principal inertias, the mean is projected onto it in the
+/// metric of the filter's covariance (closed form; ``n_projected`` counts
+/// them). ``P_theta0`` and ``Q`` are mapped to these coordinates by the delta
+/// method, and ``P``, ``P_theta`` are mapped back the same way;
+/// ``x_filter`` and ``P_filter`` expose the filter's own coordinates.
+///
+/// The measurement is linear, so the update is the exact closed form
+/// (``S = P_vv + R``, Joseph-form covariance), identical to filterpy's UKF,
+/// which redraws sigma points after ``predict``. Every operation either
+/// succeeds or leaves the filter unchanged: invalid arguments raise
+/// ``FimrsError`` (a ``ValueError``), a covariance that is not positive
+/// definite raises ``NumericalError``.
+///
+/// References
+/// ----------
+/// R. van der Merwe, "Sigma-Point Kalman Filters for Probabilistic Inference
+/// in Dynamic State-Space Models", PhD thesis, 2004.
+/// D. Simon, T. L. Chia, "Kalman filtering with state equality constraints",
+/// IEEE Trans. Aerospace and Electronic Systems, 2002.
+#[pyclass(name = "UKF", module = "fimrs._core")]
+pub struct PyUkf {
+    inner: AnyUkf,
+    model: Py<PyAny>,
+}
+
+/// Dimensions of a model's filter: `(nu, npose, ny, ntheta)`.
+fn dims(any: &AnyModel) -> (usize, usize, usize, usize) {
+    let (nx, nu, np) = any.dims();
+    let ny = any.measured().len();
+    (nu, nx - ny, ny, np)
+}
+
+impl PyUkf {
+    fn dims(&self) -> (usize, usize, usize, usize) {
+        match &self.inner {
+            AnyUkf::RigidBody6(_) => dims(&AnyModel::RigidBody6(Default::default())),
+            AnyUkf::Planar3(_) => dims(&AnyModel::Planar3(Default::default())),
+        }
+    }
+}
+
+fn matrix<'py, const R: usize, const C: usize>(
+    py: Python<'py>,
+    m: &nalgebra::SMatrix<f64, R, C>,
+) -> Bound<'py, PyArrayDyn<f64>> {
+    array(py, m.transpose().iter().copied().collect(), &[R, C])
+}
+
+fn optional<'py>(
+    obj: Option<&Bound<'py, PyAny>>,
+    f: impl FnOnce(&Bound<'py, PyAny>) -> PyResult<Vec<f64>>,
+) -> PyResult<Option<Vec<f64>>> {
+    match obj {
+        Some(o) if !o.is_none() => Ok(Some(f(o)?)),
+        _ => Ok(None),
+    }
+}
+
+#[pymethods]
+impl PyUkf {
+    #[new]
+    #[pyo3(signature = (model, theta0, P_theta0, *, velocity0=None, P_velocity0=None, Q=None,
+        R, alpha=DEFAULT_ALPHA, beta=2.0, kappa=0.0, substeps=1, gate=None))]
+    #[pyo3(
+        text_signature = "(model, theta0, P_theta0, *, velocity0=None, P_velocity0=None, Q=None, R, alpha=1.0, beta=2.0, kappa=0.0, substeps=1, gate=None)"
+    )]
+    #[allow(non_snake_case, clippy::too_many_arguments)]
+    fn py_new(
+        model: &Bound<'_, PyAny>,
+        theta0: &Bound<'_, PyAny>,
+        P_theta0: &Bound<'_, PyAny>,
+        velocity0: Option<&Bound<'_, PyAny>>,
+        P_velocity0: Option<&Bound<'_, PyAny>>,
+        Q: Option<&Bound<'_, PyAny>>,
+        R: &Bound<'_, PyAny>,
+        alpha: f64,
+        beta: f64,
+        kappa: f64,
+        substeps: usize,
+        gate: Option<f64>,
+    ) -> PyResult<Self> {
+        let any = AnyModel::from_py(model)?;
+        let (_, _, ny, np) = dims(&any);
+        let n = ny + np;
+        let theta0 = vector(theta0, "theta0", np)?;
+        let p_theta0 = square(P_theta0, "P_theta0", np)?;
+        let r = square(R, "R", ny)?;
+        let opts = UkfOptions {
+            velocity0: optional(velocity0, |o| vector(o, "velocity0", ny))?,
+            p_velocity0: optional(P_velocity0, |o| square(o, "P_velocity0", ny))?,
+            q: optional(Q, |o| square(o, "Q", n))?,
+            alpha,
+            beta,
+            kappa,
+            substeps,
+            gate,
+        };
+        let inner = match any {
+            AnyModel::RigidBody6(m) => {
+                AnyUkf::RigidBody6(RigidBody6Ukf::new(m, &theta0, &p_theta0, &r, &opts).py()?)
+            }
+            AnyModel::Planar3(m) => {
+                AnyUkf::Planar3(Planar3Ukf::new(m, &theta0, &p_theta0, &r, &opts).py()?)
+            }
+        };
+        Ok(Self {
+            inner,
+            model: model.clone().unbind(),
+        })
+    }
+
+    /// Time update over one interval.
+    ///
+    /// Parameters
+    /// ----------
+    /// u : array_like, shape (nu,)
+    ///     Input, held constant over the interval.
+    /// dt : float
+    ///     Interval length (s), positive.
+    /// pose : array_like, shape (nx - ny,)
+    ///     The known pose at the start of the interval: ``[r, q]`` (7) for
+    ///     RigidBody6 with a unit quaternion ``(x, y, z, w)``, ``[px, py, psi]``
+    ///     for Planar3.
+    #[pyo3(text_signature = "($self, u, dt, pose)")]
+    fn predict(&mut self, u: &Bound<'_, PyAny>, dt: f64, pose: &Bound<'_, PyAny>) -> PyResult<()> {
+        let (nu, npose, _, _) = self.dims();
+        let u = vector(u, "u", nu)?;
+        let pose = vector(pose, "pose", npose)?;
+        with_ukf!(&mut self.inner, |f| f.predict(&u, dt, &pose)).py()
+    }
+
+    /// Measurement update with measured velocities.
+    ///
+    /// Parameters
+    /// ----------
+    /// y : array_like, shape (ny,)
+    ///     Measured velocities in ``model.measured`` order.
+    ///
+    /// Returns
+    /// -------
+    /// bool
+    ///     True if the measurement was used, False if the gate rejected it
+    ///     (the state is then unchanged; ``nis`` and ``log_likelihood`` still
+    ///     describe it).
+    #[pyo3(text_signature = "($self, y)")]
+    fn update(&mut self, y: &Bound<'_, PyAny>) -> PyResult<bool> {
+        let (_, _, ny, _) = self.dims();
+        let y = vector(y, "y", ny)?;
+        let inn = with_ukf!(&mut self.inner, |f| f.update(&y)).py()?;
+        Ok(inn.accepted)
+    }
+
+    /// Run ``predict(U[k], dt[k], poses[k])`` then ``update(Y[k])`` for every
+    /// step of a recorded sequence, without the GIL.
+    ///
+    /// All or nothing: on error (the message names the step) the filter is
+    /// unchanged; on success it ends in the state after the last step.
+    ///
+    /// Parameters
+    /// ----------
+    /// U : array_like, shape (K, nu)
+    /// poses : array_like, shape (K, nx - ny)
+    ///     Pose at the start of each interval.
+    /// Y : array_like, shape (K, ny)
+    ///     Measurement at the end of each interval.
+    /// dt : float or array_like, shape (K,)
+    ///
+    /// Returns
+    /// -------
+    /// UKFHistory
+    ///     Estimates and covariances after each step.
+    #[pyo3(text_signature = "($self, U, poses, Y, dt)")]
+    #[allow(non_snake_case)]
+    fn batch_filter(
+        &mut self,
+        py: Python<'_>,
+        U: &Bound<'_, PyAny>,
+        poses: &Bound<'_, PyAny>,
+        Y: &Bound<'_, PyAny>,
+        dt: &Bound<'_, PyAny>,
+    ) -> PyResult<PyUkfHistory> {
+        let (nu, npose, ny, np) = self.dims();
+        let (y, shape) = read(Y, "Y", &[None, Some(ny)])?;
+        let k = shape[0];
+        let (u, _) = read(U, "U", &[Some(k), Some(nu)])?;
+        let (poses, _) = read(poses, "poses", &[Some(k), Some(npose)])?;
+        let dt = match dt.extract::<f64>() {
+            Ok(v) => vec![v],
+            Err(_) => vector(dt, "dt", k)?,
+        };
+        let inner = &mut self.inner;
+        let h = py
+            .detach(|| with_ukf!(inner, |f| f.batch(k, &u, &poses, &y, &dt)))
+            .py()?;
+        Ok(PyUkfHistory::new(py, h, ny, np))
+    }
+
+    /// Normalized estimation error squared of a true joint state.
+    ///
+    /// Parameters
+    /// ----------
+    /// x_true : array_like, shape (n,)
+    ///     True ``[v, theta]`` (physical).
+    ///
+    /// Returns
+    /// -------
+    /// float
+    ///     ``e^T P^-1 e`` in filter coordinates (chi-square with n degrees of
+    ///     freedom for a consistent filter).
+    #[pyo3(text_signature = "($self, x_true)")]
+    fn nees(&self, x_true: &Bound<'_, PyAny>) -> PyResult<f64> {
+        let (_, _, ny, np) = self.dims();
+        let x = vector(x_true, "x_true", ny + np)?;
+        with_ukf!(&self.inner, |f| f.nees(&x)).py()
+    }
+
+    /// An independent copy of the filter.
+    fn copy(&self, py: Python<'_>) -> Self {
+        Self {
+            inner: self.inner.clone(),
+            model: self.model.clone_ref(py),
+        }
+    }
+
+    fn __copy__(&self, py: Python<'_>) -> Self {
+        self.copy(py)
+    }
+
+    /// Parameter estimate ``theta``, shape (ntheta,); always physical.
+    #[getter]
+    fn theta<'py>(&self, py: Python<'py>) -> Bound<'py, PyArrayDyn<f64>> {
+        let t = with_ukf!(&self.inner, |f| f.theta());
+        let n = t.len();
+        array(py, t, &[n])
+    }
+
+    /// Marginal covariance of ``theta``, shape (ntheta, ntheta).
+    #[getter(P_theta)]
+    fn p_theta<'py>(&self, py: Python<'py>) -> Bound<'py, PyArrayDyn<f64>> {
+        let (_, _, _, np) = self.dims();
+        array(py, with_ukf!(&self.inner, |f| f.p_theta()), &[np, np])
+    }
+
+    /// Standard deviations of ``theta``, shape (ntheta,).
+    #[getter]
+    fn theta_std<'py>(&self, py: Python<'py>) -> Bound<'py, PyArrayDyn<f64>> {
+        let (_, _, _, np) = self.dims();
+        let p = with_ukf!(&self.inner, |f| f.p_theta());
+        array(py, (0..np).map(|i| p[i * np + i].sqrt()).collect(), &[np])
+    }
+
+    /// Joint mean ``[v, theta]``, shape (n,).
+    #[getter]
+    fn x<'py>(&self, py: Python<'py>) -> Bound<'py, PyArrayDyn<f64>> {
+        with_ukf!(&self.inner, |f| {
+            let x = f.x();
+            array(py, x.as_slice().to_vec(), &[x.len()])
+        })
+    }
+
+    /// Joint covariance of ``[v, theta]``, shape (n, n) (delta method from
+    /// the filter coordinates).
+    #[getter(P)]
+    fn p<'py>(&self, py: Python<'py>) -> Bound<'py, PyArrayDyn<f64>> {
+        with_ukf!(&self.inner, |f| matrix(py, &f.p()))
+    }
+
+    /// Mean in the filter's coordinates ``[v, eta]``, shape (n,).
+    #[getter]
+    fn x_filter<'py>(&self, py: Python<'py>) -> Bound<'py, PyArrayDyn<f64>> {
+        with_ukf!(&self.inner, |f| {
+            let z = f.filter_mean();
+            array(py, z.as_slice().to_vec(), &[z.len()])
+        })
+    }
+
+    /// Covariance in the filter's coordinates ``[v, eta]``, shape (n, n).
+    #[getter(P_filter)]
+    fn p_filter<'py>(&self, py: Python<'py>) -> Bound<'py, PyArrayDyn<f64>> {
+        with_ukf!(&self.inner, |f| matrix(py, f.filter_cov()))
+    }
+
+    /// Normalized innovation squared of the last update (NaN before the first).
+    #[getter]
+    fn nis(&self) -> f64 {
+        with_ukf!(&self.inner, |f| f.last()).map_or(f64::NAN, |i| i.nis)
+    }
+
+    /// Log-likelihood ``log N(y; y_pred, S)`` of the last update (NaN before the first).
+    #[getter]
+    fn log_likelihood(&self) -> f64 {
+        with_ukf!(&self.inner, |f| f.last()).map_or(f64::NAN, |i| i.log_likelihood)
+    }
+
+    /// Whether the gate rejected the last measurement.
+    #[getter]
+    fn gated(&self) -> bool {
+        with_ukf!(&self.inner, |f| f.last()).is_some_and(|i| !i.accepted)
+    }
+
+    /// Number of measurements rejected by the gate so far.
+    #[getter]
+    fn n_gated(&self) -> usize {
+        with_ukf!(&self.inner, |f| f.n_gated())
+    }
+
+    /// Number of updates whose mean was projected onto a triangle inequality.
+    #[getter]
+    fn n_projected(&self) -> usize {
+        with_ukf!(&self.inner, |f| f.n_projected())
+    }
+
+    /// Gate probability, or None.
+    #[getter]
+    fn gate(&self) -> Option<f64> {
+        with_ukf!(&self.inner, |f| f.gate()).map(|g| g.0)
+    }
+
+    /// NIS threshold of the gate (chi-square quantile), or None.
+    #[getter]
+    fn gate_threshold(&self) -> Option<f64> {
+        with_ukf!(&self.inner, |f| f.gate()).map(|g| g.1)
+    }
+
+    /// Sigma-point mean weights, shape (2n + 1,), centre first.
+    #[getter(Wm)]
+    fn wm<'py>(&self, py: Python<'py>) -> Bound<'py, PyArrayDyn<f64>> {
+        let w = with_ukf!(&self.inner, |f| f.weights().wm());
+        let n = w.len();
+        array(py, w, &[n])
+    }
+
+    /// Sigma-point covariance weights, shape (2n + 1,), centre first.
+    #[getter(Wc)]
+    fn wc<'py>(&self, py: Python<'py>) -> Bound<'py, PyArrayDyn<f64>> {
+        let w = with_ukf!(&self.inner, |f| f.weights().wc());
+        let n = w.len();
+        array(py, w, &[n])
+    }
+
+    #[getter]
+    fn alpha(&self) -> f64 {
+        with_ukf!(&self.inner, |f| f.weights().alpha)
+    }
+    #[getter]
+    fn beta(&self) -> f64 {
+        with_ukf!(&self.inner, |f| f.weights().beta)
+    }
+    #[getter]
+    fn kappa(&self) -> f64 {
+        with_ukf!(&self.inner, |f| f.weights().kappa)
+    }
+    #[getter]
+    fn substeps(&self) -> usize {
+        with_ukf!(&self.inner, |f| f.substeps())
+    }
+
+    /// Process noise of ``[v, theta]``, shape (n, n).
+    #[getter(Q)]
+    fn q<'py>(&self, py: Python<'py>) -> Bound<'py, PyArrayDyn<f64>> {
+        with_ukf!(&self.inner, |f| matrix(py, f.q()))
+    }
+
+    /// Measurement noise covariance, shape (ny, ny).
+    #[getter(R)]
+    fn r<'py>(&self, py: Python<'py>) -> Bound<'py, PyArrayDyn<f64>> {
+        with_ukf!(&self.inner, |f| matrix(py, f.r()))
+    }
+
+    /// The model.
+    #[getter]
+    fn model(&self, py: Python<'_>) -> Py<PyAny> {
+        self.model.clone_ref(py)
+    }
+
+    /// Joint state dimension ``n = ny + ntheta``.
+    #[getter]
+    fn dim_x(&self) -> usize {
+        let (_, _, ny, np) = self.dims();
+        ny + np
+    }
+
+    /// Measurement dimension ``ny``.
+    #[getter]
+    fn dim_y(&self) -> usize {
+        self.dims().2
+    }
+
+    fn __repr__(&self) -> String {
+        let (name, theta) = match &self.inner {
+            AnyUkf::RigidBody6(f) => (crate::model::RigidBody6::NAME, f.theta()),
+            AnyUkf::Planar3(f) => (crate::model::Planar3::NAME, f.theta()),
+        };
+        format!("UKF(model={name}, theta={theta:?})")
+    }
+}
+
+/// Estimates after each step of ``UKF.batch_filter``.
+#[pyclass(name = "UKFHistory", module = "fimrs._core", frozen)]
+pub struct PyUkfHistory {
+    #[pyo3(get)]
+    x: Py<PyArrayDyn<f64>>,
+    #[pyo3(get, name = "P")]
+    p: Py<PyArrayDyn<f64>>,
+    #[pyo3(get)]
+    theta: Py<PyArrayDyn<f64>>,
+    #[pyo3(get, name = "P_theta")]
+    p_theta: Py<PyArrayDyn<f64>>,
+    #[pyo3(get)]
+    theta_std: Py<PyArrayDyn<f64>>,
+    #[pyo3(get)]
+    nis: Py<PyArrayDyn<f64>>,
+    #[pyo3(get)]
+    log_likelihood: Py<PyArrayDyn<f64>>,
+    #[pyo3(get)]
+    accepted: Py<PyAny>,
+    #[pyo3(get)]
+    steps: usize,
+}
+
+impl PyUkfHistory {
+    fn new(py: Python<'_>, h: History, ny: usize, np: usize) -> Self {
+        let (k, n) = (h.steps, ny + np);
+        let mut theta = Vec::with_capacity(k * np);
+        let mut p_theta = Vec::with_capacity(k * np * np);
+        let mut std = Vec::with_capacity(k * np);
+        for s in 0..k {
+            theta.extend_from_slice(&h.x[s * n + ny..(s + 1) * n]);
+            let p = &h.p[s * n * n..(s + 1) * n * n];
+            for i in ny..n {
+                p_theta.extend_from_slice(&p[i * n + ny..(i + 1) * n]);
+                std.push(p[i * n + i].sqrt());
+            }
+        }
+        let accepted = numpy::PyArray1::from_vec(py, h.accepted)
+            .into_any()
+            .unbind();
+        Self {
+            x: array(py, h.x, &[k, n]).unbind(),
+            p: array(py, h.p, &[k, n, n]).unbind(),
+            theta: array(py, theta, &[k, np]).unbind(),
+            p_theta: array(py, p_theta, &[k, np, np]).unbind(),
+            theta_std: array(py, std, &[k, np]).unbind(),
+            nis: array(py, h.nis, &[k]).unbind(),
+            log_likelihood: array(py, h.log_likelihood, &[k]).unbind(),
+            accepted,
+            steps: k,
+        }
+    }
+}
+
+#[pymethods]
+impl PyUkfHistory {
+    fn __len__(&self) -> usize {
+        self.steps
+    }
+    fn __repr__(&self) -> String {
+        format!("UKFHistory(steps={})", self.steps)
+    }
+}
