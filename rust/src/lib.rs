@@ -27,6 +27,7 @@ pub mod lanes;
 pub mod model;
 pub mod sensitivity;
 mod simd;
+pub mod ukf;
 
 #[cfg(feature = "python")]
 mod python;
