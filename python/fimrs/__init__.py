@@ -27,6 +27,7 @@ from fimrs._core import (
 )
 from fimrs.nmpc import NMPC, Plan
 from fimrs.scenario import Scenario, load_scenario
+from fimrs.sim import SimResult, simulate
 
 __all__ = [
     # models
@@ -47,9 +48,21 @@ __all__ = [
     # closed loop
     "Scenario",
     "load_scenario",
+    "simulate",
+    "SimResult",
+    "plots",
     # errors and constants
     "FimrsError",
     "NumericalError",
     "QUATERNION_TOLERANCE",
     "__version__",
 ]
+
+
+def __getattr__(name: str):
+    # matplotlib is heavy: ``fimrs.plots`` is imported on first use only.
+    if name == "plots":
+        import importlib
+
+        return importlib.import_module("fimrs.plots")
+    raise AttributeError(f"module 'fimrs' has no attribute {name!r}")

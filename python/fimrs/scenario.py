@@ -395,7 +395,8 @@ class PlannerSpec:
     criterion : {"A", "D", "E"}
     accumulate : {"sum", "terminal"}
     info_scale : {"nominal", "none"}
-        ``nominal`` scales the FIM by ``diag(theta0)`` (relative uncertainty).
+        ``nominal`` scales the FIM by ``diag(θ̂)``, the planner's current estimate (relative
+        uncertainty); ``none`` uses it unscaled.
     info_mask : tuple of bool or None
         Only these parameters enter the information term.
     max_iter : int or None

@@ -130,7 +130,7 @@ def test_unknown_name_and_bad_toml(tmp_path: Path) -> None:
 
 def test_missing_required_key(tmp_path: Path) -> None:
     with pytest.raises(ScenarioError, match=r"\[estimator\]\.theta0: missing required key"):
-        load_scenario(_with(tmp_path, "theta0 = [12.0, 5.0, 5.0, 13.0]", ""))
+        load_scenario(_with(tmp_path, "theta0 = [12.0, 5.0, 5.0, 7.0]", ""))
 
 
 def test_planar_state_layout(tmp_path: Path) -> None:

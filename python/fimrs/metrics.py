@@ -1,0 +1,214 @@
+"""Goal errors and summary metrics of a closed-loop run.
+
+The goal error follows the planner's definition (issue 4): for RigidBody6
+``e = [r − r_g, vec(q_g^* ⊗ q) (scalar part ≥ 0), v − v_g, ω − ω_g]``; for Planar3
+``e = [px, py, wrap(ψ), vx, vy, ωz] − goal``. Besides ``‖e‖₂`` (the paper's tracking-error
+norm) the metrics use physical errors: position in m, attitude angle in degrees.
+"""
+
+from __future__ import annotations
+
+import math
+from collections import Counter
+from collections.abc import Sequence
+from typing import Any
+
+import numpy as np
+
+__all__ = [
+    "goal_errors", "in_goal_region", "settle_time", "first_time", "summarize", "table_rows",
+    "metrics_table",
+]
+
+
+def _quat_conj_mul(qg: np.ndarray, q: np.ndarray) -> np.ndarray:
+    """``qg^* ⊗ q`` for scalar-last Hamilton quaternions, rows of ``q``."""
+    gv, gw = -qg[:3], qg[3]
+    v, w = q[:, :3], q[:, 3]
+    out_w = gw * w - v @ gv
+    out_v = gw * v + w[:, None] * gv + np.cross(np.broadcast_to(gv, v.shape), v)
+    return np.column_stack([out_v, out_w])
+
+
+def goal_errors(kind: str, x: np.ndarray, x_goal: np.ndarray) -> dict[str, np.ndarray]:
+    """Error series of states ``x (T, nx)`` with respect to ``x_goal``.
+
+    Returns
+    -------
+    dict
+        ``e (T, ne)`` the planner's error vector, ``norm`` its 2-norm, ``position`` (m),
+        ``attitude_deg``, ``velocity`` (m/s) and ``angular_velocity`` (rad/s) norms.
+    """
+    x = np.atleast_2d(np.asarray(x, dtype=float))
+    if kind == "RigidBody6":
+        dq = _quat_conj_mul(np.asarray(x_goal[3:7]), x[:, 3:7])
+        dq *= np.where(dq[:, 3:4] < 0.0, -1.0, 1.0)
+        dr = x[:, 0:3] - x_goal[0:3]
+        dv = x[:, 7:10] - x_goal[7:10]
+        dw = x[:, 10:13] - x_goal[10:13]
+        e = np.column_stack([dr, dq[:, :3], dv, dw])
+        att = np.degrees(2.0 * np.arctan2(np.linalg.norm(dq[:, :3], axis=1), dq[:, 3]))
+    else:
+        dpsi = np.angle(np.exp(1j * (x[:, 2] - x_goal[2])))
+        dr = x[:, 0:2] - x_goal[0:2]
+        dv = x[:, 3:5] - x_goal[3:5]
+        dw = x[:, 5:6] - x_goal[5:6]
+        e = np.column_stack([dr, dpsi, dv, dw])
+        att = np.degrees(np.abs(dpsi))
+    return {
+        "e": e,
+        "norm": np.linalg.norm(e, axis=1),
+        "position": np.linalg.norm(dr, axis=1),
+        "attitude_deg": att,
+        "velocity": np.linalg.norm(dv, axis=1),
+        "angular_velocity": np.linalg.norm(dw, axis=1),
+    }
+
+
+def in_goal_region(errors: dict[str, np.ndarray], region: Any) -> np.ndarray:
+    """Boolean series: inside the scenario's ``GoalRegion``."""
+    inside = (errors["position"] < region.position_tol) & (
+        errors["attitude_deg"] < region.attitude_tol_deg
+    )
+    if region.velocity_tol is not None:
+        inside &= errors["velocity"] < region.velocity_tol
+    if region.angular_velocity_tol is not None:
+        inside &= errors["angular_velocity"] < region.angular_velocity_tol
+    return inside
+
+
+def first_time(t: np.ndarray, mask: np.ndarray) -> float | None:
+    """First time at which ``mask`` holds, or None."""
+    idx = np.flatnonzero(mask)
+    return float(t[idx[0]]) if idx.size else None
+
+
+def settle_time(t: np.ndarray, mask: np.ndarray) -> float | None:
+    """Time after which ``mask`` holds until the end of the series, or None."""
+    if mask.size == 0 or not mask[-1]:
+        return None
+    outside = np.flatnonzero(~mask)
+    return float(t[0]) if outside.size == 0 else float(t[outside[-1] + 1])
+
+
+def _none_if_nan(v: float) -> float | None:
+    return None if not math.isfinite(v) else float(v)
+
+
+def summarize(
+    *,
+    kind: str,
+    t: np.ndarray,
+    x: np.ndarray,
+    u: np.ndarray,
+    x_goal: np.ndarray,
+    region: Any,
+    theta_true: Sequence[float],
+    theta_hat: np.ndarray,
+    theta_std: np.ndarray,
+    param_names: Sequence[str],
+    input_names: Sequence[str],
+    nis: np.ndarray,
+    solve_time: np.ndarray,
+    iterations: np.ndarray,
+    status: Sequence[str],
+) -> dict[str, Any]:
+    """All summary metrics of one run as a JSON-friendly dictionary.
+
+    Parameters
+    ----------
+    t, x : arrays
+        Measurement-rate time ``(T+1,)`` and truth state ``(T+1, nx)``.
+    u : array
+        Applied input ``(T, nu)``, held over ``[t_i, t_{i+1})``.
+    theta_hat, theta_std : arrays
+        Estimator history ``(T+1, nθ)``.
+    solve_time, iterations, status : planner history, one entry per planning step.
+
+    Returns
+    -------
+    dict
+        Final parameter estimates, relative errors (%) and σ; final and averaged tracking
+        errors; ``time_to_goal`` (first entry into the goal region) and ``settle_time`` (stays
+        inside until the end); fuel ``∫‖u‖₁ dt`` split into force and torque; per-input
+        ``max_abs_u``; planner time statistics and status counts; mean NIS.
+    """
+    err = goal_errors(kind, x, x_goal)
+    inside = in_goal_region(err, region)
+    dt = np.diff(t)
+    theta_true = np.asarray(theta_true, dtype=float)
+    rel = 100.0 * (theta_hat[-1] - theta_true) / theta_true
+    nf = 3 if kind == "RigidBody6" else 2
+    absu = np.abs(u)
+    tail = t >= t[0] + 0.8 * (t[-1] - t[0])
+    solve_time = np.asarray(solve_time, dtype=float)
+    out: dict[str, Any] = {
+        "t_end": float(t[-1]),
+        "theta_final": dict(zip(param_names, map(float, theta_hat[-1]), strict=True)),
+        "theta_error_pct": dict(zip(param_names, map(float, rel), strict=True)),
+        "theta_std_final": dict(zip(param_names, map(float, theta_std[-1]), strict=True)),
+        "position_error_final": float(err["position"][-1]),
+        "attitude_error_final_deg": float(err["attitude_deg"][-1]),
+        "velocity_error_final": float(err["velocity"][-1]),
+        "angular_velocity_error_final": float(err["angular_velocity"][-1]),
+        "tracking_error_final": float(err["norm"][-1]),
+        "tracking_error_mean": float(np.sum(err["norm"][:-1] * dt) / max(t[-1] - t[0], 1e-300)),
+        "position_error_max_last20pct": float(err["position"][tail].max()),
+        "attitude_error_max_last20pct_deg": float(err["attitude_deg"][tail].max()),
+        "time_to_goal": first_time(t, inside),
+        "settle_time": settle_time(t, inside),
+        "fuel": float(np.sum(absu.sum(axis=1) * dt)),
+        "fuel_force": float(np.sum(absu[:, :nf].sum(axis=1) * dt)),
+        "fuel_torque": float(np.sum(absu[:, nf:].sum(axis=1) * dt)),
+        "max_abs_u": dict(zip(input_names, map(float, absu.max(axis=0)), strict=True)),
+        "planner_solve_time_median": float(np.median(solve_time)),
+        "planner_solve_time_mean": float(np.mean(solve_time)),
+        "planner_solve_time_max": float(np.max(solve_time)),
+        "planner_iterations_mean": float(np.mean(iterations)),
+        "planner_status": dict(Counter(status)),
+        "nis_mean": _none_if_nan(float(np.nanmean(nis))) if np.any(np.isfinite(nis)) else None,
+    }
+    return out
+
+
+def _fmt(v: Any, spec: str) -> str:
+    if v is None:
+        return "never"
+    return format(v, spec)
+
+
+def table_rows(metrics: dict[str, Any], param_names: Sequence[str]) -> list[tuple[str, str]]:
+    """The headline metrics of one run as ``(row label, formatted value)`` pairs."""
+    rows: list[tuple[str, str]] = []
+    for n in param_names:
+        rows.append((f"{n} error [%]", _fmt(metrics["theta_error_pct"][n], "+.2f")))
+        rows.append((f"{n} σ final", _fmt(metrics["theta_std_final"][n], ".3g")))
+    rows += [
+        ("final position error [mm]", _fmt(1e3 * metrics["position_error_final"], ".3g")),
+        ("final attitude error [deg]", _fmt(metrics["attitude_error_final_deg"], ".3g")),
+        ("max position error, last 20% [mm]",
+         _fmt(1e3 * metrics["position_error_max_last20pct"], ".3g")),
+        ("max attitude error, last 20% [deg]",
+         _fmt(metrics["attitude_error_max_last20pct_deg"], ".3g")),
+        ("mean ‖e‖₂", _fmt(metrics["tracking_error_mean"], ".3g")),
+        ("time to goal region [s]", _fmt(metrics["time_to_goal"], ".1f")),
+        ("settled from [s]", _fmt(metrics["settle_time"], ".1f")),
+        ("fuel ∫‖F‖₁dt [N s]", _fmt(metrics["fuel_force"], ".3g")),
+        ("fuel ∫‖τ‖₁dt [N m s]", _fmt(metrics["fuel_torque"], ".3g")),
+        ("planner median / max [ms]",
+         f"{1e3 * metrics['planner_solve_time_median']:.2f} / "
+         f"{1e3 * metrics['planner_solve_time_max']:.1f}"),
+        ("mean NIS", _fmt(metrics["nis_mean"], ".2f")),
+    ]
+    return rows
+
+
+def metrics_table(columns: dict[str, dict[str, Any]], param_names: Sequence[str]) -> str:
+    """A Markdown table with one column per run (``{label: metrics}``)."""
+    labels = list(columns)
+    body = [table_rows(columns[k], param_names) for k in labels]
+    lines = ["| metric | " + " | ".join(labels) + " |",
+             "|---|" + "---:|" * len(labels)]
+    for i, (name, _) in enumerate(body[0]):
+        lines.append(f"| {name} | " + " | ".join(col[i][1] for col in body) + " |")
+    return "\n".join(lines)

@@ -1,0 +1,404 @@
+"""The closed loop: the paper's Param-Plan algorithm.
+
+Three rates nest (all fixed by the :class:`~fimrs.scenario.Scenario`):
+
+* the **truth** is the model with the true θ, integrated by RK4 at the fine step
+  ``[truth].dt``;
+* the **UKF** predicts and updates at the measurement rate ``[estimator].rate_hz`` from the
+  applied input, the true pose (the paper assumes it from "independent sensor fusion") and the
+  measured velocities ``y = [v, ω] + w_y``, ``w_y ~ N(0, Sigma)``;
+* the **NMPC** plans at ``1/[planner].dt`` from the true state with the latest ``θ̂, P_θ``
+  (or the frozen initial guess and prior when ``update=False``), and its first input is held
+  over the planning interval.
+
+::
+
+    for k = 0, 1, ...:                              # Param-Plan, one planning interval
+        u_k  = NmpcStep(x_k, θ̂_k, P_k)               # γ from the schedule (0 if info=False)
+        for j in 1..n_meas:                          # measurement intervals
+            x      = truth RK4 step(x, u_k, θ_true)
+            θ̂, P  = ParamEst(θ̂, P, y = C x + w_y, u_k)
+        stop if x ∈ X_g (and the scenario says so)
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import platform
+import time
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any, Protocol
+
+import numpy as np
+
+from fimrs.metrics import goal_errors, in_goal_region, summarize
+from fimrs.scenario import Scenario
+
+__all__ = ["SimResult", "simulate", "run_loop", "build_planner", "build_estimator", "Estimator"]
+
+PLANNERS = ("rti", "sqp", "ipopt")
+
+
+class Estimator(Protocol):
+    """What the loop needs from a parameter estimator (``fimrs.UKF`` satisfies it)."""
+
+    @property
+    def theta(self) -> np.ndarray: ...
+
+    @property
+    def P_theta(self) -> np.ndarray: ...
+
+    @property
+    def theta_std(self) -> np.ndarray: ...
+
+    @property
+    def nis(self) -> float: ...
+
+    def predict(self, u: np.ndarray, dt: float, pose: np.ndarray) -> Any: ...
+
+    def update(self, y: np.ndarray) -> Any: ...
+
+
+def _gamma_schedule(scenario: Scenario, info: bool) -> Any:
+    from fimrs import gamma
+
+    g = scenario.planner.gamma
+    if not info or g.kind == "zero" or g.scale == 0.0:
+        return gamma.zero()
+    if g.kind == "constant":
+        return gamma.constant(g.value * g.scale)
+    if g.kind == "covariance":
+        return gamma.covariance(g.value * g.scale, scenario.estimator.theta_std0)
+    return gamma.paper(g.tau, g.scale)
+
+
+def build_planner(scenario: Scenario, *, info: bool = True, planner: str = "rti") -> Any:
+    """The scenario's NMPC: ``fimrs.NMPC`` (``"rti"``/``"sqp"``) or the casadi/IPOPT
+    reference ``fimrs.reference.CasadiNMPC`` (``"ipopt"``)."""
+    if planner not in PLANNERS:
+        raise ValueError(f"planner: expected one of {PLANNERS}, got {planner!r}")
+    p = scenario.planner
+    kwargs: dict[str, Any] = {
+        "horizon": p.horizon,
+        "dt": p.dt,
+        "Q": np.diag(p.Q),
+        "R": np.diag(p.R),
+        "Q_terminal": None if p.Q_terminal is None else np.diag(p.Q_terminal),
+        "u_min": np.asarray(p.u_min),
+        "u_max": np.asarray(p.u_max),
+        "Sigma": scenario.Sigma,
+        "gamma": _gamma_schedule(scenario, info),
+        "goal": scenario.x_goal,
+        "criterion": p.criterion,
+        "accumulate": p.accumulate,
+        "substeps": p.substeps,
+        "measurements_per_step": float(scenario.measurements_per_step),
+        "info_scale": "nominal" if p.info_scale == "nominal" else None,
+        "info_mask": None if p.info_mask is None else np.asarray(p.info_mask, dtype=bool),
+    }
+    if p.max_iter is not None:
+        kwargs["max_iter"] = p.max_iter
+    if p.tol is not None:
+        kwargs["tol"] = p.tol
+    model = scenario.build_model()
+    if planner == "ipopt":
+        from fimrs.reference import CasadiNMPC
+
+        return CasadiNMPC(model, **kwargs)
+    from fimrs import NMPC
+
+    return NMPC(model, mode=planner, **kwargs)
+
+
+def _ukf_process_noise(scenario: Scenario) -> np.ndarray:
+    e = scenario.estimator
+    nm = scenario.model.nmeasured
+    q = np.concatenate(
+        [np.full(nm, e.velocity_process_std**2),
+         np.square(e.param_process_std * np.asarray(e.theta0))]
+    )
+    return np.diag(q)
+
+
+def build_estimator(scenario: Scenario) -> Estimator:
+    """The scenario's ``fimrs.UKF``, started at the initial guess and the (known) start
+    velocity with the measurement noise as its uncertainty."""
+    from fimrs import UKF
+
+    e = scenario.estimator
+    model = scenario.build_model()
+    kwargs: dict[str, Any] = {
+        "velocity0": scenario.x0[list(model.measured)],
+        "P_velocity0": scenario.Sigma,
+        "Q": _ukf_process_noise(scenario),
+        "R": scenario.Sigma,
+        "substeps": e.substeps,
+    }
+    for name in ("alpha", "beta", "kappa"):
+        if getattr(e, name) is not None:
+            kwargs[name] = getattr(e, name)
+    return UKF(model, np.asarray(e.theta0), scenario.P_theta0, **kwargs)
+
+
+@dataclass
+class SimResult:
+    """Every time series of one closed-loop run, its summary metrics, and how it was made.
+
+    Measurement-rate series (``T`` measurement intervals): ``t (T+1,)``, ``x (T+1, nx)``
+    (truth), ``u (T, nu)`` (applied over ``[t_i, t_{i+1})``), ``y (T, nm)`` (measurements at
+    ``t_{i+1}``), ``theta_hat, theta_std (T+1, nθ)`` (estimator; row 0 is the prior), ``nis (T,)``.
+
+    Planning-rate series (``K`` planning steps): ``t_plan``, ``u_plan (K, nu)``, ``gamma``,
+    ``cost``, ``tracking_cost``, ``info_cost``, ``solve_time`` (s), ``iterations``, ``status``
+    (strings), ``theta_planner (K, nθ)`` (the θ the planner used).
+    """
+
+    scenario: Scenario
+    options: dict[str, Any]
+    t: np.ndarray
+    x: np.ndarray
+    u: np.ndarray
+    y: np.ndarray
+    theta_hat: np.ndarray
+    theta_std: np.ndarray
+    nis: np.ndarray
+    t_plan: np.ndarray
+    u_plan: np.ndarray
+    gamma: np.ndarray
+    cost: np.ndarray
+    tracking_cost: np.ndarray
+    info_cost: np.ndarray
+    solve_time: np.ndarray
+    iterations: np.ndarray
+    status: list[str]
+    theta_planner: np.ndarray
+    metrics: dict[str, Any] = field(default_factory=dict)
+
+    _ARRAYS = (
+        "t", "x", "u", "y", "theta_hat", "theta_std", "nis", "t_plan", "u_plan", "gamma",
+        "cost", "tracking_cost", "info_cost", "solve_time", "iterations", "theta_planner",
+    )
+
+    @property
+    def errors(self) -> dict[str, np.ndarray]:
+        """Goal-error series at the measurement rate (see :func:`fimrs.metrics.goal_errors`)."""
+        return goal_errors(self.scenario.model.kind, self.x, self.scenario.x_goal)
+
+    @property
+    def in_goal(self) -> np.ndarray:
+        """Boolean series: the truth state is inside the goal region."""
+        return in_goal_region(self.errors, self.scenario.goal_region)
+
+    def save(self, path: str | Path) -> tuple[Path, Path]:
+        """Write ``<path>.npz`` (arrays) and ``<path>.json`` (scenario, options, statuses,
+        metrics). Returns both paths."""
+        base = Path(path)
+        if base.suffix in (".npz", ".json"):
+            base = base.with_suffix("")
+        base.parent.mkdir(parents=True, exist_ok=True)
+        npz, js = base.with_suffix(".npz"), base.with_suffix(".json")
+        np.savez_compressed(npz, **{k: getattr(self, k) for k in self._ARRAYS})
+        meta = {
+            "scenario": self.scenario.to_dict(),
+            "options": self.options,
+            "status": self.status,
+            "metrics": self.metrics,
+        }
+        js.write_text(json.dumps(meta, indent=2) + "\n", encoding="utf-8")
+        return npz, js
+
+    @classmethod
+    def load(cls, path: str | Path) -> SimResult:
+        """Read a result written by :meth:`save` (give either file or the common stem)."""
+        base = Path(path)
+        if base.suffix in (".npz", ".json"):
+            base = base.with_suffix("")
+        meta = json.loads(base.with_suffix(".json").read_text(encoding="utf-8"))
+        with np.load(base.with_suffix(".npz")) as data:
+            arrays = {k: data[k] for k in cls._ARRAYS}
+        return cls(
+            scenario=Scenario.from_dict(meta["scenario"]),
+            options=meta["options"],
+            status=list(meta["status"]),
+            metrics=meta["metrics"],
+            **arrays,
+        )
+
+
+def machine() -> str:
+    """A one-line description of this machine (CPU model, cores, OS) for reports."""
+    cpu = platform.processor() or platform.machine()
+    try:
+        with open("/proc/cpuinfo", encoding="utf-8") as fh:
+            cpu = next(ln.split(":", 1)[1].strip() for ln in fh if ln.startswith("model name"))
+    except (OSError, StopIteration):
+        pass
+    return f"{cpu}, {os.cpu_count()} cores, {platform.system()} {platform.release()}"
+
+
+def run_loop(
+    scenario: Scenario,
+    planner: Any,
+    estimator: Estimator,
+    *,
+    update: bool = True,
+    seed: int = 0,
+    progress: bool = False,
+    options: dict[str, Any] | None = None,
+) -> SimResult:
+    """Run Param-Plan with the given planner and estimator objects.
+
+    :func:`simulate` builds fimrs's own; benchmarks pass reference implementations with the
+    same ``solve(x, theta, P_theta, t)`` and ``predict(u, dt, pose)``/``update(y)`` interfaces.
+
+    Parameters
+    ----------
+    scenario : Scenario
+    planner : object
+        ``planner.solve(x, theta, P_theta, t=t)`` returning a plan (see ``fimrs.NMPC``).
+    estimator : Estimator
+    update : bool
+        Feed the estimator's latest ``θ̂, P_θ`` to the planner; otherwise the initial guess and
+        prior are used throughout (the estimator still runs and is recorded).
+    seed : int
+        Seed of the measurement noise; everything else is deterministic.
+    progress : bool
+        Show a tqdm progress bar over planning steps.
+    options : dict, optional
+        Recorded in the result.
+    """
+    sc = scenario
+    model = sc.build_model()
+    measured = np.asarray(model.measured)
+    pose_idx = np.asarray(model.pose_indices)
+    theta_true = np.asarray(sc.truth.theta)
+    theta0 = np.asarray(sc.estimator.theta0)
+    P0 = sc.P_theta0
+    dt_meas = sc.dt_meas
+    n_meas = sc.measurements_per_step
+    n_truth = int(round(dt_meas / sc.truth.dt))
+    n_plan = int(round(sc.t_final / sc.planner.dt))
+    sigma_y = np.sqrt(np.diag(sc.Sigma))
+    rng = np.random.default_rng(seed)
+    x = sc.x0.copy()
+
+    t_s, x_s, u_s, y_s = [0.0], [x.copy()], [], []
+    th_s, sd_s, nis_s = [np.array(estimator.theta)], [np.array(estimator.theta_std)], []
+    rec: dict[str, list[Any]] = {
+        k: [] for k in ("t_plan", "u_plan", "gamma", "cost", "tracking_cost", "info_cost",
+                        "solve_time", "iterations", "status", "theta_planner")
+    }
+    region = sc.goal_region
+
+    from tqdm.auto import tqdm
+
+    bar = tqdm(total=n_plan, disable=not progress, desc=sc.name, unit="plan", leave=False)
+    try:
+        for k in range(n_plan):
+            t = k * sc.planner.dt
+            if update:
+                theta_p, P_p = np.array(estimator.theta), np.array(estimator.P_theta)
+            else:
+                theta_p, P_p = theta0, P0
+            t0 = time.perf_counter()
+            plan = planner.solve(x, theta_p, P_p, t=t)
+            wall = time.perf_counter() - t0
+            u = np.asarray(plan.u0, dtype=float).copy()
+            rec["t_plan"].append(t)
+            rec["u_plan"].append(u)
+            rec["gamma"].append(float(plan.gamma))
+            rec["cost"].append(float(plan.cost))
+            rec["tracking_cost"].append(float(plan.tracking_cost))
+            rec["info_cost"].append(float(plan.info_cost))
+            rec["solve_time"].append(float(getattr(plan, "solve_time", wall)))
+            rec["iterations"].append(int(plan.iterations))
+            rec["status"].append(str(plan.status))
+            rec["theta_planner"].append(theta_p.copy())
+
+            for j in range(n_meas):
+                pose = x[pose_idx].copy()
+                x = np.asarray(model.step(x, u, theta_true, dt_meas, substeps=n_truth))
+                y = x[measured] + sigma_y * rng.standard_normal(measured.size)
+                estimator.predict(u, dt_meas, pose)
+                estimator.update(y)
+                t_s.append(t + (j + 1) * dt_meas)
+                x_s.append(x.copy())
+                u_s.append(u)
+                y_s.append(y)
+                th_s.append(np.array(estimator.theta))
+                sd_s.append(np.array(estimator.theta_std))
+                nis_s.append(float(estimator.nis))
+            bar.update(1)
+            if region.stop:
+                err = goal_errors(sc.model.kind, x[None, :], sc.x_goal)
+                if in_goal_region(err, region)[0]:
+                    break
+    finally:
+        bar.close()
+
+    arrays = {k: np.asarray(v) for k, v in rec.items() if k != "status"}
+    result = SimResult(
+        scenario=sc,
+        options={**(options or {}), "update": update, "seed": seed, "machine": machine()},
+        t=np.asarray(t_s),
+        x=np.asarray(x_s),
+        u=np.asarray(u_s).reshape(-1, model.nu),
+        y=np.asarray(y_s).reshape(-1, measured.size),
+        theta_hat=np.asarray(th_s),
+        theta_std=np.asarray(sd_s),
+        nis=np.asarray(nis_s),
+        status=rec["status"],
+        **arrays,
+    )
+    result.metrics = summarize(
+        kind=sc.model.kind, t=result.t, x=result.x, u=result.u, x_goal=sc.x_goal,
+        region=region, theta_true=theta_true, theta_hat=result.theta_hat,
+        theta_std=result.theta_std, param_names=list(model.param_names),
+        input_names=list(model.input_names), nis=result.nis, solve_time=result.solve_time,
+        iterations=result.iterations, status=result.status,
+    )
+    return result
+
+
+def simulate(
+    scenario: Scenario | str | Path,
+    *,
+    info: bool = True,
+    update: bool = True,
+    seed: int = 0,
+    planner: str = "rti",
+    progress: bool = False,
+) -> SimResult:
+    """Simulate the scenario's closed loop (the paper's Param-Plan).
+
+    Parameters
+    ----------
+    scenario : Scenario, str or Path
+        A scenario, or a name/path for :func:`fimrs.load_scenario`.
+    info : bool
+        Information weighting on (the scenario's γ schedule) or off (γ = 0).
+    update : bool
+        Plan with the UKF's latest ``θ̂, P_θ`` (True) or the frozen initial guess (False).
+    seed : int
+        Measurement-noise seed; the same seed gives the same result (except wall-clock
+        solve times).
+    planner : {"rti", "sqp", "ipopt"}
+        ``fimrs.NMPC`` mode, or the casadi/IPOPT reference planner.
+    progress : bool
+        Show a progress bar.
+
+    Returns
+    -------
+    SimResult
+    """
+    from fimrs.scenario import load_scenario
+
+    sc = scenario if isinstance(scenario, Scenario) else load_scenario(scenario)
+    nmpc = build_planner(sc, info=info, planner=planner)
+    ukf = build_estimator(sc)
+    return run_loop(
+        sc, nmpc, ukf, update=update, seed=seed, progress=progress,
+        options={"info": info, "planner": planner},
+    )
