@@ -135,14 +135,25 @@ def plot_trajectory(results: Any, *, markers: int = 12) -> Figure:
     first = next(iter(rs.values()))
     from matplotlib.figure import Figure
 
-    fig = Figure(figsize=(6.5, 5.5), layout="constrained")
     three_d = first.scenario.model.kind == "RigidBody6"
-    ax = fig.add_subplot(projection="3d") if three_d else fig.add_subplot()
+    if three_d:
+        fig = Figure(figsize=(6.5, 5.5), layout="constrained")
+        ax = fig.add_subplot(projection="3d")
+    else:
+        # the heading over time next to the path: the excitation is a few degrees of yaw
+        fig = Figure(figsize=(11.0, 4.5), layout="constrained")
+        ax, ax_psi = fig.subplots(1, 2, width_ratios=[1.2, 1.0])
+        for i, (label, r) in enumerate(rs.items()):
+            ax_psi.plot(r.t, np.degrees(r.x[:, 2]), color=f"C{i}", lw=1.3, label=label)
+        ax_psi.set_xlabel("t [s]")
+        ax_psi.set_ylabel("heading ψ [deg]")
+        ax_psi.grid(alpha=0.3)
+        ax_psi.set_title("heading")
     span = max(float(np.ptp(r.x[:, :3 if three_d else 2], axis=0).max()) for r in rs.values())
-    arrow = 0.12 * max(span, 1e-3)
+    arrow = (0.07 if three_d else 0.12) * max(span, 1e-3)
     for i, (label, r) in enumerate(rs.items()):
         c = f"C{i}"
-        idx = _arc_indices(r.x[:, :3 if three_d else 2], markers)
+        idx = _arc_indices(r.x[:, :3 if three_d else 2], markers if not three_d else 8)
         if three_d:
             p = r.x[:, :3]
             ax.plot(p[:, 0], p[:, 1], p[:, 2], color=c, lw=1.4, label=label)
