@@ -75,7 +75,14 @@ pub type RigidBody6Ukf = Ukf<RigidBody6, 10, 6>;
 pub type Planar3Ukf = Ukf<Planar3, 5, 3>;
 
 /// Default velocity process noise as a fraction of `R` (per predict call).
-pub const DEFAULT_Q_VELOCITY: f64 = 1e-4;
+///
+/// Not smaller, although the model is exact: a Gaussian filter on the bilinear
+/// gyroscopic coupling `(Izz − Iyy) ωy ωz` linearizes at its noisy estimate of
+/// a zero rate and gains information the data do not hold. In the paper's 6DoF
+/// setup without torque about z (σ = 5 mm/s, 0.005 rad/s, 100 s at 10 Hz,
+/// rates ≈ 0.1 rad/s) σ(Izz) fell to 58 % of its prior with `1e-4 R` and stays
+/// at 99 % with `1e-2 R`, while the excited parameters still reach 0.5–6 %.
+pub const DEFAULT_Q_VELOCITY: f64 = 1e-2;
 /// Default parameter random walk: standard deviation per predict call
 /// relative to `θ₀` (a 0.001 % step: about 0.03 % after 1,000 steps).
 pub const DEFAULT_Q_THETA_RELATIVE: f64 = 1e-5;

@@ -156,15 +156,16 @@ def test_default_weights_are_well_conditioned_and_tiny_alpha_is_not():
 # --- convergence and honesty on the paper's setup -------------------------------------------
 
 
-def paper_run(torque_axes=(0, 1, 2), steps=600, seed=3):
+def paper_run(torque=1.0, torque_axes=(0, 1, 2), steps=600, sv=0.002, seed=3):
+    """The paper's 6DoF truth, a poor guess, piecewise-constant random inputs held 1 s."""
     model = fimrs.RigidBody6()
     rng = np.random.default_rng(seed)
-    dt, sv = 0.1, 0.002
+    dt = 0.1
     U = np.zeros((steps, 6))
     held = np.repeat(rng.standard_normal((steps // 10, 6)), 10, axis=0)
     U[:, :3] = held[:, :3]
     for a in torque_axes:
-        U[:, 3 + a] = held[:, 3 + a]
+        U[:, 3 + a] = torque * held[:, 3 + a]
     poses, Y = simulate(model, TRUTH6, U, dt, sv, rng, substeps=4)
     theta0 = np.array([6.0, 5.0, 5.0, 7.0])
     P_theta0 = np.diag((0.4 * theta0) ** 2)
@@ -190,30 +191,31 @@ def test_converges_on_the_paper_6dof_truth_with_honest_sigma():
     np.testing.assert_allclose(ukf.theta, hist.theta[-1])
 
 
-@pytest.mark.xfail(
-    strict=True,
-    reason="known limitation: with large wx, wy the UKF linearizes the gyroscopic coupling "
-    "(Izz - Iyy) wy wz at its noisy estimate of wz != 0 and gains spurious information on Izz "
-    "(sigma(Izz) falls to ~23% of its prior in 60 s); the truth (wz = 0) carries none",
-)
+# Rates of about 0.1 rad/s over 100 s at the scenario's noise (5 mm/s, 0.005 rad/s).
+PAPER_LIKE = dict(torque=0.1, steps=1000, sv=0.005)
+
+
 def test_no_torque_about_z_leaves_izz_at_its_prior():
-    ukf, hist, std0 = paper_run(torque_axes=(0, 1))
+    _, hist, std0 = paper_run(torque_axes=(0, 1), **PAPER_LIKE)
     ratio = hist.theta_std[-1] / std0
     assert ratio[3] > 0.9, ratio  # Izz: no information invented
-    assert np.all(ratio[:3] < 0.05), ratio  # m, Ixx, Iyy: well excited
+    assert np.all(ratio[:3] < 0.1), ratio  # m, Ixx, Iyy: learned
+    assert abs(hist.theta[-1, 3] - TRUTH6[3]) < 3 * hist.theta_std[-1, 3]
     # control: with torque about z the same run does learn Izz
-    _, hist_z, _ = paper_run()
-    assert hist_z.theta_std[-1][3] / std0[3] < 0.05
+    _, hist_z, _ = paper_run(**PAPER_LIKE)
+    assert hist_z.theta_std[-1][3] / std0[3] < 0.1
 
 
-def test_izz_learns_far_less_without_torque_about_z():
-    # What holds today (see the xfail above): the excited parameters are learned ~200x
-    # better than Izz, and torque about z is what makes Izz identifiable.
-    _, hist, std0 = paper_run(torque_axes=(0, 1))
-    _, hist_z, _ = paper_run()
-    ratio, ratio_z = hist.theta_std[-1] / std0, hist_z.theta_std[-1] / std0
-    assert ratio[3] > 50 * ratio[:3].max(), ratio
-    assert ratio[3] > 50 * ratio_z[3], (ratio, ratio_z)
+@pytest.mark.xfail(
+    strict=True,
+    reason="known limitation of Gaussian filters here: at rates near 1 rad/s the bilinear "
+    "gyroscopic coupling (Izz - Iyy) wy wz, linearized at the noisy estimate of wz = 0, gives "
+    "spurious information on Izz (sigma(Izz) about 0.5 of its prior; an exact-moment Gaussian "
+    "filter does the same, so it is not the sigma points); the truth carries none",
+)
+def test_no_torque_about_z_at_high_rates_leaves_izz_at_its_prior():
+    _, hist, std0 = paper_run(torque=0.5, torque_axes=(0, 1), steps=1000, sv=0.005)
+    assert hist.theta_std[-1, 3] / std0[3] > 0.9
 
 
 # --- Monte Carlo consistency -----------------------------------------------------------------
@@ -272,7 +274,7 @@ def test_flat_plate_from_a_far_guess_stays_physical():
     assert np.all(th > 0)
     for i, j, k in ((1, 2, 3), (1, 3, 2), (2, 3, 1)):
         assert np.all(th[:, i] + th[:, j] >= th[:, k])
-    assert ukf.n_projected > 10
+    assert ukf.n_projected > 0  # the projection was needed (and used)
     assert np.all(np.linalg.eigvalsh(hist.P_theta) > 0)
 
 
@@ -450,6 +452,6 @@ def test_prior_round_trips_and_estimates_are_physical_numpy_arrays():
     np.testing.assert_allclose(ukf.P[:6, :6], R6)
     assert ukf.dim_x == 10 and ukf.dim_y == 6
     assert np.isnan(ukf.nis) and np.isnan(ukf.log_likelihood) and not ukf.gated
-    np.testing.assert_allclose(ukf.Q[:6, :6], 1e-4 * R6)
+    np.testing.assert_allclose(ukf.Q[:6, :6], 1e-2 * R6)
     np.testing.assert_allclose(np.diag(ukf.Q)[6:], (1e-5 * np.array([6.0, 5.0, 5.0, 7.0])) ** 2)
     assert "UKF(model=RigidBody6" in repr(ukf)

@@ -52,7 +52,7 @@ macro_rules! with_ukf {
 /// Q : array_like, shape (n, n), optional
 ///     Process noise of the joint state ``[v, theta]`` added per ``predict``
 ///     call (symmetric positive semi-definite). Default
-///     ``diag(1e-4 * R, (1e-5 * theta0)**2)``.
+///     ``diag(1e-2 * R, (1e-5 * theta0)**2)``.
 /// R : array_like, shape (ny, ny)
 ///     Measurement noise covariance (symmetric positive definite). Required.
 /// alpha, beta, kappa : float, optional
