@@ -7,6 +7,7 @@ pyplot, so it works headless; :func:`save_all` writes the standard set as PNGs.
 
 from __future__ import annotations
 
+import re
 from collections.abc import Mapping
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
@@ -228,7 +229,7 @@ def save_all(
         "trajectory": plot_trajectory(rs),
     }
     for label, r in rs.items():
-        slug = "".join(ch if ch.isascii() and ch.isalnum() else "-" for ch in label).strip("-")
+        slug = re.sub(r"[^A-Za-z0-9]+", "-", label).strip("-")
         figs[f"inputs-{slug}"] = plot_inputs(r)
     paths = []
     for name, fig in figs.items():

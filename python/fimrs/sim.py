@@ -392,6 +392,14 @@ def simulate(
     Returns
     -------
     SimResult
+
+    Raises
+    ------
+    fimrs.FimrsError
+        Bad scenario or settings (a ``ValueError``).
+    fimrs.NumericalError
+        The estimator's covariance lost positive definiteness; planner failures are not
+        raised but recorded in ``SimResult.status``.
     """
     from fimrs.scenario import load_scenario
 

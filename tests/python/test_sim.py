@@ -158,3 +158,15 @@ def test_plots_write_pngs(short3: fimrs.Scenario, tmp_path: Path) -> None:
     fig = fimrs.plots.plot_trajectory(simulate(
         fimrs.load_scenario("paper-6dof").updated({"t_final": 2.0, "planner": {"horizon": 5}})))
     assert fig.axes[0].name == "3d"
+
+
+def test_astrobee_body_frame_loop_converges() -> None:
+    """The Astrobee-scale scenario (body-frame thrust, 0.15 kg m², 2 Hz planning) runs and
+    approaches the goal within its small thrust limits."""
+    sc = fimrs.load_scenario("astrobee").updated({"t_final": 20.0, "planner": {"horizon": 20}})
+    r = simulate(sc)
+    err = r.errors
+    assert err["position"][-1] < 0.1 * err["position"][0]
+    assert err["attitude_deg"][-1] < 0.1 * err["attitude_deg"][0]
+    assert np.all(np.abs(r.u) <= np.asarray(sc.planner.u_max) + 1e-9)
+    assert abs(r.metrics["theta_error_pct"]["m"]) < 5.0
