@@ -23,11 +23,13 @@
 //! Why not a parametrization that satisfies the triangle inequalities by
 //! construction (the log of the principal second moments `Σx = (Iyy + Izz −
 //! Ixx)/2`, ..., i.e. the log-Cholesky pseudo-inertia of Rucker & Wensing,
-//! RA-L 2022)? It mixes every inertia into every coordinate, and in the
-//! paper's setup without torque about z it made the filter shrink σ(Izz) to
-//! 5 % of its prior, against 23 % in log θ (both are spurious: see the
-//! xfail test on unexcited axes; log θ keeps the unexcited parameter on a
-//! coordinate axis and invents much less).
+//! RA-L 2022)? It mixes every inertia into every coordinate. In the paper's
+//! setup without torque about z (rates near 1 rad/s, velocity process noise
+//! `1e-4 R`) it made the filter shrink σ(Izz) to 5 % of its prior, against 23 %
+//! in log θ, where the unexcited parameter stays on a coordinate axis. Both
+//! are spurious information from the bilinear gyroscopic coupling; the
+//! default velocity process noise (see `DEFAULT_Q_VELOCITY`) and the tests on
+//! unexcited axes deal with the rest.
 
 use crate::error::{check_finite, check_len, FimError, Result};
 use crate::model::{Model, Planar3, RigidBody6, MAXN};
