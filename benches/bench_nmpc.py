@@ -16,9 +16,11 @@ from θ̂ = [12, 5, 5, 13] with σ = 3.
 ``--estimator frozen`` keeps θ̂ and P_θ at the initial guess (the paper's no-update case: the
 information term keeps pulling, the hard case); ``proxy`` (default) stands in for the UKF
 (see :func:`run_loop`). The first step (the cold start) is reported separately; medians are
-over the warm steps. Run ``python benches/bench_nmpc.py [--steps 30] [--estimator proxy|frozen]
-[--no-ipopt] [--coupled]``. Targets (issue 4): rti <= 5 ms, sqp <= 20 ms median, >= 6x faster
-than warm-started IPOPT.
+over the warm steps. ``--scenario paper-6dof`` adds the shipped scenario's full closed loop
+(``fimrs.sim.simulate``: truth, UKF updates, NMPC; ``--scenario-ipopt`` includes IPOPT there).
+Run ``python benches/bench_nmpc.py [--steps 30] [--estimator proxy|frozen] [--no-ipopt]
+[--coupled] [--scenario paper-6dof [--scenario-ipopt]]``. Targets (issue 4): rti <= 5 ms,
+sqp <= 20 ms median, >= 6x faster than warm-started IPOPT.
 """
 
 from __future__ import annotations
@@ -154,6 +156,14 @@ def main() -> None:
         default="proxy",
         help="how θ̂ and P_θ evolve over the loop (see run_loop)",
     )
+    ap.add_argument(
+        "--scenario",
+        default="",
+        help="also run this shipped scenario's full loop (e.g. paper-6dof)",
+    )
+    ap.add_argument(
+        "--scenario-ipopt", action="store_true", help="include IPOPT in the scenario loop (slow)"
+    )
     args = ap.parse_args()
     print(f"estimator: {args.estimator}")
 
@@ -199,7 +209,33 @@ def main() -> None:
         for name, m in [*med_a.items(), *med_b.items()]:
             if name not in ("ipopt", "sqp (ref)"):
                 print(f"  {name:14s} {med_a['ipopt'] / m:6.1f}x")
+    if args.scenario:
+        scenario_loop(args.scenario, with_ipopt=args.scenario_ipopt)
     print("\ntargets: rti <= 5 ms, sqp <= 20 ms median, >= 6x faster than warm-started IPOPT")
+
+
+def scenario_loop(name: str, with_ipopt: bool) -> None:
+    """The shipped scenario's full closed loop (truth, UKF updates, NMPC): planner times."""
+    from fimrs.sim import simulate
+
+    print(f"\n== scenario {name}: fimrs.sim.simulate (UKF updates, γ on), all planning steps ==")
+    med = {}
+    for planner in ("rti", "sqp", *(("ipopt",) if with_ipopt else ())):
+        r = simulate(name, planner=planner)
+        st = np.asarray(r.solve_time) * 1e3
+        med[planner] = float(np.median(st[1:]))
+        sts = {s: r.status.count(s) for s in sorted(set(r.status))}
+        print(
+            f"  {planner:6s} steps {st.size}, cold {st[0]:.1f} ms, median {med[planner]:.2f} ms, "
+            f"p90 {np.percentile(st[1:], 90):.2f} ms, max {st.max():.1f} ms, "
+            f"median iterations {np.median(r.iterations):.0f}, {sts}; "
+            f"final σ_θ {np.array2string(r.theta_std[-1], precision=3)}"
+        )
+    if with_ipopt:
+        for planner in ("rti", "sqp"):
+            print(
+                f"  speed-up of {planner} over IPOPT (medians): {med['ipopt'] / med[planner]:.1f}x"
+            )
 
 
 if __name__ == "__main__":
