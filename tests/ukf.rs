@@ -4,8 +4,8 @@
 //! poor start.
 
 use fimrs::ukf::{
-    chi2_cdf, chi2_quantile, MerweWeights, PhysicalParameters, Planar3Ukf, RigidBody6Ukf,
-    UkfOptions,
+    chi2_cdf, chi2_quantile, to_eta, to_theta, MerweWeights, PhysicalParameters, Planar3Ukf,
+    RigidBody6Ukf, UkfOptions,
 };
 use fimrs::{FimError, ForceFrame, Planar3, RigidBody6};
 use nalgebra::{DMatrix, DVector};
@@ -114,43 +114,22 @@ fn chi2_quantiles_match_tables() {
     assert!(chi2_quantile(0.5, 0).is_err());
 }
 
-/// `g`, its Jacobian and inverse Jacobian against finite differences.
-fn check_parametrization<M: PhysicalParameters>(theta: &[f64]) {
-    let np = M::NP;
-    let mut eta = vec![0.0; np];
-    M::to_eta(theta, &mut eta);
-    let mut back = vec![0.0; np];
-    M::to_theta(&eta, &mut back);
-    for i in 0..np {
+/// `η = log θ` round trip.
+fn check_parametrization(theta: &[f64]) {
+    let mut eta = vec![0.0; theta.len()];
+    to_eta(theta, &mut eta);
+    let mut back = vec![0.0; theta.len()];
+    to_theta(&eta, &mut back);
+    for i in 0..theta.len() {
         assert!((back[i] - theta[i]).abs() < 1e-13 * theta[i]);
-    }
-    let (mut j, mut g) = (vec![0.0; np * np], vec![0.0; np * np]);
-    M::jacobian(&eta, &mut j);
-    M::inverse_jacobian(&eta, &mut g);
-    let (jm, gm) = (
-        DMatrix::from_row_slice(np, np, &j),
-        DMatrix::from_row_slice(np, np, &g),
-    );
-    assert!((&jm * &gm - DMatrix::identity(np, np)).amax() < 1e-13);
-    let h = 1e-6;
-    for k in 0..np {
-        let (mut ep, mut em) = (eta.clone(), eta.clone());
-        ep[k] += h;
-        em[k] -= h;
-        let (mut tp, mut tm) = (vec![0.0; np], vec![0.0; np]);
-        M::to_theta(&ep, &mut tp);
-        M::to_theta(&em, &mut tm);
-        for i in 0..np {
-            let fd = (tp[i] - tm[i]) / (2.0 * h);
-            assert!((fd - jm[(i, k)]).abs() < 1e-7 * (1.0 + fd.abs()));
-        }
+        assert_eq!(eta[i], theta[i].ln());
     }
 }
 
 #[test]
 fn parametrization_and_projection_keep_parameters_physical() {
-    check_parametrization::<RigidBody6>(&TRUTH);
-    check_parametrization::<Planar3>(&[9.7, 10.0]);
+    check_parametrization(&TRUTH);
+    check_parametrization(&[9.7, 10.0]);
     // Non-physical θ are rejected with the violated inequality named; a flat
     // body (equality) is physical.
     let e = RigidBody6::check_physical("theta0", &[1.0, 1.0, 1.0, 2.5]).unwrap_err();
@@ -519,7 +498,7 @@ fn monte_carlo_nees_and_nis_are_consistent() {
             let xi: Vec<f64> = (0..n).map(|_| rng.normal()).collect();
             let zt = f.filter_mean() + l * nalgebra::SVector::<f64, 10>::from_column_slice(&xi);
             let mut th = [0.0; 4];
-            RigidBody6::to_theta(&zt.as_slice()[6..], &mut th);
+            to_theta(&zt.as_slice()[6..], &mut th);
             if RigidBody6::check_physical("truth", &th).is_ok() {
                 break (zt, th);
             }

@@ -61,7 +61,7 @@ mod physical;
 mod sigma;
 
 pub use chi2::{chi2_cdf, chi2_quantile};
-pub use physical::PhysicalParameters;
+pub use physical::{to_eta, to_theta, PhysicalParameters};
 pub use sigma::{MerweWeights, DEFAULT_ALPHA, DEFAULT_BETA, DEFAULT_KAPPA};
 
 use crate::error::{check_finite, check_len, check_spd, FimError, Result};
@@ -321,11 +321,9 @@ impl<M: PhysicalParameters, const N: usize, const NY: usize> Ukf<M, N, NY> {
 
         // Prior in filter coordinates: η₀ = g⁻¹(θ₀), P_η = J⁻¹ P_θ J⁻ᵀ.
         let mut eta = [0.0; MAXN];
-        M::to_eta(theta0, &mut eta[..np]);
-        let mut jac = [0.0; MAXN * MAXN];
-        M::inverse_jacobian(&eta[..np], &mut jac);
-        let jinv = DMatrix::from_row_slice(np, np, &jac[..np * np]);
-        let p_eta = &jinv * &p_theta * jinv.transpose();
+        to_eta(theta0, &mut eta[..np]);
+        // d log θ = dθ / θ
+        let p_eta = DMatrix::from_fn(np, np, |i, k| p_theta[(i, k)] / (theta0[i] * theta0[k]));
 
         let mut z = SVector::<f64, N>::zeros();
         let mut p = SMatrix::<f64, N, N>::zeros();
@@ -435,7 +433,7 @@ impl<M: PhysicalParameters, const N: usize, const NY: usize> Ukf<M, N, NY> {
             x[i] = s[k];
         }
         let mut theta = [0.0; MAXN];
-        M::to_theta(&s.as_slice()[NY..], &mut theta[..np]);
+        to_theta(&s.as_slice()[NY..], &mut theta[..np]);
         let mut out = [0.0; MAXN];
         rk4(
             &self.model,
@@ -482,8 +480,8 @@ impl<M: PhysicalParameters, const N: usize, const NY: usize> Ukf<M, N, NY> {
             e += di;
         }
         e *= w.wi;
-        let t_inv = self.to_filter();
-        let mut p = t_inv * self.q * t_inv.transpose();
+        let t = self.to_physical();
+        let mut p = self.q.component_div(&(t * t.transpose()));
         for di in d {
             p.ger(w.wi, di, di, 1.0);
         }
@@ -546,7 +544,7 @@ impl<M: PhysicalParameters, const N: usize, const NY: usize> Ukf<M, N, NY> {
     fn project(z: &mut SVector<f64, N>, p: &SMatrix<f64, N, N>) -> bool {
         let np = Self::NP;
         let mut theta = [0.0; MAXN];
-        M::to_theta(&z.as_slice()[NY..], &mut theta[..np]);
+        to_theta(&z.as_slice()[NY..], &mut theta[..np]);
         let mut p_theta = [0.0; MAXN * MAXN];
         for i in 0..np {
             for k in 0..np {
@@ -555,7 +553,7 @@ impl<M: PhysicalParameters, const N: usize, const NY: usize> Ukf<M, N, NY> {
         }
         match M::project(&theta[..np], &p_theta[..np * np]) {
             Some(t) => {
-                M::to_eta(&t[..np], &mut z.as_mut_slice()[NY..]);
+                to_eta(&t[..np], &mut z.as_mut_slice()[NY..]);
                 true
             }
             None => false,
@@ -626,42 +624,24 @@ impl<M: PhysicalParameters, const N: usize, const NY: usize> Ukf<M, N, NY> {
         Ok(h)
     }
 
-    /// `T = diag(I, ∂θ/∂η)` at the current mean.
-    fn to_physical(&self) -> SMatrix<f64, N, N> {
-        let mut jac = [0.0; MAXN * MAXN];
-        M::jacobian(&self.z.as_slice()[NY..], &mut jac);
-        Self::block(&jac)
-    }
-
-    /// `T⁻¹ = diag(I, ∂η/∂θ)` at the current mean.
-    fn to_filter(&self) -> SMatrix<f64, N, N> {
-        let mut jac = [0.0; MAXN * MAXN];
-        M::inverse_jacobian(&self.z.as_slice()[NY..], &mut jac);
-        Self::block(&jac)
-    }
-
-    fn block(jac: &[f64]) -> SMatrix<f64, N, N> {
-        let np = Self::NP;
-        let mut t = SMatrix::<f64, N, N>::identity();
-        for i in 0..np {
-            for k in 0..np {
-                t[(NY + i, NY + k)] = jac[i * np + k];
-            }
-        }
-        t
+    /// The diagonal of `T = ∂[v, θ]/∂[v, η] = diag(I, θ)` at the current mean.
+    fn to_physical(&self) -> SVector<f64, N> {
+        let mut d = SVector::<f64, N>::repeat(1.0);
+        to_theta(&self.z.as_slice()[NY..], &mut d.as_mut_slice()[NY..]);
+        d
     }
 
     /// Joint mean in physical coordinates, `[v, θ]` with `θ = g(η̂)`.
     pub fn x(&self) -> SVector<f64, N> {
         let mut x = self.z;
-        M::to_theta(&self.z.as_slice()[NY..], &mut x.as_mut_slice()[NY..]);
+        to_theta(&self.z.as_slice()[NY..], &mut x.as_mut_slice()[NY..]);
         x
     }
 
-    /// Joint covariance in physical coordinates, `T P Tᵀ` (delta method).
+    /// Joint covariance in physical coordinates, `T P Tᵀ` with `T = diag(I, θ)` (delta method).
     pub fn p(&self) -> SMatrix<f64, N, N> {
-        let t = self.to_physical();
-        t * self.p * t.transpose()
+        let d = self.to_physical();
+        self.p.component_mul(&(d * d.transpose()))
     }
 
     /// Parameter estimate `θ̂ = g(η̂)` (always physical).
@@ -695,7 +675,7 @@ impl<M: PhysicalParameters, const N: usize, const NY: usize> Ukf<M, N, NY> {
         check_finite("x_true", x_true)?;
         M::check_physical("x_true parameters", &x_true[NY..])?;
         let mut z = SVector::<f64, N>::from_column_slice(x_true);
-        M::to_eta(&x_true[NY..], &mut z.as_mut_slice()[NY..]);
+        to_eta(&x_true[NY..], &mut z.as_mut_slice()[NY..]);
         let e = z - self.z;
         let w = self
             .l

@@ -3,8 +3,9 @@
 use super::convert::{array, read, square, vector, IntoPyResult};
 use super::models::AnyModel;
 use crate::model::Model;
+use crate::model::MAXN;
 use crate::ukf::{History, Planar3Ukf, RigidBody6Ukf, UkfOptions, DEFAULT_ALPHA};
-use numpy::PyArrayDyn;
+use numpy::{PyArray1, PyArrayDyn, PyArrayMethods};
 use pyo3::prelude::*;
 
 /// The core filter behind a `fimrs.UKF`. Both variants stay inline: one is
@@ -119,6 +120,23 @@ fn matrix<'py, const R: usize, const C: usize>(
     array(py, m.transpose().iter().copied().collect(), &[R, C])
 }
 
+/// Read a length-`out.len()` float vector into `out`. Contiguous float64
+/// arrays take a fast path (the per-step calls are this binding's hot path);
+/// everything else, including every error, goes through [`vector`].
+fn read_into(obj: &Bound<'_, PyAny>, what: &str, out: &mut [f64]) -> PyResult<()> {
+    if let Ok(a) = obj.cast::<PyArray1<f64>>() {
+        let ro = a.readonly();
+        if let Ok(v) = ro.as_slice() {
+            if v.len() == out.len() && v.iter().all(|x| x.is_finite()) {
+                out.copy_from_slice(v);
+                return Ok(());
+            }
+        }
+    }
+    out.copy_from_slice(&vector(obj, what, out.len())?);
+    Ok(())
+}
+
 fn optional<'py>(
     obj: Option<&Bound<'py, PyAny>>,
     f: impl FnOnce(&Bound<'py, PyAny>) -> PyResult<Vec<f64>>,
@@ -197,9 +215,10 @@ impl PyUkf {
     #[pyo3(text_signature = "($self, u, dt, pose)")]
     fn predict(&mut self, u: &Bound<'_, PyAny>, dt: f64, pose: &Bound<'_, PyAny>) -> PyResult<()> {
         let (nu, npose, _, _) = self.dims();
-        let u = vector(u, "u", nu)?;
-        let pose = vector(pose, "pose", npose)?;
-        with_ukf!(&mut self.inner, |f| f.predict(&u, dt, &pose)).py()
+        let (mut ub, mut pb) = ([0.0; MAXN], [0.0; MAXN]);
+        read_into(u, "u", &mut ub[..nu])?;
+        read_into(pose, "pose", &mut pb[..npose])?;
+        with_ukf!(&mut self.inner, |f| f.predict(&ub[..nu], dt, &pb[..npose])).py()
     }
 
     /// Measurement update with measured velocities.
@@ -218,8 +237,9 @@ impl PyUkf {
     #[pyo3(text_signature = "($self, y)")]
     fn update(&mut self, y: &Bound<'_, PyAny>) -> PyResult<bool> {
         let (_, _, ny, _) = self.dims();
-        let y = vector(y, "y", ny)?;
-        let inn = with_ukf!(&mut self.inner, |f| f.update(&y)).py()?;
+        let mut yb = [0.0; MAXN];
+        read_into(y, "y", &mut yb[..ny])?;
+        let inn = with_ukf!(&mut self.inner, |f| f.update(&yb[..ny])).py()?;
         Ok(inn.accepted)
     }
 

@@ -67,38 +67,6 @@ pub trait PhysicalParameters: Model {
         Ok(())
     }
 
-    /// `η = log θ`.
-    fn to_eta(theta: &[f64], eta: &mut [f64]) {
-        for (e, t) in eta.iter_mut().zip(theta) {
-            *e = t.ln();
-        }
-    }
-
-    /// `θ = exp η`.
-    fn to_theta(eta: &[f64], theta: &mut [f64]) {
-        for (t, e) in theta.iter_mut().zip(eta) {
-            *t = e.exp();
-        }
-    }
-
-    /// `∂θ/∂η = diag(θ)`, row-major.
-    fn jacobian(eta: &[f64], jac: &mut [f64]) {
-        let n = eta.len();
-        jac[..n * n].iter_mut().for_each(|a| *a = 0.0);
-        for i in 0..n {
-            jac[i * n + i] = eta[i].exp();
-        }
-    }
-
-    /// `∂η/∂θ = diag(θ)⁻¹`, row-major.
-    fn inverse_jacobian(eta: &[f64], jac: &mut [f64]) {
-        let n = eta.len();
-        jac[..n * n].iter_mut().for_each(|a| *a = 0.0);
-        for i in 0..n {
-            jac[i * n + i] = (-eta[i]).exp();
-        }
-    }
-
     /// Project `θ̂` onto the violated constraint, if any, in the metric of
     /// `P_θ` (row-major); returns `None` when `θ̂` is physical.
     fn project(theta: &[f64], p_theta: &[f64]) -> Option<[f64; MAXN]> {
@@ -128,6 +96,20 @@ pub trait PhysicalParameters: Model {
             out[k] = bound * (1.0 - 1e-12);
         }
         Some(out)
+    }
+}
+
+/// `η = log θ` (the filter's coordinates).
+pub fn to_eta(theta: &[f64], eta: &mut [f64]) {
+    for (e, t) in eta.iter_mut().zip(theta) {
+        *e = t.ln();
+    }
+}
+
+/// `θ = exp η`.
+pub fn to_theta(eta: &[f64], theta: &mut [f64]) {
+    for (t, e) in theta.iter_mut().zip(eta) {
+        *t = e.exp();
     }
 }
 
