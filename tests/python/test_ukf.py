@@ -455,3 +455,33 @@ def test_prior_round_trips_and_estimates_are_physical_numpy_arrays():
     np.testing.assert_allclose(ukf.Q[:6, :6], 1e-2 * R6)
     np.testing.assert_allclose(np.diag(ukf.Q)[6:], (1e-5 * np.array([6.0, 5.0, 5.0, 7.0])) ** 2)
     assert "UKF(model=RigidBody6" in repr(ukf)
+
+
+def test_batch_filter_releases_the_gil():
+    import threading
+    import time
+
+    model = fimrs.Planar3()
+    rng = np.random.default_rng(1)
+    steps = 20_000
+    U = rng.standard_normal((steps, 3))
+    Y = 0.01 * rng.standard_normal((steps, 3))
+    poses = np.zeros((steps, 3))
+    ukf = fimrs.UKF(model, [9.7, 10.0], np.eye(2), R=np.eye(3) * 1e-4)
+    window = []
+
+    def work():
+        t0 = time.perf_counter()
+        ukf.batch_filter(U, poses, Y, 0.01)
+        window.extend([t0, time.perf_counter()])
+
+    worker = threading.Thread(target=work)
+    ticks = []
+    worker.start()
+    while worker.is_alive():
+        ticks.append(time.perf_counter())
+    worker.join()
+    t0, t1 = window
+    # The main thread ran Python while the batch was inside Rust: only possible without the GIL.
+    inside = sum(t0 < t < t1 for t in ticks)
+    assert t1 - t0 > 0.01 and inside > 100, (t1 - t0, inside)
