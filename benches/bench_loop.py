@@ -78,7 +78,7 @@ class FilterpyUKF:
         # log θ has variance (σ/θ)² to first order.
         self.f.P = np.diag(np.concatenate([np.diag(scenario.Sigma),
                                            np.square(np.asarray(e.theta_std0) / theta0)]))
-        self.f.Q = np.diag(np.concatenate([np.full(self.nm, e.velocity_process_std**2),
+        self.f.Q = np.diag(np.concatenate([e.velocity_process_fraction * np.diag(scenario.Sigma),
                                            np.full(model.ntheta, e.param_process_std**2)]))
         self.f.R = scenario.Sigma.copy()
         self._nis = float("nan")

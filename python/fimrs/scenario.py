@@ -330,10 +330,11 @@ class EstimatorSpec:
     velocity_noise_std, angular_velocity_noise_std : float
         Measurement noise σ of v (m/s) and ω (rad/s); the truth draws from it, the UKF's ``R``
         and the planner's ``Sigma`` use it.
-    velocity_process_std : float
-        UKF process noise σ on the velocity states per measurement step.
-    param_process_std : tuple of float
-        UKF random-walk σ on each parameter per measurement step (relative to theta0).
+    velocity_process_fraction : float
+        UKF process noise on the velocity states per measurement step, as a fraction of the
+        measurement noise covariance (``Q_vv = fraction · R``).
+    param_process_std : float
+        UKF random-walk σ on each parameter per measurement step, relative to theta0.
     alpha, beta, kappa : float or None
         Sigma-point parameters; None keeps ``fimrs.UKF``'s defaults.
     substeps : int
@@ -345,8 +346,8 @@ class EstimatorSpec:
     theta_std0: tuple[float, ...]
     velocity_noise_std: float
     angular_velocity_noise_std: float
-    velocity_process_std: float = 1e-6
-    param_process_std: float = 0.0
+    velocity_process_fraction: float = 1e-2
+    param_process_std: float = 1e-5
     alpha: float | None = None
     beta: float | None = None
     kappa: float | None = None
@@ -592,7 +593,7 @@ def _parse(data: Mapping[str, Any], name: str | None) -> Scenario:
     e = _take(
         top.get("estimator", {}), "estimator",
         ("rate_hz", "theta0", "theta_std0", "velocity_noise_std", "angular_velocity_noise_std",
-         "velocity_process_std", "param_process_std", "alpha", "beta", "kappa", "substeps"),
+         "velocity_process_fraction", "param_process_std", "alpha", "beta", "kappa", "substeps"),
     )
     estimator = EstimatorSpec(
         rate_hz=_number(e, "estimator", "rate_hz", positive=True),
@@ -602,8 +603,10 @@ def _parse(data: Mapping[str, Any], name: str | None) -> Scenario:
         angular_velocity_noise_std=_number(
             e, "estimator", "angular_velocity_noise_std", positive=True
         ),
-        velocity_process_std=_number(e, "estimator", "velocity_process_std", 1e-6, positive=True),
-        param_process_std=_number(e, "estimator", "param_process_std", 0.0, nonnegative=True),
+        velocity_process_fraction=_number(
+            e, "estimator", "velocity_process_fraction", 1e-2, nonnegative=True
+        ),
+        param_process_std=_number(e, "estimator", "param_process_std", 1e-5, nonnegative=True),
         alpha=_optional_number(e, "estimator", "alpha", positive=True),
         beta=_optional_number(e, "estimator", "beta"),
         kappa=_optional_number(e, "estimator", "kappa"),

@@ -116,7 +116,7 @@ def _ukf_process_noise(scenario: Scenario) -> np.ndarray:
     e = scenario.estimator
     nm = scenario.model.nmeasured
     q = np.concatenate(
-        [np.full(nm, e.velocity_process_std**2),
+        [e.velocity_process_fraction * np.diag(scenario.Sigma)[:nm],
          np.square(e.param_process_std * np.asarray(e.theta0))]
     )
     return np.diag(q)
