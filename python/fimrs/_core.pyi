@@ -1,11 +1,24 @@
 """Type stubs for the Rust extension ``fimrs._core``."""
 
 from collections.abc import Sequence
-from typing import Literal
+from typing import Literal, Self, final
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
+__all__ = [
+    "__version__",
+    "FimrsError",
+    "NumericalError",
+    "QUATERNION_TOLERANCE",
+    "RigidBody6",
+    "Planar3",
+    "Rollout",
+    "fisher_information",
+    "info_cost",
+    "UKF",
+    "UKFHistory",
+]
 __version__: str
 QUATERNION_TOLERANCE: float
 """Accepted ``| |q| - 1 |`` of a state quaternion; beyond it a state is rejected."""
@@ -16,6 +29,7 @@ class FimrsError(ValueError):
 class NumericalError(FimrsError):
     """A numerical failure of a well-posed computation."""
 
+@final
 class Rollout:
     """A trajectory and the exact derivatives of the discrete RK4 map."""
 
@@ -84,6 +98,7 @@ class _Model:
     ) -> Rollout:
         """Rollout with the exact derivatives of the discrete RK4 map."""
 
+@final
 class RigidBody6(_Model):
     """The paper's 6DoF free flyer.
 
@@ -92,15 +107,16 @@ class RigidBody6(_Model):
     body frame (``v' = R(q) F / m``).
     """
 
-    def __init__(self, force_frame: Literal["inertial", "body"] = "inertial") -> None: ...
+    def __new__(cls, force_frame: Literal["inertial", "body"] = "inertial") -> Self: ...
     @property
     def force_frame(self) -> Literal["inertial", "body"]: ...
 
+@final
 class Planar3(_Model):
     """The paper's 3DoF planar free flyer: state ``[px, py, psi, vx, vy, wz]``,
     input ``[Fx, Fy, tz]``, parameters ``[m, Izz]``."""
 
-    def __init__(self) -> None: ...
+    def __new__(cls) -> Self: ...
 
 def fisher_information(
     rollout: Rollout,
@@ -133,6 +149,7 @@ def info_cost(
 ) -> tuple[float, NDArray[np.float64] | None]:
     """Information cost and its exact gradient ``d value / dU``, shape ``(N, nu)``."""
 
+@final
 class UKFHistory:
     """Estimates after each step of ``UKF.batch_filter`` (row ``k``: after update ``k``)."""
 
@@ -162,6 +179,7 @@ class UKFHistory:
     def steps(self) -> int: ...
     def __len__(self) -> int: ...
 
+@final
 class UKF:
     """Unscented Kalman filter for the velocities and mass/inertia parameters of a model.
 
@@ -169,8 +187,8 @@ class UKF:
     ``[v, log theta]`` and projects the mean onto violated triangle inequalities.
     """
 
-    def __init__(
-        self,
+    def __new__(
+        cls,
         model: RigidBody6 | Planar3,
         theta0: ArrayLike,
         P_theta0: ArrayLike,
@@ -184,7 +202,7 @@ class UKF:
         kappa: float = 0.0,
         substeps: int = 1,
         gate: float | None = None,
-    ) -> None: ...
+    ) -> Self: ...
     def predict(self, u: ArrayLike, dt: float, pose: ArrayLike) -> None:
         """Time update over ``dt`` from the known pose at the start of the interval."""
     def update(self, y: ArrayLike) -> bool:
