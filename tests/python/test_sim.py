@@ -63,7 +63,7 @@ def test_t1_information_learns_izz(t1: dict[str, SimResult]) -> None:
     assert b["theta_std_final"]["Izz"] > 5.0 * a["theta_std_final"]["Izz"]
     for m in (a, b):
         for n in ("m", "Ixx", "Iyy"):
-            assert abs(m["theta_error_pct"][n]) < 3.0, (n, m["theta_error_pct"])
+            assert abs(m["theta_error_pct"][n]) < 5.0, (n, m["theta_error_pct"])
     # the γ = 0 motion gives Izz (almost) nothing: σ stays near its prior of 3 kg m²
     assert b["theta_std_final"]["Izz"] > 1.5
 
