@@ -299,16 +299,9 @@ class NMPC:
     def _structure(self) -> tuple[np.ndarray, np.ndarray]:
         """Structural patterns of ``Ã``, ``B̃`` from two generic points."""
         p, m = self.problem, self.problem.model
-        rng = np.random.default_rng(12345)
         A_pat = np.zeros((p.ne, p.ne), dtype=bool)
         B_pat = np.zeros((p.ne, m.nu), dtype=bool)
-        for _ in range(2):
-            x = rng.normal(size=m.nx)
-            if isinstance(m, RigidBody6):
-                x[3:7] /= np.linalg.norm(x[3:7])
-            U = rng.normal(size=(2, m.nu))
-            th = 1.0 + rng.random(m.ntheta)
-            r = m.rollout(x, U, th, p.dt, p.substeps)
+        for r in p.generic_rollouts():
             At, Bt = es.tangent_dynamics(m, r.x, r.A, r.B)
             A_pat |= np.any(At != 0, axis=0)
             B_pat |= np.any(Bt != 0, axis=0)

@@ -219,6 +219,24 @@ class Problem:
         info, _ = self.information(x0, U, theta, prior)
         return track + gamma * info, track, info
 
+    def generic_rollouts(self, count: int = 2, seed: int = 12345) -> list:
+        """Rollouts (two intervals) at random generic states, inputs and parameters.
+
+        Entries of ``A_k``, ``B_k``, ``Θ_k`` that are zero at all of them are structural
+        zeros of the RK4 map (the forward-mode derivatives give exact zeros), which the
+        planners use to fix sparsity patterns.
+        """
+        m = self.model
+        rng = np.random.default_rng(seed)
+        out = []
+        for _ in range(count):
+            x = rng.normal(size=m.nx)
+            if isinstance(m, RigidBody6):
+                x[3:7] /= np.linalg.norm(x[3:7])
+            U = rng.normal(size=(2, m.nu))
+            out.append(m.rollout(x, U, 1.0 + rng.random(m.ntheta), self.dt, self.substeps))
+        return out
+
     def violation(self, X: np.ndarray) -> float:
         """Total keep-out violation ``Σ_k max(0, radius − |r_k − c|)`` over ``x_1..x_N``."""
         v = 0.0

@@ -44,20 +44,14 @@ from fimrs.problem import Problem
 __all__ = ["CasadiNMPC"]
 
 
-def _needed_sensitivities(model, dt: float, substeps: int) -> np.ndarray:
+def _needed_sensitivities(problem: Problem) -> np.ndarray:
     """Boolean ``(nx, ntheta)`` mask of the ``φ`` entries the FIM depends on."""
-    rng = np.random.default_rng(7)
+    model = problem.model
     A_pat = np.zeros((model.nx, model.nx), dtype=bool)
     T_pat = np.zeros((model.nx, model.ntheta), dtype=bool)
-    for _ in range(2):
-        x = rng.normal(size=model.nx)
-        if isinstance(model, RigidBody6):
-            x[3:7] /= np.linalg.norm(x[3:7])
-        r = model.rollout(
-            x, rng.normal(size=(1, model.nu)), 1.0 + rng.random(model.ntheta), dt, substeps
-        )
-        A_pat |= r.A[0] != 0
-        T_pat |= r.theta_jac[0] != 0
+    for r in problem.generic_rollouts():
+        A_pat |= np.any(r.A != 0, axis=0)
+        T_pat |= np.any(r.theta_jac != 0, axis=0)
     rows = np.zeros(model.nx, dtype=bool)
     rows[model.measured] = True
     while True:  # rows that the needed rows depend on
@@ -270,7 +264,7 @@ class CasadiNMPC:
 
         p, m = self.problem, self.problem.model
         nx, nu, nth, N = m.nx, m.nu, m.ntheta, p.N
-        self._phi_mask = _needed_sensitivities(m, p.dt, p.substeps)
+        self._phi_mask = _needed_sensitivities(p)
         self._stage_functions()
         nphi = int(self._phi_mask.sum())
         nf = nth * (nth + 1) // 2
