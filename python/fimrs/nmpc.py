@@ -195,8 +195,8 @@ class NMPC:
     info_mask : sequence of bool, optional
         Only these parameters count in the criterion.
     time_limit : float, optional
-        Wall-time budget per call (s): no new QP is started after it; status
-        ``"time_limit"``.
+        Wall-time budget per call (s): no new SQP iteration is started when the previous
+        one would not fit in the remaining time; status ``"time_limit"``.
     excitation : float, optional
         Amplitude of the excitation probe against the zero-input pitfall, as a fraction
         of the half input range (0 disables it); see Notes.
@@ -438,12 +438,17 @@ class NMPC:
         viol = p.violation(X)
         fresh = True  # roll and g_info belong to U
         status = Status.MAX_ITER
+        last_iteration = last_start = 0.0  # duration and start of the latest SQP iteration
         probed = gamma <= 0 or self.excitation <= 0
         while iterations < max_iter:
-            if deadline is not None and time.perf_counter() > deadline:
+            now = time.perf_counter()
+            if iterations:
+                last_iteration = now - last_start
+            if deadline is not None and now + last_iteration > deadline:
                 status = Status.TIME_LIMIT
                 break
             iterations += 1
+            last_start = now
             if not fresh:
                 try:
                     roll, _, g_info = linearize(U)
