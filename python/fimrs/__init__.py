@@ -14,12 +14,12 @@ Gain", ASTRA 2019.
 from fimrs import gamma, reference
 from fimrs._core import (
     QUATERNION_TOLERANCE,
+    UKF,
     FimrsError,
     NumericalError,
     Planar3,
     RigidBody6,
     Rollout,
-    UKF,
     UKFHistory,
     __version__,
     fisher_information,
