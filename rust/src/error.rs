@@ -31,9 +31,13 @@ pub enum FimError {
         expected: String,
         got: String,
     },
-    /// A matrix that must be symmetric positive definite is not.
-    #[error("{what} must be symmetric positive definite: {reason}")]
-    NotPositiveDefinite { what: String, reason: String },
+    /// A matrix that must be symmetric positive (semi-)definite is not.
+    #[error("{what}: expected {expected}, got {got}")]
+    NotPositiveDefinite {
+        what: String,
+        expected: String,
+        got: String,
+    },
     /// A numerical failure of a computation whose inputs were valid.
     #[error("numerical failure in {what}: {reason}")]
     Numerical { what: String, reason: String },
@@ -57,10 +61,19 @@ impl FimError {
             got: got.to_string(),
         }
     }
-    pub fn not_pd(what: impl Into<String>, reason: impl ToString) -> Self {
+    /// Not symmetric positive definite; `got` says what was found.
+    pub fn not_pd(what: impl Into<String>, got: impl ToString) -> Self {
+        Self::matrix(what, "a symmetric positive definite matrix", got)
+    }
+    /// Not symmetric positive semi-definite; `got` says what was found.
+    pub fn not_psd(what: impl Into<String>, got: impl ToString) -> Self {
+        Self::matrix(what, "a symmetric positive semi-definite matrix", got)
+    }
+    fn matrix(what: impl Into<String>, expected: &str, got: impl ToString) -> Self {
         FimError::NotPositiveDefinite {
             what: what.into(),
-            reason: reason.to_string(),
+            expected: expected.to_string(),
+            got: got.to_string(),
         }
     }
     pub fn numerical(what: impl Into<String>, reason: impl ToString) -> Self {
@@ -95,8 +108,9 @@ pub fn check_finite(what: &str, v: &[f64]) -> Result<()> {
     }
 }
 
-/// Check a row-major `n x n` matrix for symmetry and positive definiteness.
-pub fn check_spd(what: &str, a: &[f64], n: usize) -> Result<nalgebra::DMatrix<f64>> {
+/// Check a row-major `n x n` matrix: shape, finite, symmetric (to 1e-9 of its
+/// largest entry). Returns the symmetrized matrix.
+pub fn check_symmetric(what: &str, a: &[f64], n: usize) -> Result<nalgebra::DMatrix<f64>> {
     if a.len() != n * n {
         return Err(FimError::shape(
             what,
@@ -110,10 +124,11 @@ pub fn check_spd(what: &str, a: &[f64], n: usize) -> Result<nalgebra::DMatrix<f6
     for i in 0..n {
         for j in 0..i {
             if (m[(i, j)] - m[(j, i)]).abs() > 1e-9 * scale {
-                return Err(FimError::not_pd(
+                return Err(FimError::matrix(
                     what,
+                    "a symmetric matrix",
                     format!(
-                        "not symmetric: entry ({i},{j}) = {} but ({j},{i}) = {}",
+                        "entry ({i},{j}) = {} but ({j},{i}) = {}",
                         m[(i, j)],
                         m[(j, i)]
                     ),
@@ -121,12 +136,31 @@ pub fn check_spd(what: &str, a: &[f64], n: usize) -> Result<nalgebra::DMatrix<f6
             }
         }
     }
-    let sym = (&m + m.transpose()) * 0.5;
+    Ok((&m + m.transpose()) * 0.5)
+}
+
+/// Check a row-major `n x n` matrix for symmetry and positive definiteness.
+pub fn check_spd(what: &str, a: &[f64], n: usize) -> Result<nalgebra::DMatrix<f64>> {
+    let sym = check_symmetric(what, a, n)?;
     if nalgebra::Cholesky::new(sym.clone()).is_none() {
         let ev = sym.symmetric_eigenvalues().min();
         return Err(FimError::not_pd(
             what,
-            format!("smallest eigenvalue is {ev:.3e}"),
+            format!("smallest eigenvalue {ev:.3e}"),
+        ));
+    }
+    Ok(sym)
+}
+
+/// Check a row-major `n x n` matrix for symmetry and positive semi-definiteness
+/// (eigenvalues down to `-1e-12` of the largest entry are taken as zero).
+pub fn check_psd(what: &str, a: &[f64], n: usize) -> Result<nalgebra::DMatrix<f64>> {
+    let sym = check_symmetric(what, a, n)?;
+    let ev = sym.clone().symmetric_eigenvalues().min();
+    if ev < -1e-12 * sym.amax() {
+        return Err(FimError::not_psd(
+            what,
+            format!("smallest eigenvalue {ev:.3e}"),
         ));
     }
     Ok(sym)

@@ -120,33 +120,14 @@ impl InfoSpec {
         let sig = crate::error::check_spd("Sigma", sigma, m)?;
         let sigma_inv = sig
             .cholesky()
-            .ok_or_else(|| FimError::not_pd("Sigma", "Cholesky failed"))?
+            .ok_or_else(|| {
+                FimError::not_pd("Sigma", "a matrix whose Cholesky factorization failed")
+            })?
             .inverse();
         let prior = match prior {
-            Some(p) => {
-                // A prior information may be singular (some parameters unknown), but
-                // must be symmetric positive semi-definite.
-                if p.len() != np * np {
-                    return Err(FimError::shape(
-                        "prior_information",
-                        format!("{np}x{np} matrix"),
-                        format!("{} entries", p.len()),
-                    ));
-                }
-                crate::error::check_finite("prior_information", p)?;
-                let pm = DMatrix::from_row_slice(np, np, p);
-                if (&pm - pm.transpose()).amax() > 1e-9 * pm.amax().max(f64::MIN_POSITIVE) {
-                    return Err(FimError::not_pd("prior_information", "not symmetric"));
-                }
-                let ev = pm.clone().symmetric_eigenvalues().min();
-                if ev < -1e-12 * pm.amax() {
-                    return Err(FimError::not_pd(
-                        "prior_information",
-                        format!("smallest eigenvalue is {ev:.3e} (must be >= 0)"),
-                    ));
-                }
-                pm
-            }
+            // A prior information may be singular (some parameters unknown), but must
+            // be symmetric positive semi-definite.
+            Some(p) => crate::error::check_psd("prior_information", p, np)?,
             None => DMatrix::zeros(np, np),
         };
         crate::error::check_finite("weights", weights)?;

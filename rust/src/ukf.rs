@@ -64,7 +64,7 @@ pub use chi2::{chi2_cdf, chi2_quantile};
 pub use physical::{to_eta, to_theta, PhysicalParameters};
 pub use sigma::{MerweWeights, DEFAULT_ALPHA, DEFAULT_BETA, DEFAULT_KAPPA};
 
-use crate::error::{check_finite, check_len, check_spd, FimError, Result};
+use crate::error::{check_finite, check_len, check_psd, check_spd, FimError, Result};
 use crate::integrate::{check_dt, rk4};
 use crate::model::{quaternion, Planar3, RigidBody6, MAXN, QUATERNION_TOLERANCE};
 use nalgebra::{DMatrix, SMatrix, SVector};
@@ -173,43 +173,6 @@ pub struct Ukf<M: PhysicalParameters, const N: usize, const NY: usize> {
     pose_idx: [usize; MAXN],
 }
 
-/// Check a row-major `n × n` matrix for symmetry and positive semi-definiteness.
-fn check_psd(what: &str, a: &[f64], n: usize) -> Result<DMatrix<f64>> {
-    if a.len() != n * n {
-        return Err(FimError::shape(
-            what,
-            format!("{n}x{n} matrix"),
-            format!("{} entries", a.len()),
-        ));
-    }
-    check_finite(what, a)?;
-    let m = DMatrix::from_row_slice(n, n, a);
-    let scale = m.amax().max(f64::MIN_POSITIVE);
-    for i in 0..n {
-        for j in 0..i {
-            if (m[(i, j)] - m[(j, i)]).abs() > 1e-9 * scale {
-                return Err(FimError::not_pd(
-                    what,
-                    format!(
-                        "not symmetric: entry ({i},{j}) = {} but ({j},{i}) = {}",
-                        m[(i, j)],
-                        m[(j, i)]
-                    ),
-                ));
-            }
-        }
-    }
-    let sym = (&m + m.transpose()) * 0.5;
-    let ev = sym.clone().symmetric_eigenvalues().min();
-    if ev < -1e-12 * scale {
-        return Err(FimError::not_pd(
-            what,
-            format!("expected positive semi-definite, smallest eigenvalue is {ev:.3e}"),
-        ));
-    }
-    Ok(sym)
-}
-
 /// Prefix the `what` of an error with the batch step it happened at.
 fn at_step(e: FimError, k: usize) -> FimError {
     let tag = |w: String| format!("step {k}: {w}");
@@ -237,9 +200,14 @@ fn at_step(e: FimError, k: usize) -> FimError {
             expected,
             got,
         },
-        FimError::NotPositiveDefinite { what, reason } => FimError::NotPositiveDefinite {
+        FimError::NotPositiveDefinite {
+            what,
+            expected,
+            got,
+        } => FimError::NotPositiveDefinite {
             what: tag(what),
-            reason,
+            expected,
+            got,
         },
         FimError::Numerical { what, reason } => FimError::Numerical {
             what: tag(what),

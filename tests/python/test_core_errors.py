@@ -65,11 +65,11 @@ def test_errors_are_value_errors():
         ),
         (
             lambda: fimrs.info_cost(M, X0, U, THETA6, 1.0, -S, P),
-            r"Sigma must be symmetric positive definite: smallest eigenvalue is -1.000e-2",
+            r"Sigma: expected a symmetric positive definite matrix, got smallest eigenvalue -1.000e-2",
         ),
         (
             lambda: fimrs.info_cost(M, X0, U, THETA6, 1.0, S + np.triu(np.ones((6, 6)), 1), P),
-            r"Sigma must be symmetric positive definite: not symmetric",
+            r"Sigma: expected a symmetric matrix, got entry \(1,0\) = 0 but \(0,1\) = 1",
         ),
         (
             lambda: fimrs.info_cost(M, X0, U, THETA6, 1.0, S[:3, :3], P),
@@ -77,11 +77,11 @@ def test_errors_are_value_errors():
         ),
         (
             lambda: fimrs.info_cost(M, X0, U, THETA6, 1.0, S, -P),
-            r"prior_information must be symmetric positive definite: smallest eigenvalue is -1.000e0",
+            r"prior_information: expected a symmetric positive semi-definite matrix, got smallest eigenvalue -1.000e0",
         ),
         (
             lambda: fimrs.info_cost(M, X0, U, THETA6, 1.0, S, np.triu(P + 1)),
-            r"prior_information must be symmetric positive definite: not symmetric",
+            r"prior_information: expected a symmetric matrix, got entry",
         ),
         (
             lambda: fimrs.info_cost(M, X0, U, THETA6, 1.0, S, P, criterion="Z"),
