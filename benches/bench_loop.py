@@ -59,8 +59,9 @@ class FilterpyUKF:
     sigma points, RK4 process model and noises.
     """
 
-    def __init__(self, scenario: fimrs.Scenario, *, alpha: float, beta: float,
-                 kappa: float) -> None:
+    def __init__(
+        self, scenario: fimrs.Scenario, *, alpha: float, beta: float, kappa: float
+    ) -> None:
         from filterpy.kalman import MerweScaledSigmaPoints, UnscentedKalmanFilter
 
         model = scenario.build_model()
@@ -71,15 +72,23 @@ class FilterpyUKF:
         e = scenario.estimator
         n = self.nm + model.ntheta
         points = MerweScaledSigmaPoints(n, alpha=alpha, beta=beta, kappa=kappa)
-        self.f = UnscentedKalmanFilter(dim_x=n, dim_z=self.nm, dt=scenario.dt_meas,
-                                       hx=self._hx, fx=self._fx, points=points)
+        self.f = UnscentedKalmanFilter(
+            dim_x=n, dim_z=self.nm, dt=scenario.dt_meas, hx=self._hx, fx=self._fx, points=points
+        )
         theta0 = np.asarray(e.theta0)
         self.f.x = np.concatenate([scenario.x0[self.measured], np.log(theta0)])
         # log θ has variance (σ/θ)² to first order.
-        self.f.P = np.diag(np.concatenate([np.diag(scenario.Sigma),
-                                           np.square(np.asarray(e.theta_std0) / theta0)]))
-        self.f.Q = np.diag(np.concatenate([e.velocity_process_fraction * np.diag(scenario.Sigma),
-                                           np.full(model.ntheta, e.param_process_std**2)]))
+        self.f.P = np.diag(
+            np.concatenate([np.diag(scenario.Sigma), np.square(np.asarray(e.theta_std0) / theta0)])
+        )
+        self.f.Q = np.diag(
+            np.concatenate(
+                [
+                    e.velocity_process_fraction * np.diag(scenario.Sigma),
+                    np.full(model.ntheta, e.param_process_std**2),
+                ]
+            )
+        )
         self.f.R = scenario.Sigma.copy()
         self._nis = float("nan")
 
@@ -87,8 +96,8 @@ class FilterpyUKF:
         x = np.empty(self.model.nx)
         x[self.pose_idx] = pose
         x[self.measured] = z[: self.nm]
-        x1 = self.model.step(x, u, np.exp(z[self.nm:]), dt)
-        return np.concatenate([x1[self.measured], z[self.nm:]])
+        x1 = self.model.step(x, u, np.exp(z[self.nm :]), dt)
+        return np.concatenate([x1[self.measured], z[self.nm :]])
 
     def _hx(self, z: np.ndarray) -> np.ndarray:
         return z[: self.nm]
@@ -103,12 +112,12 @@ class FilterpyUKF:
 
     @property
     def theta(self) -> np.ndarray:
-        return np.exp(self.f.x[self.nm:])
+        return np.exp(self.f.x[self.nm :])
 
     @property
     def P_theta(self) -> np.ndarray:
         J = np.diag(self.theta)  # dθ/d log θ
-        return J @ self.f.P[self.nm:, self.nm:] @ J
+        return J @ self.f.P[self.nm :, self.nm :] @ J
 
     @property
     def theta_std(self) -> np.ndarray:
@@ -163,28 +172,37 @@ def main() -> None:
 
     sc = fimrs.load_scenario(args.scenario).updated({"goal_region": {"stop": False}})
     print(f"machine: {machine()}, Python {platform.python_version()}, numpy {np.__version__}")
-    print(f"scenario {sc.name}: {sc.t_final:g} s, {round(sc.t_final / sc.planner.dt)} plans, "
-          f"{round(sc.t_final * sc.estimator.rate_hz)} UKF steps, truth at "
-          f"{1 / sc.truth.dt:g} Hz")
+    print(
+        f"scenario {sc.name}: {sc.t_final:g} s, {round(sc.t_final / sc.planner.dt)} plans, "
+        f"{round(sc.t_final * sc.estimator.rate_hz)} UKF steps, truth at "
+        f"{1 / sc.truth.dt:g} Hz"
+    )
     one_loop(sc, reference=False, planner=args.planner)  # warm-up: imports, first allocation
     ours = [one_loop(sc, reference=False, planner=args.planner) for _ in range(args.repeat)]
     ref = [one_loop(sc, reference=True, planner=args.planner) for _ in range(args.ref_repeat)]
-    rows = [(f"fimrs ({args.planner} + Rust UKF)", ours),
-            ("reference (IPOPT + filterpy)", ref)]
-    print("\n| loop | runs | median wall [s] | planner [s] | estimator [s] | rest [s] | "
-          "final pos. err. [mm] | Izz err. [%] |")
+    rows = [(f"fimrs ({args.planner} + Rust UKF)", ours), ("reference (IPOPT + filterpy)", ref)]
+    print(
+        "\n| loop | runs | median wall [s] | planner [s] | estimator [s] | rest [s] | "
+        "final pos. err. [mm] | Izz err. [%] |"
+    )
     print("|---|---:|---:|---:|---:|---:|---:|---:|")
     for name, runs in rows:
-        print(f"| {name} | {len(runs)} | {_median(runs, 'wall'):.3f} | "
-              f"{_median(runs, 'planner'):.3f} | {_median(runs, 'estimator'):.3f} | "
-              f"{_median(runs, 'rest'):.3f} | {_median(runs, 'final_pos_mm'):.3g} | "
-              f"{_median(runs, 'Izz_err_pct'):+.2f} |")
+        print(
+            f"| {name} | {len(runs)} | {_median(runs, 'wall'):.3f} | "
+            f"{_median(runs, 'planner'):.3f} | {_median(runs, 'estimator'):.3f} | "
+            f"{_median(runs, 'rest'):.3f} | {_median(runs, 'final_pos_mm'):.3g} | "
+            f"{_median(runs, 'Izz_err_pct'):+.2f} |"
+        )
     ratio = _median(ref, "wall") / _median(ours, "wall")
-    print(f"\nspeed-up (reference / fimrs, median wall): {ratio:.1f}x "
-          f"(planner {_median(ref, 'planner') / _median(ours, 'planner'):.1f}x, estimator "
-          f"{_median(ref, 'estimator') / _median(ours, 'estimator'):.1f}x)")
-    print(f"targets: fimrs <= 2 s: {'met' if _median(ours, 'wall') <= 2 else 'missed'}; "
-          f">= 10x: {'met' if ratio >= 10 else 'missed'}")
+    print(
+        f"\nspeed-up (reference / fimrs, median wall): {ratio:.1f}x "
+        f"(planner {_median(ref, 'planner') / _median(ours, 'planner'):.1f}x, estimator "
+        f"{_median(ref, 'estimator') / _median(ours, 'estimator'):.1f}x)"
+    )
+    print(
+        f"targets: fimrs <= 2 s: {'met' if _median(ours, 'wall') <= 2 else 'missed'}; "
+        f">= 10x: {'met' if ratio >= 10 else 'missed'}"
+    )
 
 
 if __name__ == "__main__":

@@ -89,8 +89,10 @@ def main():
     t_batch = per_step(fimrs_batch, steps, 15)
     print(f"predict+update, fimrs.UKF from Python : {t_fimrs * 1e6:8.2f} us/step (median)")
     print(f"predict+update, filterpy UKF          : {t_fpy * 1e6:8.2f} us/step (median)")
-    print(f"batch_filter over {steps} steps        : {t_batch * steps * 1e3:8.3f} ms "
-          f"({t_batch * 1e6:.2f} us/step)")
+    print(
+        f"batch_filter over {steps} steps        : {t_batch * steps * 1e3:8.3f} ms "
+        f"({t_batch * 1e6:.2f} us/step)"
+    )
     print(f"ratio filterpy / fimrs (per call)     : {t_fpy / t_fimrs:8.1f}x")
     print(f"ratio filterpy / fimrs (batch)        : {t_fpy / t_batch:8.1f}x")
     print(f"ratio per-call / batch                : {t_fimrs / t_batch:8.2f}x")

@@ -89,8 +89,14 @@ def _cmd_run(args: argparse.Namespace) -> int:
     sc = _scenario(args)
     out = Path(args.out or f"fimrs-out/{sc.name}")
     t0 = time.perf_counter()
-    r = simulate(sc, info=not args.no_info, update=not args.no_update, seed=args.seed,
-                 planner=args.planner, progress=not args.quiet)
+    r = simulate(
+        sc,
+        info=not args.no_info,
+        update=not args.no_update,
+        seed=args.seed,
+        planner=args.planner,
+        progress=not args.quiet,
+    )
     wall = time.perf_counter() - t0
     r.save(out / "result")
     (out / "metrics.json").write_text(json.dumps(r.metrics, indent=2) + "\n", encoding="utf-8")
@@ -124,8 +130,9 @@ def _claims(sc: Scenario, m: dict[str, dict[str, Any]]) -> list[str]:
         f"ratio {ratio:.1f}x (claim ≥ 5x): **{'holds' if err <= 2 and ratio >= 5 else 'fails'}**"
     )
     others = [n for n in names if n != weak]
-    worst = {k: max(abs(v["theta_error_pct"][n]) for n in others) for k, v in
-             (("info", a), ("γ=0", b))}
+    worst = {
+        k: max(abs(v["theta_error_pct"][n]) for n in others) for k, v in (("info", a), ("γ=0", b))
+    }
     lines.append(
         f"- T1: {', '.join(others)} learned in both: worst error {worst['info']:.2f}% (info), "
         f"{worst['γ=0']:.2f}% (γ = 0)"
@@ -160,8 +167,15 @@ def _input_names(sc: Scenario) -> list[str]:
     return list(sc.build_model().input_names)
 
 
-def compare(sc: Scenario, out: Path, *, seed: int = 0, planner: str = "rti",
-            progress: bool = True, plots: bool = True) -> str:
+def compare(
+    sc: Scenario,
+    out: Path,
+    *,
+    seed: int = 0,
+    planner: str = "rti",
+    progress: bool = True,
+    plots: bool = True,
+) -> str:
     """Run the paper's T1 (information vs γ = 0, both updating) and T2 (updating vs frozen
     model, both with information) and write ``out/report.md``; returns the report text."""
     from fimrs.sim import simulate
@@ -171,8 +185,9 @@ def compare(sc: Scenario, out: Path, *, seed: int = 0, planner: str = "rti",
     walls = {}
     for label, (info, update) in RUNS.items():
         t0 = time.perf_counter()
-        results[label] = simulate(sc, info=info, update=update, seed=seed, planner=planner,
-                                  progress=progress)
+        results[label] = simulate(
+            sc, info=info, update=update, seed=seed, planner=planner, progress=progress
+        )
         walls[label] = time.perf_counter() - t0
         slug = label.replace("γ=0", "gamma0").replace(", ", "-")
         results[label].save(out / "runs" / slug)
@@ -230,8 +245,14 @@ def compare(sc: Scenario, out: Path, *, seed: int = 0, planner: str = "rti",
 def _cmd_compare(args: argparse.Namespace) -> int:
     sc = _scenario(args)
     out = Path(args.out or f"fimrs-out/{sc.name}-compare")
-    text = compare(sc, out, seed=args.seed, planner=args.planner, progress=not args.quiet,
-                   plots=not args.no_plots)
+    text = compare(
+        sc,
+        out,
+        seed=args.seed,
+        planner=args.planner,
+        progress=not args.quiet,
+        plots=not args.no_plots,
+    )
     print(text)
     print(f"\nwrote {out}/report.md")
     return 0
@@ -244,8 +265,8 @@ def _draw_guess(sc: Scenario, seed: int) -> Scenario:
     for _ in range(1000):
         th = th0 + sd * rng.standard_normal(th0.size)
         if np.all(th > 0.1 * th0) and (
-            th.size == 2 or all(th[1 + i] + th[1 + (i + 1) % 3] >= th[1 + (i + 2) % 3]
-                                for i in range(3))
+            th.size == 2
+            or all(th[1 + i] + th[1 + (i + 1) % 3] >= th[1 + (i + 2) % 3] for i in range(3))
         ):
             return sc.updated({"estimator": {"theta0": th.tolist()}})
     raise ScenarioError("could not draw a physical initial guess from the prior")
@@ -277,9 +298,18 @@ def _flatten(m: dict[str, Any], prefix: str = "") -> dict[str, float]:
     return out
 
 
-def montecarlo(sc: Scenario, *, runs: int, jobs: int = 1, seed: int = 0, info: bool = True,
-               update: bool = True, planner: str = "rti", vary_guess: bool = False,
-               progress: bool = True) -> dict[str, dict[str, float]]:
+def montecarlo(
+    sc: Scenario,
+    *,
+    runs: int,
+    jobs: int = 1,
+    seed: int = 0,
+    info: bool = True,
+    update: bool = True,
+    planner: str = "rti",
+    vary_guess: bool = False,
+    progress: bool = True,
+) -> dict[str, dict[str, float]]:
     """Seeded variations (measurement noise, optionally the initial guess) in parallel
     processes; returns median, 10th/90th percentiles and NaN count of every metric."""
     from tqdm.auto import tqdm
@@ -289,8 +319,9 @@ def montecarlo(sc: Scenario, *, runs: int, jobs: int = 1, seed: int = 0, info: b
         results = [_mc_one(j) for j in tqdm(jobs_list, disable=not progress, desc="runs")]
     else:
         with ProcessPoolExecutor(max_workers=jobs, mp_context=get_context("spawn")) as ex:
-            results = list(tqdm(ex.map(_mc_one, jobs_list), total=runs, disable=not progress,
-                                desc="runs"))
+            results = list(
+                tqdm(ex.map(_mc_one, jobs_list), total=runs, disable=not progress, desc="runs")
+            )
     flat = [_flatten(m) for m in results]
     summary: dict[str, dict[str, float]] = {}
     for key in flat[0]:
@@ -305,31 +336,43 @@ def montecarlo(sc: Scenario, *, runs: int, jobs: int = 1, seed: int = 0, info: b
     return summary
 
 
-_MC_KEYS = ("theta_error_pct.", "theta_std_final.", "position_error_final",
-            "attitude_error_final_deg", "time_to_goal", "settle_time", "fuel",
-            "planner_solve_time_median")
+_MC_KEYS = (
+    "theta_error_pct.",
+    "theta_std_final.",
+    "position_error_final",
+    "attitude_error_final_deg",
+    "time_to_goal",
+    "settle_time",
+    "fuel",
+    "planner_solve_time_median",
+)
 
 
 def _cmd_montecarlo(args: argparse.Namespace) -> int:
     sc = _scenario(args)
     t0 = time.perf_counter()
-    summary = montecarlo(sc, runs=args.runs, jobs=args.jobs, seed=args.seed,
-                         info=not args.no_info, update=not args.no_update,
-                         planner=args.planner, vary_guess=args.vary_guess,
-                         progress=not args.quiet)
+    summary = montecarlo(
+        sc,
+        runs=args.runs,
+        jobs=args.jobs,
+        seed=args.seed,
+        info=not args.no_info,
+        update=not args.no_update,
+        planner=args.planner,
+        vary_guess=args.vary_guess,
+        progress=not args.quiet,
+    )
     wall = time.perf_counter() - t0
     print(f"| metric ({args.runs} runs) | median | p10 | p90 | missing |")
     print("|---|---:|---:|---:|---:|")
     for k, s in summary.items():
         if k.startswith(_MC_KEYS):
-            print(f"| {k} | {s['median']:.4g} | {s['p10']:.4g} | {s['p90']:.4g} | "
-                  f"{s['missing']} |")
+            print(f"| {k} | {s['median']:.4g} | {s['p10']:.4g} | {s['p90']:.4g} | {s['missing']} |")
     print(f"\n{args.runs} runs with {args.jobs} job(s) in {wall:.1f} s")
     if args.out:
         out = Path(args.out)
         out.mkdir(parents=True, exist_ok=True)
-        (out / "montecarlo.json").write_text(json.dumps(summary, indent=2) + "\n",
-                                             encoding="utf-8")
+        (out / "montecarlo.json").write_text(json.dumps(summary, indent=2) + "\n", encoding="utf-8")
     return 0
 
 
@@ -338,7 +381,8 @@ def _cmd_montecarlo(args: argparse.Namespace) -> int:
 
 def _parser() -> argparse.ArgumentParser:
     ap = argparse.ArgumentParser(
-        prog="fimrs", description="Information-aware planning: the closed loop of NMPC and UKF.")
+        prog="fimrs", description="Information-aware planning: the closed loop of NMPC and UKF."
+    )
     sub = ap.add_subparsers(dest="command", required=True)
 
     def common(p: argparse.ArgumentParser, *, flags: bool) -> None:
@@ -346,16 +390,21 @@ def _parser() -> argparse.ArgumentParser:
         p.add_argument("--seed", type=int, default=0, help="measurement-noise seed")
         p.add_argument("--planner", choices=("rti", "sqp", "ipopt"), default="rti")
         p.add_argument("--out", help="output directory")
-        p.add_argument("--set", action="append", default=[], metavar="KEY=VALUE",
-                       help="override a scenario entry (TOML value), e.g. planner.horizon=20")
+        p.add_argument(
+            "--set",
+            action="append",
+            default=[],
+            metavar="KEY=VALUE",
+            help="override a scenario entry (TOML value), e.g. planner.horizon=20",
+        )
         p.add_argument("--quiet", action="store_true", help="no progress bar")
         if flags:
             p.add_argument("--no-info", action="store_true", help="γ = 0 (no information)")
-            p.add_argument("--no-update", action="store_true",
-                           help="plan with the frozen initial guess")
+            p.add_argument(
+                "--no-update", action="store_true", help="plan with the frozen initial guess"
+            )
 
-    sub.add_parser("scenarios", help="list the shipped scenarios").set_defaults(
-        func=_cmd_scenarios)
+    sub.add_parser("scenarios", help="list the shipped scenarios").set_defaults(func=_cmd_scenarios)
     p = sub.add_parser("run", help="simulate one closed loop; write result, metrics, plots")
     common(p, flags=True)
     p.add_argument("--no-plots", action="store_true")
@@ -368,8 +417,11 @@ def _parser() -> argparse.ArgumentParser:
     common(p, flags=True)
     p.add_argument("--runs", type=int, required=True)
     p.add_argument("--jobs", type=int, default=1, help="parallel processes")
-    p.add_argument("--vary-guess", action="store_true",
-                   help="also draw each run's initial guess from the prior")
+    p.add_argument(
+        "--vary-guess",
+        action="store_true",
+        help="also draw each run's initial guess from the prior",
+    )
     p.set_defaults(func=_cmd_montecarlo)
     return ap
 

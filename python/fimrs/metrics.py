@@ -16,7 +16,12 @@ from typing import Any
 import numpy as np
 
 __all__ = [
-    "goal_errors", "in_goal_region", "settle_time", "first_time", "summarize", "table_rows",
+    "goal_errors",
+    "in_goal_region",
+    "settle_time",
+    "first_time",
+    "summarize",
+    "table_rows",
     "metrics_table",
 ]
 
@@ -186,18 +191,24 @@ def table_rows(metrics: dict[str, Any], param_names: Sequence[str]) -> list[tupl
     rows += [
         ("final position error [mm]", _fmt(1e3 * metrics["position_error_final"], ".3g")),
         ("final attitude error [deg]", _fmt(metrics["attitude_error_final_deg"], ".3g")),
-        ("max position error, last 20% [mm]",
-         _fmt(1e3 * metrics["position_error_max_last20pct"], ".3g")),
-        ("max attitude error, last 20% [deg]",
-         _fmt(metrics["attitude_error_max_last20pct_deg"], ".3g")),
+        (
+            "max position error, last 20% [mm]",
+            _fmt(1e3 * metrics["position_error_max_last20pct"], ".3g"),
+        ),
+        (
+            "max attitude error, last 20% [deg]",
+            _fmt(metrics["attitude_error_max_last20pct_deg"], ".3g"),
+        ),
         ("mean ‖e‖₂", _fmt(metrics["tracking_error_mean"], ".3g")),
         ("time to goal region [s]", _fmt(metrics["time_to_goal"], ".1f")),
         ("settled from [s]", _fmt(metrics["settle_time"], ".1f")),
         ("fuel ∫‖F‖₁dt [N s]", _fmt(metrics["fuel_force"], ".3g")),
         ("fuel ∫‖τ‖₁dt [N m s]", _fmt(metrics["fuel_torque"], ".3g")),
-        ("planner median / max [ms]",
-         f"{1e3 * metrics['planner_solve_time_median']:.2f} / "
-         f"{1e3 * metrics['planner_solve_time_max']:.1f}"),
+        (
+            "planner median / max [ms]",
+            f"{1e3 * metrics['planner_solve_time_median']:.2f} / "
+            f"{1e3 * metrics['planner_solve_time_max']:.1f}",
+        ),
         ("mean NIS", _fmt(metrics["nis_mean"], ".2f")),
     ]
     return rows
@@ -207,8 +218,7 @@ def metrics_table(columns: dict[str, dict[str, Any]], param_names: Sequence[str]
     """A Markdown table with one column per run (``{label: metrics}``)."""
     labels = list(columns)
     body = [table_rows(columns[k], param_names) for k in labels]
-    lines = ["| metric | " + " | ".join(labels) + " |",
-             "|---|" + "---:|" * len(labels)]
+    lines = ["| metric | " + " | ".join(labels) + " |", "|---|" + "---:|" * len(labels)]
     for i, (name, _) in enumerate(body[0]):
         lines.append(f"| {name} | " + " | ".join(col[i][1] for col in body) + " |")
     return "\n".join(lines)

@@ -28,6 +28,7 @@ __all__ = [
     "save_all",
 ]
 
+
 def _as_mapping(results: Any) -> dict[str, SimResult]:
     if isinstance(results, Mapping):
         return dict(results)
@@ -150,11 +151,11 @@ def plot_trajectory(results: Any, *, markers: int = 12) -> Figure:
         ax_psi.set_ylabel("heading ψ [deg]")
         ax_psi.grid(alpha=0.3)
         ax_psi.set_title("heading")
-    span = max(float(np.ptp(r.x[:, :3 if three_d else 2], axis=0).max()) for r in rs.values())
+    span = max(float(np.ptp(r.x[:, : 3 if three_d else 2], axis=0).max()) for r in rs.values())
     arrow = (0.07 if three_d else 0.12) * max(span, 1e-3)
     for i, (label, r) in enumerate(rs.items()):
         c = f"C{i}"
-        idx = _arc_indices(r.x[:, :3 if three_d else 2], markers if not three_d else 8)
+        idx = _arc_indices(r.x[:, : 3 if three_d else 2], markers if not three_d else 8)
         if three_d:
             p = r.x[:, :3]
             ax.plot(p[:, 0], p[:, 1], p[:, 2], color=c, lw=1.4, label=label)
@@ -164,8 +165,17 @@ def plot_trajectory(results: Any, *, markers: int = 12) -> Figure:
             p = r.x[:, :2]
             ax.plot(p[:, 0], p[:, 1], color=c, lw=1.4, label=label)
             psi = r.x[idx, 2]
-            ax.quiver(p[idx, 0], p[idx, 1], np.cos(psi), np.sin(psi), color=c,
-                      angles="xy", scale_units="xy", scale=1.0 / arrow, width=0.004)
+            ax.quiver(
+                p[idx, 0],
+                p[idx, 1],
+                np.cos(psi),
+                np.sin(psi),
+                color=c,
+                angles="xy",
+                scale_units="xy",
+                scale=1.0 / arrow,
+                width=0.004,
+            )
     g = first.scenario.x_goal
     s = first.scenario.x0
     if three_d:
@@ -209,9 +219,7 @@ def plot_inputs(result: SimResult) -> Figure:
     return fig
 
 
-def save_all(
-    results: Any, out: str | Path, *, prefix: str = "", dpi: int = 80
-) -> list[Path]:
+def save_all(results: Any, out: str | Path, *, prefix: str = "", dpi: int = 80) -> list[Path]:
     """Write parameters, tracking, γ, trajectory and per-run input figures as PNGs.
 
     Returns

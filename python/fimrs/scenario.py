@@ -289,8 +289,7 @@ class StateSpec:
             q = np.concatenate([axis * math.sin(half), [math.cos(half)]])
             return np.concatenate([self.position, q, self.velocity, self.angular_velocity])
         return np.array(
-            [*self.position, math.radians(self.heading_deg), *self.velocity,
-             *self.angular_velocity]
+            [*self.position, math.radians(self.heading_deg), *self.velocity, *self.angular_velocity]
         )
 
 
@@ -522,8 +521,16 @@ class Scenario:
 # --------------------------------------------------------------------------- parsing
 
 _TOP = (
-    "name", "description", "t_final", "model", "truth", "start", "goal", "goal_region",
-    "estimator", "planner",
+    "name",
+    "description",
+    "t_final",
+    "model",
+    "truth",
+    "start",
+    "goal",
+    "goal_region",
+    "estimator",
+    "planner",
 )
 
 
@@ -577,7 +584,8 @@ def _parse(data: Mapping[str, Any], name: str | None) -> Scenario:
     goal = _parse_state(top.get("goal", goal_default), "goal", model.kind)
 
     g = _take(
-        top.get("goal_region", {}), "goal_region",
+        top.get("goal_region", {}),
+        "goal_region",
         ("position_tol", "attitude_tol_deg", "velocity_tol", "angular_velocity_tol", "stop"),
     )
     goal_region = GoalRegion(
@@ -591,9 +599,21 @@ def _parse(data: Mapping[str, Any], name: str | None) -> Scenario:
     )
 
     e = _take(
-        top.get("estimator", {}), "estimator",
-        ("rate_hz", "theta0", "theta_std0", "velocity_noise_std", "angular_velocity_noise_std",
-         "velocity_process_fraction", "param_process_std", "alpha", "beta", "kappa", "substeps"),
+        top.get("estimator", {}),
+        "estimator",
+        (
+            "rate_hz",
+            "theta0",
+            "theta_std0",
+            "velocity_noise_std",
+            "angular_velocity_noise_std",
+            "velocity_process_fraction",
+            "param_process_std",
+            "alpha",
+            "beta",
+            "kappa",
+            "substeps",
+        ),
     )
     estimator = EstimatorSpec(
         rate_hz=_number(e, "estimator", "rate_hz", positive=True),
@@ -614,9 +634,25 @@ def _parse(data: Mapping[str, Any], name: str | None) -> Scenario:
     )
 
     p = _take(
-        top.get("planner", {}), "planner",
-        ("dt", "horizon", "Q", "R", "Q_terminal", "u_min", "u_max", "gamma", "criterion",
-         "accumulate", "info_scale", "info_mask", "max_iter", "tol", "substeps"),
+        top.get("planner", {}),
+        "planner",
+        (
+            "dt",
+            "horizon",
+            "Q",
+            "R",
+            "Q_terminal",
+            "u_min",
+            "u_max",
+            "gamma",
+            "criterion",
+            "accumulate",
+            "info_scale",
+            "info_mask",
+            "max_iter",
+            "tol",
+            "substeps",
+        ),
     )
     gd = _take(p.get("gamma", {}), "planner.gamma", ("kind", "tau", "value", "scale"))
     gamma = GammaSpec(
@@ -636,8 +672,7 @@ def _parse(data: Mapping[str, Any], name: str | None) -> Scenario:
         Q=_vector(p, "planner", "Q", ne, nonnegative=True),
         R=_vector(p, "planner", "R", nu, nonnegative=True),
         Q_terminal=(
-            _vector(p, "planner", "Q_terminal", ne, nonnegative=True)
-            if "Q_terminal" in p else None
+            _vector(p, "planner", "Q_terminal", ne, nonnegative=True) if "Q_terminal" in p else None
         ),
         u_min=_vector(p, "planner", "u_min", nu),
         u_max=_vector(p, "planner", "u_max", nu),
@@ -651,8 +686,9 @@ def _parse(data: Mapping[str, Any], name: str | None) -> Scenario:
         substeps=_integer(p, "planner", "substeps", 1),
     )
     if any(lo > hi for lo, hi in zip(planner.u_min, planner.u_max, strict=True)):
-        raise _err("planner", "u_min", f"u_min {list(planner.u_min)} exceeds u_max "
-                   f"{list(planner.u_max)}")
+        raise _err(
+            "planner", "u_min", f"u_min {list(planner.u_min)} exceeds u_max {list(planner.u_max)}"
+        )
 
     # Rates must nest: truth steps inside a measurement interval, measurements inside a
     # planning interval, planning intervals inside the run.
@@ -662,8 +698,16 @@ def _parse(data: Mapping[str, Any], name: str | None) -> Scenario:
     _check_multiple("", "t_final", t_final, planner.dt, "[planner].dt")
 
     return Scenario(
-        name=sname, description=description, t_final=t_final, model=model, truth=truth,
-        start=start, goal=goal, goal_region=goal_region, estimator=estimator, planner=planner,
+        name=sname,
+        description=description,
+        t_final=t_final,
+        model=model,
+        truth=truth,
+        start=start,
+        goal=goal,
+        goal_region=goal_region,
+        estimator=estimator,
+        planner=planner,
     )
 
 

@@ -116,8 +116,10 @@ def _ukf_process_noise(scenario: Scenario) -> np.ndarray:
     e = scenario.estimator
     nm = scenario.model.nmeasured
     q = np.concatenate(
-        [e.velocity_process_fraction * np.diag(scenario.Sigma)[:nm],
-         np.square(e.param_process_std * np.asarray(e.theta0))]
+        [
+            e.velocity_process_fraction * np.diag(scenario.Sigma)[:nm],
+            np.square(e.param_process_std * np.asarray(e.theta0)),
+        ]
     )
     return np.diag(q)
 
@@ -177,8 +179,22 @@ class SimResult:
     metrics: dict[str, Any] = field(default_factory=dict)
 
     _ARRAYS = (
-        "t", "x", "u", "y", "theta_hat", "theta_std", "nis", "t_plan", "u_plan", "gamma",
-        "cost", "tracking_cost", "info_cost", "solve_time", "iterations", "theta_planner",
+        "t",
+        "x",
+        "u",
+        "y",
+        "theta_hat",
+        "theta_std",
+        "nis",
+        "t_plan",
+        "u_plan",
+        "gamma",
+        "cost",
+        "tracking_cost",
+        "info_cost",
+        "solve_time",
+        "iterations",
+        "theta_planner",
     )
 
     @property
@@ -287,8 +303,19 @@ def run_loop(
     t_s, x_s, u_s, y_s = [0.0], [x.copy()], [], []
     th_s, sd_s, nis_s = [np.array(estimator.theta)], [np.array(estimator.theta_std)], []
     rec: dict[str, list[Any]] = {
-        k: [] for k in ("t_plan", "u_plan", "gamma", "cost", "tracking_cost", "info_cost",
-                        "solve_time", "iterations", "status", "theta_planner")
+        k: []
+        for k in (
+            "t_plan",
+            "u_plan",
+            "gamma",
+            "cost",
+            "tracking_cost",
+            "info_cost",
+            "solve_time",
+            "iterations",
+            "status",
+            "theta_planner",
+        )
     }
     region = sc.goal_region
 
@@ -353,11 +380,21 @@ def run_loop(
         **arrays,
     )
     result.metrics = summarize(
-        kind=sc.model.kind, t=result.t, x=result.x, u=result.u, x_goal=sc.x_goal,
-        region=region, theta_true=theta_true, theta_hat=result.theta_hat,
-        theta_std=result.theta_std, param_names=list(model.param_names),
-        input_names=list(model.input_names), nis=result.nis, solve_time=result.solve_time,
-        iterations=result.iterations, status=result.status,
+        kind=sc.model.kind,
+        t=result.t,
+        x=result.x,
+        u=result.u,
+        x_goal=sc.x_goal,
+        region=region,
+        theta_true=theta_true,
+        theta_hat=result.theta_hat,
+        theta_std=result.theta_std,
+        param_names=list(model.param_names),
+        input_names=list(model.input_names),
+        nis=result.nis,
+        solve_time=result.solve_time,
+        iterations=result.iterations,
+        status=result.status,
     )
     return result
 
@@ -407,6 +444,11 @@ def simulate(
     nmpc = build_planner(sc, info=info, planner=planner)
     ukf = build_estimator(sc)
     return run_loop(
-        sc, nmpc, ukf, update=update, seed=seed, progress=progress,
+        sc,
+        nmpc,
+        ukf,
+        update=update,
+        seed=seed,
+        progress=progress,
         options={"info": info, "planner": planner},
     )

@@ -23,15 +23,18 @@ def test_scenarios_lists_shipped(capsys: pytest.CaptureFixture[str]) -> None:
 
 
 def test_parse_overrides() -> None:
-    assert parse_overrides(["t_final=4", "planner.horizon=8", "planner.gamma.kind=zero",
-                            "estimator.theta0=[1, 2]"]) == {
-        "t_final": 4, "planner": {"horizon": 8, "gamma": {"kind": "zero"}},
+    assert parse_overrides(
+        ["t_final=4", "planner.horizon=8", "planner.gamma.kind=zero", "estimator.theta0=[1, 2]"]
+    ) == {
+        "t_final": 4,
+        "planner": {"horizon": 8, "gamma": {"kind": "zero"}},
         "estimator": {"theta0": [1, 2]},
     }
 
 
-def test_run_writes_result_metrics_and_plots(tmp_path: Path,
-                                             capsys: pytest.CaptureFixture[str]) -> None:
+def test_run_writes_result_metrics_and_plots(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
     out = tmp_path / "run"
     assert main(["run", "paper-3dof", "--no-info", "--seed", "2", "--out", str(out), *TINY]) == 0
     r = SimResult.load(out / "result")
@@ -56,9 +59,27 @@ def test_compare_writes_report(tmp_path: Path) -> None:
 
 
 def test_montecarlo_parallel(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
-    assert main(["montecarlo", "paper-3dof", "--runs", "2", "--jobs", "2", "--vary-guess",
-                 "--out", str(tmp_path), "--set", "t_final=3", "--set", "planner.horizon=5",
-                 "--quiet"]) == 0
+    assert (
+        main(
+            [
+                "montecarlo",
+                "paper-3dof",
+                "--runs",
+                "2",
+                "--jobs",
+                "2",
+                "--vary-guess",
+                "--out",
+                str(tmp_path),
+                "--set",
+                "t_final=3",
+                "--set",
+                "planner.horizon=5",
+                "--quiet",
+            ]
+        )
+        == 0
+    )
     summary = json.loads((tmp_path / "montecarlo.json").read_text())
     s = summary["theta_error_pct.m"]
     assert s["missing"] == 0 and s["p10"] <= s["median"] <= s["p90"]
@@ -75,13 +96,15 @@ def test_montecarlo_parallel(tmp_path: Path, capsys: pytest.CaptureFixture[str])
         (["montecarlo", "paper-3dof", "--runs", "0"], "--runs and --jobs must be >= 1"),
     ],
 )
-def test_errors_are_clear(argv: list[str], message: str,
-                          capsys: pytest.CaptureFixture[str]) -> None:
+def test_errors_are_clear(
+    argv: list[str], message: str, capsys: pytest.CaptureFixture[str]
+) -> None:
     assert main(argv) == 2
     assert message in capsys.readouterr().err
 
 
 def test_module_entry_point() -> None:
-    p = subprocess.run([sys.executable, "-m", "fimrs.cli", "scenarios"], capture_output=True,
-                       text=True, check=True)
+    p = subprocess.run(
+        [sys.executable, "-m", "fimrs.cli", "scenarios"], capture_output=True, text=True, check=True
+    )
     assert "paper-6dof" in p.stdout

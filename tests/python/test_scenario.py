@@ -88,22 +88,38 @@ def _with(tmp_path: Path, old: str, new: str, name: str = "paper-6dof") -> Path:
         ("rate_hz = 10.0", "rate_hz = 0.0", r"\[estimator\]\.rate_hz: expected a positive"),
         ("rate_hz = 10.0", "rate_hz = 0.4", r"\[estimator\]\.rate_hz: .*whole multiple"),
         ("rate_hz = 10.0", "rate_hz = 3.0", r"\[truth\]\.dt: .*whole multiple"),
-        ("theta = [9.7, 7.0, 7.0, 10.0]", "theta = [9.7, 7.0, 10.0]",
-         r"\[truth\]\.theta: expected 4 numbers, got 3"),
-        ("theta = [9.7, 7.0, 7.0, 10.0]", "theta = [9.7, -7.0, 7.0, 10.0]",
-         r"\[truth\]\.theta: expected positive"),
+        (
+            "theta = [9.7, 7.0, 7.0, 10.0]",
+            "theta = [9.7, 7.0, 10.0]",
+            r"\[truth\]\.theta: expected 4 numbers, got 3",
+        ),
+        (
+            "theta = [9.7, 7.0, 7.0, 10.0]",
+            "theta = [9.7, -7.0, 7.0, 10.0]",
+            r"\[truth\]\.theta: expected positive",
+        ),
         ('kind = "RigidBody6"', 'kind = "Quadrotor"', r"\[model\]\.kind: expected one of"),
         ('force_frame = "inertial"', 'force_frame = "world"', r"\[model\]\.force_frame"),
         ('kind = "paper"', 'kind = "fancy"', r"\[planner\.gamma\]\.kind"),
-        ("tau = 20.0", "tau = \"slow\"", r"\[planner\.gamma\]\.tau: expected a number"),
-        ("Q = [1.0, 1.0, 1.0, 1.0, 1.0, 1.0, 1.0,", "Q = [1.0, 1.0, 1.0, 1.0, 1.0, 1.0,",
-         r"\[planner\]\.Q: expected 12 numbers, got 11"),
-        ("u_min = [-1.0, -1.0, -1.0, -1.0, -1.0, -1.0]",
-         "u_min = [-1.0, -1.0, 2.0, -1.0, -1.0, -1.0]", r"\[planner\]\.u_min: .*exceeds u_max"),
+        ("tau = 20.0", 'tau = "slow"', r"\[planner\.gamma\]\.tau: expected a number"),
+        (
+            "Q = [1.0, 1.0, 1.0, 1.0, 1.0, 1.0, 1.0,",
+            "Q = [1.0, 1.0, 1.0, 1.0, 1.0, 1.0,",
+            r"\[planner\]\.Q: expected 12 numbers, got 11",
+        ),
+        (
+            "u_min = [-1.0, -1.0, -1.0, -1.0, -1.0, -1.0]",
+            "u_min = [-1.0, -1.0, 2.0, -1.0, -1.0, -1.0]",
+            r"\[planner\]\.u_min: .*exceeds u_max",
+        ),
         ("stop = false", "stop = 0", r"\[goal_region\]\.stop: expected true or false"),
         ("[goal]", "[goals]", r"\[scenario\]: unknown key 'goals'"),
         ("t_final = 100.0", "t_final = 100.5", r"t_final: .*whole multiple"),
-        ("axis = [1.0, 1.0, 0.0]", "axis = [0.0, 0.0, 0.0]", r"\[start\]\.axis: expected a non-zero"),
+        (
+            "axis = [1.0, 1.0, 0.0]",
+            "axis = [0.0, 0.0, 0.0]",
+            r"\[start\]\.axis: expected a non-zero",
+        ),
         ("angle_deg = 60.0", "heading_deg = 60.0", r"\[start\]: unknown key 'heading_deg'"),
     ],
 )
@@ -137,5 +153,6 @@ def test_planar_state_layout(tmp_path: Path) -> None:
     sc = load_scenario(_with(tmp_path, "heading_deg = 0.0", "heading_deg = 90.0", "paper-3dof"))
     np.testing.assert_allclose(sc.x0, [1.0, -0.5, math.pi / 2, 0.0, 0.0, 0.0])
     with pytest.raises(ScenarioError, match=r"\[start\]\.position: expected 2 numbers"):
-        load_scenario(_with(tmp_path, "position = [1.0, -0.5]", "position = [1.0, -0.5, 0.0]",
-                            "paper-3dof"))
+        load_scenario(
+            _with(tmp_path, "position = [1.0, -0.5]", "position = [1.0, -0.5, 0.0]", "paper-3dof")
+        )

@@ -15,17 +15,23 @@ import pytest
 import fimrs
 from fimrs.sim import SimResult, build_planner, simulate
 
-PLANNING_ARRAYS = ("t_plan", "u_plan", "gamma", "cost", "tracking_cost", "info_cost",
-                   "iterations", "theta_planner")
+PLANNING_ARRAYS = (
+    "t_plan",
+    "u_plan",
+    "gamma",
+    "cost",
+    "tracking_cost",
+    "info_cost",
+    "iterations",
+    "theta_planner",
+)
 LOOP_ARRAYS = ("t", "x", "u", "y", "theta_hat", "theta_std", "nis")
 
 
 @pytest.fixture(scope="module")
 def six() -> fimrs.Scenario:
     # 40 s with a 20 s horizon: long enough for the attitude manoeuvre and the excitation.
-    return fimrs.load_scenario("paper-6dof").updated(
-        {"t_final": 40.0, "planner": {"horizon": 20}}
-    )
+    return fimrs.load_scenario("paper-6dof").updated({"t_final": 40.0, "planner": {"horizon": 20}})
 
 
 @pytest.fixture(scope="module")
@@ -129,9 +135,18 @@ def test_save_load_round_trip(short3: fimrs.Scenario, tmp_path: Path) -> None:
 
 def test_stops_in_goal_region(short3: fimrs.Scenario) -> None:
     # a generous region, reached quickly: the loop must end there, at a planning step
-    sc = short3.updated({"t_final": 30.0, "goal_region": {
-        "stop": True, "position_tol": 0.05, "attitude_tol_deg": 5.0,
-        "velocity_tol": 0.05, "angular_velocity_tol": 0.05}})
+    sc = short3.updated(
+        {
+            "t_final": 30.0,
+            "goal_region": {
+                "stop": True,
+                "position_tol": 0.05,
+                "attitude_tol_deg": 5.0,
+                "velocity_tol": 0.05,
+                "angular_velocity_tol": 0.05,
+            },
+        }
+    )
     r = simulate(sc, info=False)
     assert r.t[-1] < 30.0
     assert r.in_goal[-1] and not r.in_goal[:-1][:: sc.measurements_per_step].any()
@@ -152,11 +167,19 @@ def test_plots_write_pngs(short3: fimrs.Scenario, tmp_path: Path) -> None:
     matplotlib.use("Agg")
     runs = {"info": simulate(short3), "gamma0": simulate(short3, info=False)}
     paths = fimrs.plots.save_all(runs, tmp_path)
-    assert {p.name for p in paths} >= {"parameters.png", "tracking.png", "gamma.png",
-                                       "trajectory.png", "inputs-info.png"}
+    assert {p.name for p in paths} >= {
+        "parameters.png",
+        "tracking.png",
+        "gamma.png",
+        "trajectory.png",
+        "inputs-info.png",
+    }
     assert all(p.stat().st_size > 1000 for p in paths)
-    fig = fimrs.plots.plot_trajectory(simulate(
-        fimrs.load_scenario("paper-6dof").updated({"t_final": 2.0, "planner": {"horizon": 5}})))
+    fig = fimrs.plots.plot_trajectory(
+        simulate(
+            fimrs.load_scenario("paper-6dof").updated({"t_final": 2.0, "planner": {"horizon": 5}})
+        )
+    )
     assert fig.axes[0].name == "3d"
 
 

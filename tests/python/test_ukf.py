@@ -87,8 +87,16 @@ def test_matches_filterpy_step_for_step(case):
     Q = A @ A.T  # full, with velocity-parameter cross terms
     P_theta0 = np.diag((0.3 * np.asarray(theta0)) ** 2)
     ukf = fimrs.UKF(
-        model, theta0, P_theta0, velocity0=np.full(ny, 0.01), Q=Q, R=R,
-        alpha=alpha, beta=beta, kappa=kappa, substeps=substeps,
+        model,
+        theta0,
+        P_theta0,
+        velocity0=np.full(ny, 0.01),
+        Q=Q,
+        R=R,
+        alpha=alpha,
+        beta=beta,
+        kappa=kappa,
+        substeps=substeps,
     )
     U = np.repeat(rng.standard_normal((steps // 10, model.nu)), 10, axis=0)
     poses, Y = simulate(model, truth, U, dt, 0.01, rng)
@@ -115,7 +123,9 @@ def test_matches_filterpy_step_for_step(case):
         T = to_physical(ny, nth, kf.x)
         Pp = T @ kf.P @ T.T
         sp = np.sqrt(np.diag(Pp))
-        eth = np.max(np.abs(ukf.theta - eta_to_theta(nth, kf.x[ny:])) / eta_to_theta(nth, kf.x[ny:]))
+        eth = np.max(
+            np.abs(ukf.theta - eta_to_theta(nth, kf.x[ny:])) / eta_to_theta(nth, kf.x[ny:])
+        )
         ePp = np.max(np.abs(ukf.P - Pp) / np.outer(sp, sp))
         worst = max(worst, ex, eP, eth, ePp)
 
@@ -238,8 +248,11 @@ def test_monte_carlo_nees_and_nis_inside_95_percent_bounds():
         while True:  # a draw from the filter's prior (its coordinates), physical part only
             zt = ukf.x_filter + np.linalg.cholesky(ukf.P_filter) @ rng.standard_normal(n)
             theta = eta_to_theta(4, zt[ny:])
-            if theta[1] + theta[2] >= theta[3] and theta[1] + theta[3] >= theta[2] \
-                    and theta[2] + theta[3] >= theta[1]:
+            if (
+                theta[1] + theta[2] >= theta[3]
+                and theta[1] + theta[3] >= theta[2]
+                and theta[2] + theta[3] >= theta[1]
+            ):
                 break
         x = identity_state(model)
         x[7:] = zt[:ny]
@@ -361,14 +374,26 @@ def _ready_filter():
 BAD_CALLS = {
     "y wrong length": (lambda f, p: f.update(np.zeros(5)), r"y: expected shape \(6,\), got \[5\]"),
     "y 2-D": (lambda f, p: f.update(np.zeros((6, 1))), r"y: expected shape \(6,\), got \[6, 1\]"),
-    "y NaN": (lambda f, p: f.update([0, 0, np.nan, 0, 0, 0]), r"y must be finite, got NaN at index 2"),
-    "y inf": (lambda f, p: f.update([0, 0, 0, 0, np.inf, 0]), r"y must be finite, got inf at index 4"),
+    "y NaN": (
+        lambda f, p: f.update([0, 0, np.nan, 0, 0, 0]),
+        r"y must be finite, got NaN at index 2",
+    ),
+    "y inf": (
+        lambda f, p: f.update([0, 0, 0, 0, np.inf, 0]),
+        r"y must be finite, got inf at index 4",
+    ),
     "y not numbers": (lambda f, p: f.update("abc"), r"y: expected an array of floats, got str"),
     "u wrong length": (lambda f, p: f.predict(np.zeros(3), 0.1, p), r"u: expected shape \(6,\)"),
     "u NaN": (lambda f, p: f.predict([np.nan] * 6, 0.1, p), r"u must be finite"),
-    "dt zero": (lambda f, p: f.predict(np.zeros(6), 0.0, p), r"dt: expected a finite positive time step, got 0"),
+    "dt zero": (
+        lambda f, p: f.predict(np.zeros(6), 0.0, p),
+        r"dt: expected a finite positive time step, got 0",
+    ),
     "dt NaN": (lambda f, p: f.predict(np.zeros(6), np.nan, p), r"dt: expected a finite positive"),
-    "pose wrong length": (lambda f, p: f.predict(np.zeros(6), 0.1, p[:6]), r"pose: expected shape \(7,\)"),
+    "pose wrong length": (
+        lambda f, p: f.predict(np.zeros(6), 0.1, p[:6]),
+        r"pose: expected shape \(7,\)",
+    ),
     "pose quaternion": (
         lambda f, p: f.predict(np.zeros(6), 0.1, [0, 0, 0, 0, 0, 0, 1.2]),
         r"pose: quaternion pose\[3\.\.7\]: expected unit norm .* got norm 1\.2",
@@ -395,25 +420,43 @@ def test_bad_call_raises_and_changes_nothing(case):
 
 R6 = np.eye(6) * 1e-4
 BAD_CONSTRUCTORS = {
-    "model": (dict(model="RigidBody6"), r"model: expected fimrs.RigidBody6 or fimrs.Planar3, got str"),
+    "model": (
+        dict(model="RigidBody6"),
+        r"model: expected fimrs.RigidBody6 or fimrs.Planar3, got str",
+    ),
     "theta0 length": (dict(theta0=[1.0, 2.0]), r"theta0: expected shape \(4,\), got \[2\]"),
-    "theta0 negative": (dict(theta0=[-1.0, 5, 5, 7]), r"theta0\[0\] \(m\): expected a strictly positive"),
+    "theta0 negative": (
+        dict(theta0=[-1.0, 5, 5, 7]),
+        r"theta0\[0\] \(m\): expected a strictly positive",
+    ),
     "theta0 triangle": (
         dict(theta0=[6.0, 2, 2, 7]),
         r"theta0: expected principal inertias with Ixx \+ Iyy >= Izz \(triangle inequality\), "
         r"got Ixx \+ Iyy >= Izz violated by 3",
     ),
-    "P_theta0 indefinite": (dict(P_theta0=np.diag([1.0, 1, -1, 1])), r"P_theta0: expected a symmetric positive definite matrix, got smallest eigenvalue"),
-    "P_theta0 asymmetric": (dict(P_theta0=np.eye(4) + np.triu(np.ones((4, 4)), 1)), r"P_theta0: expected a symmetric matrix, got entry"),
+    "P_theta0 indefinite": (
+        dict(P_theta0=np.diag([1.0, 1, -1, 1])),
+        r"P_theta0: expected a symmetric positive definite matrix, got smallest eigenvalue",
+    ),
+    "P_theta0 asymmetric": (
+        dict(P_theta0=np.eye(4) + np.triu(np.ones((4, 4)), 1)),
+        r"P_theta0: expected a symmetric matrix, got entry",
+    ),
     "P_theta0 shape": (dict(P_theta0=np.eye(3)), r"P_theta0: expected shape \(4, 4\)"),
     "R indefinite": (dict(R=-R6), r"R: expected a symmetric positive definite matrix"),
     "R shape": (dict(R=np.eye(3)), r"R: expected shape \(6, 6\)"),
-    "Q indefinite": (dict(Q=-np.eye(10)), r"Q: expected a symmetric positive semi-definite matrix, got smallest eigenvalue"),
+    "Q indefinite": (
+        dict(Q=-np.eye(10)),
+        r"Q: expected a symmetric positive semi-definite matrix, got smallest eigenvalue",
+    ),
     "velocity0": (dict(velocity0=[np.nan] * 6), r"velocity0 must be finite"),
     "alpha zero": (dict(alpha=0.0), r"alpha: expected a finite value in \(0, 1\], got 0"),
     "alpha large": (dict(alpha=1.5), r"alpha: expected a finite value in \(0, 1\], got 1.5"),
     "beta": (dict(beta=-1.0), r"beta: expected a finite value >= 0, got -1"),
-    "kappa": (dict(kappa=-10.0), r"kappa: expected a finite value with n \+ kappa > 0 \(n = 10\), got -10"),
+    "kappa": (
+        dict(kappa=-10.0),
+        r"kappa: expected a finite value with n \+ kappa > 0 \(n = 10\), got -10",
+    ),
     "substeps": (dict(substeps=0), r"substeps: expected at least 1, got 0"),
     "gate": (dict(gate=1.5), r"gate: expected a chi-square probability in \(0, 1\)"),
 }
@@ -443,7 +486,9 @@ def test_lost_positive_definiteness_is_a_numerical_error_and_changes_nothing():
 
 def test_prior_round_trips_and_estimates_are_physical_numpy_arrays():
     model = fimrs.RigidBody6()
-    P0 = np.array([[4.0, 0.5, 0.1, 0.0], [0.5, 2.0, 0.3, 0.2], [0.1, 0.3, 2.0, 0.4], [0, 0.2, 0.4, 4]])
+    P0 = np.array(
+        [[4.0, 0.5, 0.1, 0.0], [0.5, 2.0, 0.3, 0.2], [0.1, 0.3, 2.0, 0.4], [0, 0.2, 0.4, 4]]
+    )
     ukf = fimrs.UKF(model, [6.0, 5.0, 5.0, 7.0], P0, velocity0=np.arange(6) * 0.1, R=R6)
     np.testing.assert_allclose(ukf.theta, [6.0, 5.0, 5.0, 7.0], rtol=1e-14)
     np.testing.assert_allclose(ukf.P_theta, P0, rtol=1e-12, atol=1e-14)
