@@ -16,11 +16,11 @@
 
 use crate::error::{FimError, Result};
 use crate::integrate::{rk4, rk4_vjp, Stages};
+use crate::jet::Jet;
 use crate::lanes::Lanes;
 use crate::model::{Model, MAXN};
 use crate::sensitivity::check_horizon;
-use nalgebra::{Const, DMatrix, SMatrix, SVector, U1};
-use num_dual::DualSVec64;
+use nalgebra::{DMatrix, SMatrix, SVector};
 
 /// Largest `measurements x parameters` product (stack buffers of the FIM kernel).
 const MAXMP: usize = 64;
@@ -361,16 +361,16 @@ fn info_cost_impl<M: Model, const P: usize>(
         ));
     }
     let (nx, nu) = (M::NX, M::NU);
-    type D<const P: usize> = DualSVec64<P>;
-    let zero = D::<P>::from_re(0.0);
+    type D<const P: usize> = Jet<P>;
+    let zero = D::<P>::constant(0.0);
     // Forward: x_k and φ_k together (θ-directional duals), stages recorded.
     let mut td = [zero; MAXN];
     for j in 0..P {
-        td[j] = D::<P>::from_re(theta[j]).derivative(j);
+        td[j] = D::<P>::variable(theta[j], j);
     }
     let mut xd = [zero; MAXN];
     for i in 0..nx {
-        xd[i] = D::<P>::from_re(x0[i]);
+        xd[i] = D::<P>::constant(x0[i]);
     }
     let mut ud = [zero; MAXN];
     let cap = if with_gradient { 4 * substeps * n } else { 0 };
@@ -379,7 +379,7 @@ fn info_cost_impl<M: Model, const P: usize>(
     let mut y = [zero; MAXN];
     for k in 0..n {
         for j in 0..nu {
-            ud[j] = D::<P>::from_re(u[k * nu + j]);
+            ud[j] = D::<P>::constant(u[k * nu + j]);
         }
         let rec = if with_gradient {
             Some(&mut stages)
@@ -397,9 +397,8 @@ fn info_cost_impl<M: Model, const P: usize>(
             rec,
         );
         for i in 0..nx {
-            let e = y[i].eps.unwrap_generic(Const::<P>, U1);
             let at = ((k + 1) * nx + i) * P;
-            phi[at..at + P].copy_from_slice(e.as_slice());
+            phi[at..at + P].copy_from_slice(&y[i].eps);
         }
         xd[..nx].copy_from_slice(&y[..nx]);
     }
@@ -460,7 +459,7 @@ fn info_cost_impl<M: Model, const P: usize>(
             for i in 0..nx {
                 dst[i] = Lanes {
                     re: [src[i].re; P],
-                    eps: src[i].eps.unwrap_generic(Const::<P>, U1).into(),
+                    eps: src[i].eps,
                 };
             }
         }

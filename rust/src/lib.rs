@@ -23,6 +23,7 @@
 pub mod error;
 pub mod fisher;
 pub mod integrate;
+pub mod jet;
 pub mod lanes;
 pub mod model;
 pub mod sensitivity;

@@ -12,9 +12,9 @@
 
 use crate::error::{FimError, Result};
 use crate::integrate::{check_dt, rk4};
+use crate::jet::Jet;
 use crate::model::{Model, MAXN};
-use nalgebra::{Const, DMatrix, U1};
-use num_dual::DualSVec64;
+use nalgebra::DMatrix;
 
 /// A trajectory with its discrete derivatives. Arrays are flat, row-major.
 #[derive(Clone, Debug)]
@@ -149,18 +149,18 @@ fn rollout_impl<M: Model, const D: usize>(
         phi: vec![0.0; (n + 1) * nx * np],
     };
     out.x[..nx].copy_from_slice(x0);
-    let seed = |re: f64, i: usize| DualSVec64::<D>::from_re(re).derivative(i);
-    let mut td = [DualSVec64::<D>::from_re(0.0); MAXN];
+    let seed = |re: f64, i: usize| Jet::<D>::variable(re, i);
+    let mut td = [Jet::<D>::constant(0.0); MAXN];
     for (j, &t) in theta.iter().enumerate() {
         td[j] = seed(t, dp + j);
     }
-    let mut xd = [DualSVec64::<D>::from_re(0.0); MAXN];
-    let mut ud = [DualSVec64::<D>::from_re(0.0); MAXN];
-    let mut yd = [DualSVec64::<D>::from_re(0.0); MAXN];
+    let mut xd = [Jet::<D>::constant(0.0); MAXN];
+    let mut ud = [Jet::<D>::constant(0.0); MAXN];
+    let mut yd = [Jet::<D>::constant(0.0); MAXN];
     for k in 0..n {
         for i in 0..nx {
             let re = out.x[k * nx + i];
-            xd[i] = dir[i].map_or(DualSVec64::<D>::from_re(re), |d| seed(re, d));
+            xd[i] = dir[i].map_or(Jet::<D>::constant(re), |d| seed(re, d));
         }
         for j in 0..nu {
             ud[j] = seed(u[k * nu + j], du + j);
@@ -177,8 +177,7 @@ fn rollout_impl<M: Model, const D: usize>(
         );
         for i in 0..nx {
             out.x[(k + 1) * nx + i] = yd[i].re;
-            let g = yd[i].eps.unwrap_generic(Const::<D>, U1);
-            let g = g.as_slice();
+            let g = &yd[i].eps;
             let row = k * nx + i;
             for l in 0..nx {
                 out.a[row * nx + l] = match dir[l] {

@@ -91,6 +91,7 @@ pub trait Scalar:
 
 impl<T: DualNum<f64> + Copy> Scalar for T {}
 impl<const P: usize> Scalar for crate::lanes::Lanes<P> {}
+impl<const D: usize> Scalar for crate::jet::Jet<D> {}
 
 /// Accepted deviation of a state quaternion from unit norm, `| |q| - 1 |`.
 ///

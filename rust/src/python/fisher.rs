@@ -56,7 +56,7 @@ pub fn fisher_information<'py>(
 ) -> PyResult<Bound<'py, PyArrayDyn<f64>>> {
     let r = rollout.get();
     let measured = r.model.measured();
-    let (n, nx, np) = (r.inner.n, r.inner.nx, r.inner.np);
+    let (n, nx, _, np) = r.dims;
     let sigma = square(Sigma, "Sigma", measured.len())?;
     let p = prior(prior_information, np)?;
     let w = self::weights(weights, n)?;
@@ -73,7 +73,14 @@ pub fn fisher_information<'py>(
         None,
     )
     .py()?;
-    let flat = fim_stack(&r.inner.phi, n, nx, np, &spec);
+    // φ as the user sees it (a caller may have written to the array: use it as is)
+    let phi: Vec<f64> = read(
+        r.phi_array(py).bind(py).as_any(),
+        "rollout.phi",
+        &[Some(n + 1), Some(nx), Some(np)],
+    )?
+    .0;
+    let flat = fim_stack(&phi, n, nx, np, &spec);
     Ok(array(py, flat, &[n, np, np]))
 }
 

@@ -68,8 +68,8 @@ impl AnyModel {
 /// discrete RK4 map.
 #[pyclass(name = "Rollout", module = "fimrs._core", frozen)]
 pub struct PyRollout {
-    /// The flat core rollout (for the information computations).
-    pub inner: Rollout,
+    /// `(N, nx, nu, nθ)`.
+    pub dims: (usize, usize, usize, usize),
     pub model: AnyModel,
     #[pyo3(get)]
     pub dt: f64,
@@ -83,15 +83,21 @@ pub struct PyRollout {
 }
 
 impl PyRollout {
+    /// The `φ` array (for the information computations).
+    pub fn phi_array(&self, py: Python<'_>) -> Py<PyArrayDyn<f64>> {
+        self.phi.clone_ref(py)
+    }
+
     fn new(py: Python<'_>, r: Rollout, model: AnyModel, dt: f64, substeps: usize) -> Self {
+        // The buffers move into numpy (no copy).
         let (n, nx, nu, np) = (r.n, r.nx, r.nu, r.np);
         Self {
-            x: array(py, r.x.clone(), &[n + 1, nx]).unbind(),
-            a: array(py, r.a.clone(), &[n, nx, nx]).unbind(),
-            b: array(py, r.b.clone(), &[n, nx, nu]).unbind(),
-            theta_jac: array(py, r.theta_jac.clone(), &[n, nx, np]).unbind(),
-            phi: array(py, r.phi.clone(), &[n + 1, nx, np]).unbind(),
-            inner: r,
+            x: array(py, r.x, &[n + 1, nx]).unbind(),
+            a: array(py, r.a, &[n, nx, nx]).unbind(),
+            b: array(py, r.b, &[n, nx, nu]).unbind(),
+            theta_jac: array(py, r.theta_jac, &[n, nx, np]).unbind(),
+            phi: array(py, r.phi, &[n + 1, nx, np]).unbind(),
+            dims: (n, nx, nu, np),
             model,
             dt,
             substeps,
@@ -129,15 +135,15 @@ impl PyRollout {
     /// Number of intervals `N`.
     #[getter(N)]
     fn n(&self) -> usize {
-        self.inner.n
+        self.dims.0
     }
     fn __len__(&self) -> usize {
-        self.inner.n
+        self.dims.0
     }
     fn __repr__(&self) -> String {
         format!(
             "Rollout(N={}, nx={}, nu={}, ntheta={}, dt={}, substeps={})",
-            self.inner.n, self.inner.nx, self.inner.nu, self.inner.np, self.dt, self.substeps
+            self.dims.0, self.dims.1, self.dims.2, self.dims.3, self.dt, self.substeps
         )
     }
 }
