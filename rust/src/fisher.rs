@@ -194,7 +194,7 @@ impl InfoSpec {
     }
 
     /// `Σ⁻¹ C φ` into `out` (row-major `m x nθ`); returns `C φ` likewise.
-    #[inline]
+    #[inline(always)]
     fn weighted_rows(&self, phi: &[f64], np: usize, out: &mut [f64; MAXMP]) -> [f64; MAXMP] {
         let m = self.measured.len();
         let mut cphi = [0.0; MAXMP];
@@ -216,6 +216,7 @@ impl InfoSpec {
     }
 
     /// Adds `w φᵀ M φ` to the row-major `nθ x nθ` buffer `f` (`φ` is row-major `nx x nθ`).
+    #[inline(always)]
     pub fn add_increment(&self, phi: &[f64], np: usize, w: f64, f: &mut [f64]) {
         let mut tmp = [0.0; MAXMP];
         let cphi = self.weighted_rows(phi, np, &mut tmp);
@@ -231,6 +232,7 @@ impl InfoSpec {
     }
 
     /// `G = c M φ S` (row-major `nx x nθ`, zero outside the measured rows).
+    #[inline(always)]
     fn m_phi_s<const P: usize>(&self, phi: &[f64], s: &SMatrix<f64, P, P>, c: f64, g: &mut [f64]) {
         g.iter_mut().for_each(|v| *v = 0.0);
         let mut tmp = [0.0; MAXMP];

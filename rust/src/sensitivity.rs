@@ -95,8 +95,100 @@ pub fn propagate<M: Model>(
     Ok(x)
 }
 
+/// Seeded columns of the one-interval Jacobian `[A B Θ]`: the non-cyclic states,
+/// then the inputs, then the parameters (`D` in all).
+struct Columns {
+    /// Column of each state (`None`: cyclic, its column of `A` is a unit vector).
+    state: [Option<usize>; MAXN],
+    /// First input column, first parameter column.
+    du: usize,
+    dp: usize,
+}
+
+impl Columns {
+    fn of<M: Model>() -> Self {
+        let mut state = [None; MAXN];
+        let mut next = 0;
+        for (i, s) in state.iter_mut().enumerate().take(M::NX) {
+            if !M::CYCLIC.contains(&i) {
+                *s = Some(next);
+                next += 1;
+            }
+        }
+        Self {
+            state,
+            du: next,
+            dp: next + M::NU,
+        }
+    }
+}
+
+/// Structural sparsity of `[A B Θ]` (seeded columns): union of the patterns at
+/// two generic points, so that no structural non-zero is missed by accident.
+fn pattern<M: Model, const D: usize>(model: &M, dt: f64, substeps: usize) -> [[bool; D]; MAXN] {
+    let cols = Columns::of::<M>();
+    let mut pat = [[false; D]; MAXN];
+    for (a, b) in [(0.37, 0.113), (-0.61, 0.071)] {
+        let v = |i: usize| a + b * (i as f64 + 1.0).sqrt();
+        let mut x = [Jet::<D>::constant(0.0); MAXN];
+        for i in 0..M::NX {
+            x[i] = cols.state[i].map_or(Jet::constant(v(i)), |c| Jet::variable(v(i), c));
+        }
+        let u: Vec<Jet<D>> = (0..M::NU)
+            .map(|j| Jet::variable(v(20 + j), cols.du + j))
+            .collect();
+        let th: Vec<Jet<D>> = (0..M::NP)
+            .map(|l| Jet::variable(1.5 + 0.5 * v(40 + l).abs(), cols.dp + l))
+            .collect();
+        let mut y = [Jet::<D>::constant(0.0); MAXN];
+        rk4(
+            model,
+            &x[..M::NX],
+            &u,
+            &th,
+            dt,
+            substeps,
+            &mut y[..M::NX],
+            None,
+        );
+        for i in 0..M::NX {
+            for c in 0..D {
+                pat[i][c] |= y[i].eps[c] != 0.0;
+            }
+        }
+    }
+    pat
+}
+
+/// Greedy column colouring (Curtis, Powell, Reid): columns whose non-zero rows
+/// are disjoint share one dual lane. Returns each column's lane and the count.
+fn colouring<const D: usize>(pat: &[[bool; D]; MAXN], nx: usize) -> ([usize; D], usize) {
+    let mut lane = [0; D];
+    let mut used: Vec<[bool; MAXN]> = Vec::new();
+    for c in 0..D {
+        let rows: Vec<usize> = (0..nx).filter(|&i| pat[i][c]).collect();
+        match used.iter().position(|u| rows.iter().all(|&i| !u[i])) {
+            Some(g) => {
+                lane[c] = g;
+                rows.iter().for_each(|&i| used[g][i] = true);
+            }
+            None => {
+                let mut u = [false; MAXN];
+                rows.iter().for_each(|&i| u[i] = true);
+                lane[c] = used.len();
+                used.push(u);
+            }
+        }
+    }
+    (lane, used.len())
+}
+
 /// Rollout with derivatives. `D` must equal `nx − |CYCLIC| + nu + nθ` of the model.
 ///
+/// The Jacobian of each interval is computed in compressed form: columns with
+/// disjoint rows (e.g. the three velocity axes with inertial forces) share a
+/// dual lane, which the structural sparsity pattern then separates again
+/// (RigidBody6 with inertial forces: 13 lanes for 20 columns; Planar3: 3 for 8).
 /// On x86-64 CPUs with AVX2 and FMA (detected at run time) a copy of the kernel
 /// compiled for them runs; elsewhere the portable build.
 pub fn rollout<M: Model, const D: usize>(
@@ -107,12 +199,38 @@ pub fn rollout<M: Model, const D: usize>(
     dt: f64,
     substeps: usize,
 ) -> Result<Rollout> {
-    crate::simd::dispatch!(rollout_impl::<M, D>(model, x0, u, theta, dt, substeps))
+    assert_eq!(
+        D,
+        M::NX - M::CYCLIC.len() + M::NU + M::NP,
+        "dual dimension must be nx - |CYCLIC| + nu + np"
+    );
+    check_horizon::<M>(x0, u, theta, dt, substeps)?;
+    let pat = pattern::<M, D>(model, dt, substeps);
+    let (lane, lanes) = colouring(&pat, M::NX);
+    macro_rules! with_lanes {
+        ($c:literal) => {
+            crate::simd::dispatch!(rollout_impl::<M, D, $c>(
+                model, &pat, &lane, x0, u, theta, dt, substeps
+            ))
+        };
+    }
+    match lanes {
+        0..=4 => with_lanes!(4),
+        5..=8 => with_lanes!(8),
+        9..=13 => with_lanes!(13),
+        14..=18 => with_lanes!(18),
+        _ => crate::simd::dispatch!(rollout_impl::<M, D, D>(
+            model, &pat, &lane, x0, u, theta, dt, substeps
+        )),
+    }
 }
 
 #[inline(always)]
-fn rollout_impl<M: Model, const D: usize>(
+#[allow(clippy::too_many_arguments)]
+fn rollout_impl<M: Model, const D: usize, const C: usize>(
     model: &M,
+    pat: &[[bool; D]; MAXN],
+    lane: &[usize; D],
     x0: &[f64],
     u: &[f64],
     theta: &[f64],
@@ -120,23 +238,9 @@ fn rollout_impl<M: Model, const D: usize>(
     substeps: usize,
 ) -> Result<Rollout> {
     let (nx, nu, np) = (M::NX, M::NU, M::NP);
-    let nc = M::CYCLIC.len();
-    assert_eq!(
-        D,
-        nx - nc + nu + np,
-        "dual dimension must be nx - |CYCLIC| + nu + np"
-    );
-    // dual direction of each state (None: cyclic, its column of A is a unit vector)
-    let mut dir = [None; MAXN];
-    let mut next = 0;
-    for i in 0..nx {
-        if !M::CYCLIC.contains(&i) {
-            dir[i] = Some(next);
-            next += 1;
-        }
-    }
-    let (du, dp) = (nx - nc, nx - nc + nu);
-    let n = check_horizon::<M>(x0, u, theta, dt, substeps)?;
+    let cols = Columns::of::<M>();
+    let (du, dp) = (cols.du, cols.dp);
+    let n = u.len() / nu;
     let mut out = Rollout {
         n,
         nx,
@@ -149,18 +253,26 @@ fn rollout_impl<M: Model, const D: usize>(
         phi: vec![0.0; (n + 1) * nx * np],
     };
     out.x[..nx].copy_from_slice(x0);
-    let seed = |re: f64, i: usize| Jet::<D>::variable(re, i);
-    let mut td = [Jet::<D>::constant(0.0); MAXN];
+    let seed = |re: f64, col: usize| Jet::<C>::variable(re, lane[col]);
+    // entry (row, col) of the Jacobian from the compressed tangents
+    let entry = |g: &[f64; C], row: usize, col: usize| {
+        if pat[row][col] {
+            g[lane[col]]
+        } else {
+            0.0
+        }
+    };
+    let mut td = [Jet::<C>::constant(0.0); MAXN];
     for (j, &t) in theta.iter().enumerate() {
         td[j] = seed(t, dp + j);
     }
-    let mut xd = [Jet::<D>::constant(0.0); MAXN];
-    let mut ud = [Jet::<D>::constant(0.0); MAXN];
-    let mut yd = [Jet::<D>::constant(0.0); MAXN];
+    let mut xd = [Jet::<C>::constant(0.0); MAXN];
+    let mut ud = [Jet::<C>::constant(0.0); MAXN];
+    let mut yd = [Jet::<C>::constant(0.0); MAXN];
     for k in 0..n {
         for i in 0..nx {
             let re = out.x[k * nx + i];
-            xd[i] = dir[i].map_or(Jet::<D>::constant(re), |d| seed(re, d));
+            xd[i] = cols.state[i].map_or(Jet::<C>::constant(re), |c| seed(re, c));
         }
         for j in 0..nu {
             ud[j] = seed(u[k * nu + j], du + j);
@@ -180,22 +292,32 @@ fn rollout_impl<M: Model, const D: usize>(
             let g = &yd[i].eps;
             let row = k * nx + i;
             for l in 0..nx {
-                out.a[row * nx + l] = match dir[l] {
-                    Some(d) => g[d],
+                out.a[row * nx + l] = match cols.state[l] {
+                    Some(c) => entry(g, i, c),
                     None => (l == i) as u8 as f64,
                 };
             }
-            out.b[row * nu..(row + 1) * nu].copy_from_slice(&g[du..dp]);
-            out.theta_jac[row * np..(row + 1) * np].copy_from_slice(&g[dp..]);
+            for j in 0..nu {
+                out.b[row * nu + j] = entry(g, i, du + j);
+            }
+            for l in 0..np {
+                out.theta_jac[row * np + l] = entry(g, i, dp + l);
+            }
         }
-        // φ_{k+1} = A_k φ_k + Θ_k
+        // φ_{k+1} = A_k φ_k + Θ_k (row-wise axpys: independent accumulators, and
+        // the structural zeros of A_k skipped)
+        let (head, tail) = out.phi.split_at_mut((k + 1) * nx * np);
+        let phi_k = &head[k * nx * np..];
         for i in 0..nx {
-            for j in 0..np {
-                let mut s = out.theta_jac[(k * nx + i) * np + j];
-                for l in 0..nx {
-                    s += out.a[(k * nx + i) * nx + l] * out.phi[(k * nx + l) * np + j];
+            let row = k * nx + i;
+            let acc = &mut tail[i * np..(i + 1) * np];
+            acc.copy_from_slice(&out.theta_jac[row * np..(row + 1) * np]);
+            for (l, &a) in out.a[row * nx..(row + 1) * nx].iter().enumerate() {
+                if a != 0.0 {
+                    for (s, p) in acc.iter_mut().zip(&phi_k[l * np..(l + 1) * np]) {
+                        *s += a * p;
+                    }
                 }
-                out.phi[((k + 1) * nx + i) * np + j] = s;
             }
         }
     }
