@@ -164,3 +164,55 @@ fn info_gradient_matches_finite_differences() {
         }
     }
 }
+
+/// The compressed (coloured) Jet rollout against a full num-dual Jacobian of the
+/// RK4 step, for both force frames, Planar3 and several substep counts.
+fn check_rollout<M: Model, const D: usize>(model: &M, x0: &[f64], th: &[f64]) {
+    let (nx, nu, np) = (M::NX, M::NU, M::NP);
+    let n = 5;
+    let u: Vec<f64> = (0..n * nu)
+        .map(|i| 0.3 * ((i as f64) * 1.3).cos())
+        .collect();
+    for substeps in [1, 3] {
+        let r = model.rollout(x0, &u, th, 0.7, substeps).unwrap();
+        for k in 0..n {
+            let seed = |re: f64, i: usize| DualSVec64::<D>::from_re(re).derivative(i);
+            let xd: Vec<_> = (0..nx).map(|i| seed(r.x[k * nx + i], i)).collect();
+            let ud: Vec<_> = (0..nu).map(|j| seed(u[k * nu + j], nx + j)).collect();
+            let td: Vec<_> = (0..np).map(|l| seed(th[l], nx + nu + l)).collect();
+            let mut y = vec![DualSVec64::<D>::from_re(0.0); nx];
+            fimrs::rk4(model, &xd, &ud, &td, 0.7, substeps, &mut y, None);
+            for i in 0..nx {
+                let g = y[i].eps.unwrap_generic(Const::<D>, U1);
+                let row = k * nx + i;
+                for c in 0..nx {
+                    let got = r.a[row * nx + c];
+                    assert!(
+                        (got - g[c]).abs() <= 1e-13 * (1.0 + g[c].abs()),
+                        "A[{k}][{i},{c}]"
+                    );
+                }
+                for j in 0..nu {
+                    let got = r.b[row * nu + j];
+                    assert!(
+                        (got - g[nx + j]).abs() <= 1e-13 * (1.0 + g[nx + j].abs()),
+                        "B"
+                    );
+                }
+                for l in 0..np {
+                    let got = r.theta_jac[row * np + l];
+                    let want = g[nx + nu + l];
+                    assert!((got - want).abs() <= 1e-13 * (1.0 + want.abs()), "Θ");
+                }
+            }
+        }
+    }
+}
+
+#[test]
+fn compressed_rollout_matches_full_dual_jacobian() {
+    let th6 = [9.7, 7.0, 7.5, 10.0];
+    check_rollout::<_, 23>(&RigidBody6::new(ForceFrame::Inertial), &rb_state(), &th6);
+    check_rollout::<_, 23>(&RigidBody6::new(ForceFrame::Body), &rb_state(), &th6);
+    check_rollout::<_, 11>(&Planar3, &[0.1, 0.2, 0.3, 0.4, 0.5, 0.6], &[9.7, 10.0]);
+}
