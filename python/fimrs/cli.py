@@ -113,6 +113,9 @@ RUNS = {
     "info, updating": (True, True),
     "γ=0, updating": (False, True),
     "info, frozen": (True, False),
+    # T2's mechanism: is it the wrong model or the information term that keeps a frozen
+    # robot from settling?
+    "γ=0, frozen": (False, False),
 }
 
 
@@ -155,6 +158,16 @@ def _claims(sc: Scenario, m: dict[str, dict[str, Any]]) -> list[str]:
         f"{c['attitude_error_max_last20pct_deg']:.3g}° (updating: "
         f"{1e3 * a['position_error_max_last20pct']:.3g} mm, "
         f"{a['attitude_error_max_last20pct_deg']:.3g}°)"
+    )
+    d = m["γ=0, frozen"]
+    lines.append(
+        f"- T2 mechanism: frozen model with γ = 0: {settled(d)}; so "
+        + (
+            "the wrong model alone does not prevent settling: the information term, whose "
+            "pull never fades when the prior is not updated, does"
+            if d["settle_time"] is not None and c["settle_time"] is None
+            else "the frozen model's tracking is limited by the model error itself"
+        )
     )
     if sc.model.kind == "Planar3":
         key = _input_names(sc)[-1]
@@ -220,7 +233,8 @@ def compare(
         f"{list(sc.estimator.theta0)}.",
         "",
         "- **T1**: information weighting vs γ = 0, both updating the model.",
-        "- **T2**: updating vs frozen initial model, both with information weighting.",
+        "- **T2**: updating vs frozen initial model, both with information weighting; the "
+        "fourth run (frozen, γ = 0) separates the model error from the information term.",
         "",
         metrics_table(metrics, _param_names(sc)),
         "",

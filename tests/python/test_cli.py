@@ -51,11 +51,12 @@ def test_compare_writes_report(tmp_path: Path) -> None:
     out = tmp_path / "cmp"
     assert main(["compare", "paper-3dof", "--out", str(out), *TINY]) == 0
     text = (out / "report.md").read_text()
-    assert "| metric | info, updating | γ=0, updating | info, frozen |" in text
+    assert "| metric | info, updating | γ=0, updating | info, frozen | γ=0, frozen |" in text
     assert "## Claims" in text and "T1:" in text and "T2:" in text
+    assert "T2 mechanism: frozen model with γ = 0:" in text
     for fig in ("t1-parameters.png", "t2-tracking.png", "gamma.png"):
         assert (out / fig).exists() and f"({fig})" in text
-    assert len(list((out / "runs").glob("*.npz"))) == 3
+    assert len(list((out / "runs").glob("*.npz"))) == 4
 
 
 def test_montecarlo_parallel(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
