@@ -13,6 +13,7 @@
 //! parameter `j`, one reverse sweep differentiated forward in `θ_j`
 //! ("forward over reverse"): since `φ_k = ∂x_k/∂θ`,
 //! `∂J/∂U = Σ_j ∂/∂θ_j [ ∇_U Σ_k G_{k,j}ᵀ x_k ]` with `G_k = ∂J/∂φ_k` held fixed.
+//! The `nθ` reverse sweeps run together, lane `j` of [`Lanes`] carrying sweep `j`.
 
 use crate::error::{FimError, Result};
 use crate::integrate::{rk4, rk4_vjp, Stages};

@@ -1,9 +1,9 @@
 //! Rollout with the exact derivatives of the discrete RK4 map.
 //!
 //! For each interval `k` the RK4 step is evaluated once on dual numbers seeded
-//! in all `nx + nu + nθ` directions, which gives `A_k = ∂x_{k+1}/∂x_k`,
-//! `B_k = ∂x_{k+1}/∂u_k` and `Θ_k = ∂x_{k+1}/∂θ` exactly (internal numerical
-//! differentiation). The parameter sensitivities follow the discrete form of
+//! in the `nx + nu + nθ` directions (less the cyclic states, and compressed by
+//! column colouring), which gives `A_k = ∂x_{k+1}/∂x_k`, `B_k = ∂x_{k+1}/∂u_k`
+//! and `Θ_k = ∂x_{k+1}/∂θ` exactly (internal numerical differentiation). The parameter sensitivities follow the discrete form of
 //! the paper's sensitivity equation `φ' = f_x φ + f_θ`:
 //! `φ_{k+1} = A_k φ_k + Θ_k`, `φ_0 = 0`.
 //!
@@ -14,7 +14,6 @@ use crate::error::{FimError, Result};
 use crate::integrate::{check_dt, rk4};
 use crate::jet::Jet;
 use crate::model::{Model, MAXN};
-use nalgebra::DMatrix;
 
 /// A trajectory with its discrete derivatives. Arrays are flat, row-major.
 #[derive(Clone, Debug)]
@@ -33,14 +32,6 @@ pub struct Rollout {
     pub theta_jac: Vec<f64>,
     /// `(N+1, nx, nθ)` sensitivities `∂x_k/∂θ` from `x_0`.
     pub phi: Vec<f64>,
-}
-
-impl Rollout {
-    /// `φ_k` as an `nx x nθ` matrix.
-    pub fn phi_k(&self, k: usize) -> DMatrix<f64> {
-        let s = self.nx * self.np;
-        DMatrix::from_row_slice(self.nx, self.np, &self.phi[k * s..(k + 1) * s])
-    }
 }
 
 /// Validate `x0`, `U` (flat, `N x nu`), `θ`, `dt`; returns `N`.
