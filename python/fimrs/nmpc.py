@@ -398,9 +398,9 @@ class NMPC:
         viol_tol = 1e-6 * min((ko.radius for ko in p.keep_out), default=1.0)
 
         def evaluate(Ut):
-            Xt = model.propagate(x, Ut, theta, p.dt, p.substeps)
-            track_t = p.tracking(Xt, Ut)
-            try:
+            try:  # a trial step that overflows the dynamics or the FIM is rejected
+                Xt = model.propagate(x, Ut, theta, p.dt, p.substeps)
+                track_t = p.tracking(Xt, Ut)
                 info_t, _ = p.information(x, Ut, theta, prior)
             except NumericalError:
                 return None
@@ -429,8 +429,12 @@ class NMPC:
         try:
             roll, info, g_info = linearize(U)
         except NumericalError:
-            X = model.propagate(x, U, theta, p.dt, p.substeps)
-            track, info = p.tracking(X, U), math.inf
+            try:
+                X = model.propagate(x, U, theta, p.dt, p.substeps)
+                track = p.tracking(X, U)
+            except NumericalError:  # the guess itself overflows the dynamics
+                X, track = np.full((len(U) + 1, model.nx), np.nan), math.inf
+            info = math.inf
             return finish(Status.NUMERICAL_ERROR)
         X = roll.x
         track = p.tracking(X, U)

@@ -118,10 +118,30 @@ pub fn step<M: Model>(
     }
     let mut out = vec![0.0; M::NX];
     rk4(model, &x0, u, theta, dt, substeps, &mut out, None);
+    check_trajectory(&out, M::NX)?;
     if renormalize {
         M::normalize(&mut out);
     }
     Ok(out)
+}
+
+/// A propagation that overflowed (e.g. inputs or rates far beyond the model's
+/// scale) is a numerical error, never silently non-finite output: reports the
+/// first interval whose state is not finite.
+pub fn check_trajectory(x: &[f64], nx: usize) -> Result<()> {
+    match x.iter().position(|v| !v.is_finite()) {
+        None => Ok(()),
+        Some(i) => Err(crate::error::FimError::numerical(
+            "propagation",
+            format!(
+                "the state became non-finite ({}) at node {} (component {}): inputs or rates \
+                 far beyond the model's scale?",
+                x[i],
+                i / nx,
+                i % nx
+            ),
+        )),
+    }
 }
 
 /// Validate a time step and substep count.

@@ -83,6 +83,7 @@ pub fn propagate<M: Model>(
             None,
         );
     }
+    crate::integrate::check_trajectory(&x, nx)?;
     Ok(x)
 }
 
@@ -312,5 +313,6 @@ fn rollout_impl<M: Model, const D: usize, const C: usize>(
             }
         }
     }
+    crate::integrate::check_trajectory(&out.x, nx)?;
     Ok(out)
 }

@@ -126,6 +126,18 @@ def test_singular_information_is_a_numerical_error():
         fimrs.info_cost(M, x0, U, THETA6, 1.0, S, None)
 
 
+@pytest.mark.parametrize("call", ["step", "propagate", "rollout"])
+def test_overflow_is_a_numerical_error_not_silent_inf(call):
+    U = np.full((3, 6), 1e300)
+    args = {
+        "step": (X0, U[0], THETA6, 1.0),
+        "propagate": (X0, U, THETA6, 1.0),
+        "rollout": (X0, U, THETA6, 1.0),
+    }[call]
+    with pytest.raises(fimrs.NumericalError, match="state became non-finite"):
+        getattr(M, call)(*args)
+
+
 def test_quaternion_within_tolerance_is_normalized_by_step():
     x = rb_state()
     x[3:7] *= 1 + 5e-4
