@@ -175,6 +175,59 @@ fn colouring<const D: usize>(pat: &[[bool; D]; MAXN], nx: usize) -> ([usize; D],
     (lane, used.len())
 }
 
+/// Key of a sparsity pattern: model type and structure, `dt`, substeps.
+type PatternKey = (std::any::TypeId, u64, u64, usize);
+
+thread_local! {
+    /// Recently used patterns (flattened `MAXN x D`), so that a planner calling the
+    /// rollout every iteration does not recompute them.
+    static PATTERNS: std::cell::RefCell<Vec<(PatternKey, Vec<bool>)>> =
+        const { std::cell::RefCell::new(Vec::new()) };
+}
+
+/// The sparsity pattern and its colouring, from the per-thread cache.
+#[allow(clippy::type_complexity)]
+fn cached_colouring<M: Model, const D: usize>(
+    model: &M,
+    dt: f64,
+    substeps: usize,
+) -> ([[bool; D]; MAXN], [usize; D], usize) {
+    let key = (
+        std::any::TypeId::of::<M>(),
+        model.structure(),
+        dt.to_bits(),
+        substeps,
+    );
+    let hit = PATTERNS.with(|c| {
+        c.borrow()
+            .iter()
+            .find(|(k, _)| *k == key)
+            .map(|(_, p)| p.clone())
+    });
+    let pat = match hit {
+        Some(flat) => {
+            let mut pat = [[false; D]; MAXN];
+            for (i, row) in pat.iter_mut().enumerate() {
+                row.copy_from_slice(&flat[i * D..(i + 1) * D]);
+            }
+            pat
+        }
+        None => {
+            let pat = pattern::<M, D>(model, dt, substeps);
+            PATTERNS.with(|c| {
+                let mut c = c.borrow_mut();
+                if c.len() >= 16 {
+                    c.remove(0);
+                }
+                c.push((key, pat.iter().flatten().copied().collect()));
+            });
+            pat
+        }
+    };
+    let (lane, lanes) = colouring(&pat, M::NX);
+    (pat, lane, lanes)
+}
+
 /// Rollout with derivatives. `D` must equal `nx − |CYCLIC| + nu + nθ` of the model.
 ///
 /// The Jacobian of each interval is computed in compressed form: columns with
@@ -197,8 +250,7 @@ pub fn rollout<M: Model, const D: usize>(
         "dual dimension must be nx - |CYCLIC| + nu + np"
     );
     check_horizon::<M>(x0, u, theta, dt, substeps)?;
-    let pat = pattern::<M, D>(model, dt, substeps);
-    let (lane, lanes) = colouring(&pat, M::NX);
+    let (pat, lane, lanes) = cached_colouring::<M, D>(model, dt, substeps);
     macro_rules! with_lanes {
         ($c:literal) => {
             crate::simd::dispatch!(rollout_impl::<M, D, $c>(

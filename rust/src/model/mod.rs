@@ -160,6 +160,12 @@ pub trait Model: Clone + Send + Sync + 'static {
         with_gradient: bool,
     ) -> Result<(f64, Option<Vec<f64>>)>;
 
+    /// Distinguishes instances whose Jacobian sparsity differs (e.g. the force
+    /// frame of [`RigidBody6`]); the rollout caches its colouring by it.
+    fn structure(&self) -> u64 {
+        0
+    }
+
     /// Indices of the non-measured (pose) states, in order.
     fn pose_indices() -> Vec<usize> {
         (0..Self::NX)

@@ -54,6 +54,10 @@ impl Model for RigidBody6 {
 
     super::dual_kernels!(20, 4);
 
+    fn structure(&self) -> u64 {
+        self.force_frame as u64
+    }
+
     #[inline(always)]
     fn f<T: Scalar>(&self, x: &[T], u: &[T], theta: &[T], xdot: &mut [T]) {
         let q = load(&x[3..7]);
