@@ -1,9 +1,22 @@
 """Error to the goal and the error-state (tangent) coordinates of the QP.
 
-The tracking cost of issue 4 is written on the error ``e`` to the goal:
+The tracking cost is written on the error ``e`` to the goal:
 
-* RigidBody6 (12 values): ``[r − r_g, s·vec(q_g* ⊗ q), v − v_g, ω − ω_g]`` with
-  ``s = ±1`` chosen so that the scalar part of ``s·(q_g* ⊗ q)`` is ``>= 0``;
+* RigidBody6 (12 values): ``[r − r_g, e_q, v − v_g, ω − ω_g]``. With the error quaternion
+  ``q_e = s·(q_g* ⊗ q)``, ``s = ±1`` chosen so that its scalar part is ``>= 0``, the
+  attitude error ``e_q`` is
+
+  - ``"rotvec"`` (default): the rotation vector ``Log(q_e) = θ a``, angle ``θ ∈ [0, π]``
+    about the unit axis ``a``, so ``|e_q|² = θ²`` is the squared geodesic distance on
+    SO(3); or
+  - ``"quaternion"``: the vector part ``vec(q_e) = sin(θ/2) a``.
+
+  The vector part saturates: ``|vec(q_e)|² = sin²(θ/2)`` is flat near 180°, and its
+  Jacobian ``½(w I + [v]×)`` nearly vanishes there, so a Gauss-Newton step from a large
+  attitude error asks for several turns and a plan that has spun up pays little for
+  continuing round the long way through the quaternion sign. The rotation vector's
+  Jacobian ``J_r⁻¹(e_q)`` (the inverse right Jacobian of SO(3)) is well conditioned up to
+  180° and a full turn costs up to ``π²`` per node, so neither happens;
 * Planar3 (6 values): ``[px, py, wrap(ψ − ψ_g), vx, vy, ωz]`` minus the goal, with
   ``wrap(a) = atan2(sin a, cos a)``.
 
@@ -21,8 +34,10 @@ from __future__ import annotations
 import numpy as np
 
 from fimrs._core import Planar3, RigidBody6
+from fimrs.errors import fail
 
 __all__ = [
+    "ATTITUDE_ERRORS",
     "error_dim",
     "position_indices",
     "default_goal",
@@ -35,6 +50,11 @@ __all__ = [
 # RigidBody6: tangent index -> full state index for everything but the attitude.
 _RB_T = np.r_[0:3, 6:12]
 _RB_F = np.r_[0:3, 7:13]
+
+#: The attitude error maps of RigidBody6 (see the module docstring).
+ATTITUDE_ERRORS = ("rotvec", "quaternion")
+# Below this vector-part norm the rotation-vector formulas use their series.
+_SMALL = 1e-6
 
 
 def error_dim(model: RigidBody6 | Planar3) -> int:
@@ -71,33 +91,111 @@ def quat_left(q: np.ndarray) -> np.ndarray:
 
 
 def _conj(q: np.ndarray) -> np.ndarray:
-    return np.array([-q[0], -q[1], -q[2], q[3]])
+    return np.asarray(q, dtype=float) * np.array([-1.0, -1.0, -1.0, 1.0])
 
 
-def error(model: RigidBody6 | Planar3, X: np.ndarray, goal: np.ndarray) -> np.ndarray:
-    """Errors ``e`` of the states ``X (n, nx)`` to ``goal``, shape ``(n, ne)``."""
+def _apply_left(q: np.ndarray, X: np.ndarray) -> np.ndarray:
+    """``q ⊗ x`` for the rows of ``X (n, 4)``; ``q`` is ``(4,)`` or per row ``(n, 4)``."""
+    L = quat_left(q)
+    if L.ndim == 2:
+        return X @ L.T
+    return np.einsum("kij,kj->ki", L, X)
+
+
+def _error_quaternion(X: np.ndarray, goal: np.ndarray) -> np.ndarray:
+    """``q_e = s·(q_g* ⊗ q)`` with ``s`` making the scalar part non-negative, ``(n, 4)``."""
+    qe = _apply_left(_conj(goal[..., 3:7]), X[:, 3:7])
+    return np.where(qe[:, 3:4] >= 0.0, 1.0, -1.0) * qe
+
+
+def _log_scale(qe: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """``(k, θ)`` with ``Log(q_e) = k·vec(q_e)`` and ``θ = 2 atan2(|v|, w)``, ``w >= 0``.
+
+    Scale-invariant in ``q_e`` (the rollout does not re-normalize inside a horizon).
+    """
+    v2 = np.sum(qe[:, :3] ** 2, axis=1)
+    n = np.sqrt(v2)
+    w = qe[:, 3]
+    theta = 2.0 * np.arctan2(n, w)
+    small = n < _SMALL * np.maximum(w, _SMALL)
+    with np.errstate(divide="ignore", invalid="ignore"):
+        k = np.where(small, 2.0 / w * (1.0 - v2 / (3.0 * w * w)), theta / n)
+    return k, theta
+
+
+def _skew(a: np.ndarray) -> np.ndarray:
+    """``[a]×`` for each row of ``a (n, 3)``, shape ``(n, 3, 3)``."""
+    S = np.zeros(a.shape[:-1] + (3, 3))
+    S[..., 0, 1], S[..., 0, 2] = -a[..., 2], a[..., 1]
+    S[..., 1, 0], S[..., 1, 2] = a[..., 2], -a[..., 0]
+    S[..., 2, 0], S[..., 2, 1] = -a[..., 1], a[..., 0]
+    return S
+
+
+def _inverse_right_jacobian(phi: np.ndarray, theta: np.ndarray) -> np.ndarray:
+    """``J_r⁻¹(φ) = I + ½[φ]× + c(θ)[φ]×²``, ``c = 1/θ² − cot(θ/2)/(2θ)``, ``(n, 3, 3)``."""
+    S = _skew(phi)
+    small = theta < 1e-4
+    with np.errstate(divide="ignore", invalid="ignore"):
+        c = np.where(
+            small,
+            1.0 / 12.0 + theta**2 / 720.0,
+            1.0 / theta**2 - 1.0 / (2.0 * theta * np.tan(0.5 * theta)),
+        )
+    return np.eye(3) + 0.5 * S + c[:, None, None] * (S @ S)
+
+
+def check_attitude_error(attitude: str) -> str:
+    """Validate an attitude error name (one of :data:`ATTITUDE_ERRORS`)."""
+    if attitude not in ATTITUDE_ERRORS:
+        raise fail("attitude_error", f"one of {ATTITUDE_ERRORS}", repr(attitude))
+    return attitude
+
+
+def error(
+    model: RigidBody6 | Planar3, X: np.ndarray, goal: np.ndarray, attitude: str = "rotvec"
+) -> np.ndarray:
+    """Errors ``e`` of the states ``X (n, nx)`` to ``goal``, shape ``(n, ne)``.
+
+    ``goal`` is one state ``(nx,)`` or one per row ``(n, nx)`` (a time-varying reference);
+    ``attitude`` selects the RigidBody6 attitude error (``"rotvec"`` or ``"quaternion"``).
+    """
     X = np.atleast_2d(X)
     if isinstance(model, RigidBody6):
-        qe = X[:, 3:7] @ quat_left(_conj(goal[3:7])).T
-        s = np.where(qe[:, 3:4] >= 0.0, 1.0, -1.0)
+        qe = _error_quaternion(X, goal)
+        eq = qe[:, :3]
+        if attitude == "rotvec":
+            eq = _log_scale(qe)[0][:, None] * eq
         d = X - goal
-        return np.concatenate([d[:, 0:3], s * qe[:, :3], d[:, 7:13]], axis=1)
+        return np.concatenate([d[:, 0:3], eq, d[:, 7:13]], axis=1)
     e = X - goal
     e[:, 2] = np.arctan2(np.sin(e[:, 2]), np.cos(e[:, 2]))
     return e
 
 
-def error_jacobian(model: RigidBody6 | Planar3, X: np.ndarray, goal: np.ndarray) -> np.ndarray:
-    """``E_k = ∂e/∂δx`` at each state, shape ``(n, ne, ne)`` (identity but the attitude)."""
+def error_jacobian(
+    model: RigidBody6 | Planar3, X: np.ndarray, goal: np.ndarray, attitude: str = "rotvec"
+) -> np.ndarray:
+    """``E_k = ∂e/∂δx`` at each state, shape ``(n, ne, ne)`` (identity but the attitude).
+
+    The attitude block is ``J_r⁻¹(e_q)`` for ``"rotvec"`` (exact for a unit quaternion;
+    ``e_q`` is scale-invariant, so also for the rollout's slightly non-unit ones) and
+    ``½ s (L(q_g*) L(q_k))[:3, :3]`` for ``"quaternion"``.
+    """
     X = np.atleast_2d(X)
     ne = error_dim(model)
     E = np.broadcast_to(np.eye(ne), (X.shape[0], ne, ne)).copy()
     if isinstance(model, RigidBody6):
-        lg = quat_left(_conj(goal[3:7]))
-        qe = X[:, 3:7] @ lg.T
-        s = np.where(qe[:, 3] >= 0.0, 1.0, -1.0)
-        # e_q = s vec(L(q_g*) q) and δq = ½ L(q_k)[:, :3] δϑ
-        E[:, 3:6, 3:6] = 0.5 * s[:, None, None] * (lg @ quat_left(X[:, 3:7]))[:, :3, :3]
+        if attitude == "rotvec":
+            qe = _error_quaternion(X, goal)
+            k, theta = _log_scale(qe)
+            E[:, 3:6, 3:6] = _inverse_right_jacobian(k[:, None] * qe[:, :3], theta)
+        else:
+            lg = quat_left(_conj(goal[..., 3:7]))
+            qe = _apply_left(_conj(goal[..., 3:7]), X[:, 3:7])
+            s = np.where(qe[:, 3] >= 0.0, 1.0, -1.0)
+            # e_q = s vec(L(q_g*) q) and δq = ½ L(q_k)[:, :3] δϑ
+            E[:, 3:6, 3:6] = 0.5 * s[:, None, None] * (lg @ quat_left(X[:, 3:7]))[:, :3, :3]
     return E
 
 
@@ -139,3 +237,23 @@ def tangent_dynamics(
     Bt[:, _RB_T, :] = B[:, _RB_F, :]
     Bt[:, 3:6, :] = Gp[1:] @ B[:, 3:7, :]
     return At, Bt
+
+
+def tangent_difference(model: RigidBody6 | Planar3, X: np.ndarray, Xref: np.ndarray) -> np.ndarray:
+    """Error-state coordinates ``δx`` of the states ``X`` relative to ``Xref`` (both ``(n, nx)``).
+
+    The inverse of the QP's perturbation ``q = q_ref ⊗ (δϑ/2, 1)`` to first order:
+    ``δϑ = 2 s·vec(q_ref* ⊗ q)/|q_ref|²``; plain differences otherwise (Planar3's heading
+    wrapped).
+    """
+    X, Xref = np.atleast_2d(X), np.atleast_2d(Xref)
+    if isinstance(model, RigidBody6):
+        qr = Xref[:, 3:7] * np.array([-1.0, -1.0, -1.0, 1.0])
+        qd = np.einsum("kij,kj->ki", quat_left(qr), X[:, 3:7])
+        s = np.where(qd[:, 3:4] >= 0.0, 1.0, -1.0)
+        dth = 2.0 * s * qd[:, :3] / np.sum(Xref[:, 3:7] ** 2, axis=1)[:, None]
+        d = X - Xref
+        return np.concatenate([d[:, 0:3], dth, d[:, 7:13]], axis=1)
+    d = X - Xref
+    d[:, 2] = np.arctan2(np.sin(d[:, 2]), np.cos(d[:, 2]))
+    return d

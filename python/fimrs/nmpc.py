@@ -28,6 +28,7 @@ from __future__ import annotations
 
 import math
 import time
+import warnings
 from collections.abc import Sequence
 from dataclasses import dataclass, field
 from enum import Enum
@@ -40,6 +41,7 @@ from fimrs.errors import as_positive_int, fail
 from fimrs.gamma import Schedule
 from fimrs.problem import Problem
 from fimrs.qp import HorizonQP
+from fimrs.sqp import SQP, SQPState
 
 __all__ = ["NMPC", "Plan", "Status"]
 
@@ -120,6 +122,21 @@ class Plan:
         return self.u[0]
 
 
+@dataclass
+class _Warm:
+    """What the next solve starts from: the last plan, its time and algorithm state."""
+
+    t: float
+    U: np.ndarray
+    J: float
+    rho: float
+    trust: float
+
+
+#: Input trust region of a cold start, as a fraction of the input range.
+COLD_TRUST = 0.1
+
+
 def _components(n: int, edges: Sequence[tuple[int, int]]) -> list[np.ndarray]:
     """Connected components of a graph on ``0..n-1`` (union-find)."""
     parent = list(range(n))
@@ -153,7 +170,7 @@ class NMPC:
         Interval length (s).
     Q : array_like
         Error weight, ``(ne, ne)`` or its diagonal ``(ne,)``; ``ne = 12`` (RigidBody6:
-        ``[r, attitude vector part, v, ω]``) or 6 (Planar3). Positive semi-definite.
+        ``[r, attitude error, v, ω]``) or 6 (Planar3). Positive semi-definite.
     R : array_like
         Input weight ``(nu, nu)`` or ``(nu,)``, positive semi-definite.
     Q_terminal : array_like, optional
@@ -178,11 +195,10 @@ class NMPC:
     max_iter : int, optional
         QP budget per call in ``"sqp"`` mode (ignored by ``"rti"``).
     tol : float, optional
-        Convergence: the QP's predicted decrease of ``J`` (with ``ρ`` back at its initial
-        value or lower), or the decrease of a full accepted step, below ``tol·(1 + |J|)``.
-        The information term makes the SQP converge linearly near the optimum, so each
-        decade of ``tol`` costs a few iterations; ``1e-5`` is within ~1e-5 of IPOPT's
-        optimum on the shared problems.
+        Convergence: the QP's predicted decrease of ``J`` below ``tol·(1 + |J|)`` ...
+    stat_tol : float, optional
+        ... and the stationarity measure ``χ`` (the projected gradient in inputs scaled
+        to their half range, see :mod:`fimrs.sqp`) below ``stat_tol``.
     substeps : int, optional
         RK4 substeps per interval.
     measurements_per_step : float, optional
@@ -206,10 +222,36 @@ class NMPC:
         Initial proximal weight ``ρ``.
     decouple : bool, optional
         Split the QP into its independent groups (same solution, smaller QPs).
+    attitude_error : {"rotvec", "quaternion"}, optional
+        RigidBody6 attitude error of the tracking cost: the rotation vector (geodesic,
+        default) or the quaternion vector part (see :mod:`fimrs.error_state`).
+    globalize : bool, optional
+        Compare the homotopy candidate on cold and poor warm starts (see Notes).
+    poor_start : float, optional
+        A warm start is poor when its ``J`` exceeds the previous plan's by this fraction.
 
     Notes
     -----
-    The zero-input pitfall (DESIGN section 3): with a translation-only goal the
+    **Globalization.** The NLP has several local minima (an information-seeking plan
+    can settle in a basin of large excitation that ruins tracking). A cold solve, and
+    any solve whose warm start is poor (its ``J`` more than ``poor_start`` above the
+    previous plan's, e.g. after a jump of the estimate or of the goal), runs two
+    candidates and keeps the one with the lower true ``J`` (feasible first):
+
+    1. the SQP at ``γ`` from the guess (the warm start, or zero input);
+    2. the homotopy: the SQP at ``γ = 0`` (pure tracking, whose basin from rest is the
+       direct motion to the goal) from the same guess, continued at the actual ``γ``.
+
+    On the shipped paper problems and random cold 6DoF problems the homotopy is the
+    better candidate in most cases (``benches/planner_quality.py`` measures it against
+    IPOPT); the cost is about two solves on those calls and nothing on warm steps. A
+    cold start also begins with a small input trust region (a tenth of the range), so
+    the first Gauss-Newton step cannot spin the body into a far basin. Together with the
+    geodesic attitude error, a plan from a large attitude error does not go round the
+    long way. In ``"rti"`` mode the cold (first) call is a full globalized solve; every
+    later call is one QP step.
+
+    **The zero-input pitfall**: with a translation-only goal the
     information gradient of an unexcited axis is exactly zero at zero input and rest, so
     an SQP started there never excites it. fimrs answers with a *probe*, a
     negative-curvature test along a fixed direction: when ``γ > 0`` and some input
@@ -224,7 +266,8 @@ class NMPC:
     zero), and, unlike a seeded initial guess, it does not push channels that tracking
     drives anyway (a seed on every channel sent the 6DoF problem into a local minimum
     three times IPOPT's cost). With the shifted warm start, excitation found in one step
-    carries over to the next.
+    carries over to the next. The probe does not consume an SQP iteration: a real-time
+    step still takes its QP step from the probed point.
     """
 
     def __init__(
@@ -256,6 +299,10 @@ class NMPC:
         qp_tol: float = 1e-6,
         rho: float = 1.0,
         decouple: bool = True,
+        attitude_error: str = "rotvec",
+        stat_tol: float = 1e-3,
+        globalize: bool = True,
+        poor_start: float = 0.5,
     ) -> None:
         self.problem = Problem(
             model,
@@ -276,15 +323,24 @@ class NMPC:
             measurements_per_step=measurements_per_step,
             info_scale=info_scale,
             info_mask=info_mask,
+            attitude_error=attitude_error,
         )
         if mode not in ("sqp", "rti"):
             raise fail("mode", "'sqp' or 'rti'", repr(mode))
         self.mode = mode
         self.max_iter = as_positive_int(max_iter, "max_iter")
-        for name, v in (("tol", tol), ("qp_tol", qp_tol), ("rho", rho)):
+        for name, v in (
+            ("tol", tol),
+            ("qp_tol", qp_tol),
+            ("rho", rho),
+            ("stat_tol", stat_tol),
+            ("poor_start", poor_start),
+        ):
             if not (isinstance(v, (int, float)) and math.isfinite(v) and v > 0):
                 raise fail(name, "a positive number", v)
         self.tol, self.qp_tol, self.rho0 = float(tol), float(qp_tol), float(rho)
+        self.stat_tol, self.poor_start = float(stat_tol), float(poor_start)
+        self.globalize = bool(globalize)
         if time_limit is not None and not (math.isfinite(time_limit) and time_limit > 0):
             raise fail("time_limit", "a positive number of seconds or None", time_limit)
         self.time_limit = time_limit
@@ -293,7 +349,7 @@ class NMPC:
         self.excitation = float(excitation)
         self.decouple = bool(decouple)
         self._groups = self._build_groups()
-        self._warm: tuple[float, np.ndarray, float, float] | None = None
+        self._warm: _Warm | None = None
 
     # ---------------------------------------------------------------- structure
     def _structure(self) -> tuple[np.ndarray, np.ndarray]:
@@ -347,16 +403,56 @@ class NMPC:
         return [(g.sx, g.su) for g in self._groups]
 
     def reset(self) -> None:
-        """Forget the warm start (the next solve starts cold)."""
+        """Forget the warm start and the last time (the next solve starts cold)."""
         self._warm = None
+
+    # ---------------------------------------------------------------- changes between solves
+    def set_goal(self, x_goal) -> None:
+        """Replace the goal state ``(nx,)`` (validated as in the constructor).
+
+        The warm start is kept; a plan far from the new goal is a poor warm start, so the
+        next solve is globalized.
+        """
+        self.problem.set_goal(x_goal)
+
+    def set_reference(self, X_ref=None, U_ref=None) -> None:
+        """Track a time-varying reference over the next horizon.
+
+        Parameters
+        ----------
+        X_ref : array_like, shape (N, nx) or (N+1, nx), optional
+            Targets of the nodes ``x_1..x_N`` (the first row of an ``(N+1, nx)`` array,
+            the current state, is dropped). ``None`` returns to the constant goal.
+        U_ref : array_like, shape (N, nu), optional
+            Input reference: the input cost becomes ``(u − u_ref)ᵀ R (u − u_ref)``.
+
+        Notes
+        -----
+        The reference holds for the next solves until it is replaced: a moving reference
+        is passed again (shifted by the caller) before each solve.
+        """
+        self.problem.set_reference(X_ref, U_ref)
+
+    def set_weights(self, Q=None, R=None, Q_terminal=None) -> None:
+        """Replace tracking weights; ``None`` keeps a weight (validated as in the constructor)."""
+        self.problem.set_weights(Q, R, Q_terminal)
+        self._groups = self._build_groups()  # the sparsity of the QP may have changed
+
+    def set_bounds(self, u_min, u_max) -> None:
+        """Replace the input bounds (finite, ``u_min < u_max``, scalars broadcast)."""
+        self.problem.set_bounds(u_min, u_max)
+
+    def set_sigma(self, Sigma) -> None:
+        """Replace the measurement covariance ``Sigma`` of the planned FIM (SPD)."""
+        self.problem.set_sigma(Sigma)
 
     # ---------------------------------------------------------------- solve
     def initial_guess(self, t: float) -> np.ndarray:
         """The guess of a solve at time ``t`` (see :meth:`fimrs.problem.Problem.initial_guess`)."""
-        prev = None if self._warm is None else self._warm[:2]
+        prev = None if self._warm is None else (self._warm.t, self._warm.U)
         return self.problem.initial_guess(t, prev)
 
-    def solve(self, x, theta, P_theta, t: float = 0.0, *, u_guess=None) -> Plan:
+    def solve(self, x, theta, P_theta, t: float, *, u_guess=None) -> Plan:
         """Plan from state ``x`` with estimate ``theta`` and covariance ``P_theta``.
 
         Parameters
@@ -367,8 +463,11 @@ class NMPC:
             Parameter estimate ``θ̂`` (positive).
         P_theta : array_like, shape (ntheta, ntheta)
             Its covariance (SPD); the FIM's prior is ``P_theta⁻¹``.
-        t : float, optional
-            Time of this step (s): feeds the γ schedule and the warm-start shift.
+        t : float
+            Time of this step in seconds since the manoeuvre started: it feeds the γ
+            schedule and shifts the warm start by the elapsed planning intervals. A ``t``
+            that does not advance past the previous solve's gives a warning (the warm
+            start is then not shifted, and a time-decaying γ does not decay).
         u_guess : array_like, shape (N, nu), optional
             Initial inputs (clipped to the bounds) instead of the warm start.
 
@@ -382,177 +481,111 @@ class NMPC:
             Bad shapes or values (NaN state, non-SPD ``P_theta``, negative ``γ``).
         """
         t_start = time.perf_counter()
-        p, model = self.problem, self.problem.model
+        p = self.problem
         x, theta, prior = p.check(x, theta, P_theta)
+        t = self._check_time(t)
         gamma = p.gamma(t, x, P_theta)
-        if u_guess is not None:
-            U = p.clip(p.check_inputs(u_guess))
-            rho, trust = self.rho0, 1.0
-        else:
-            U = self.initial_guess(t)
-            rho, trust = (self.rho0, 1.0) if self._warm is None else self._warm[2:]
-        timing = {"rollout": 0.0, "qp_assembly": 0.0, "qp_solve": 0.0, "line_search": 0.0}
         deadline = None if self.time_limit is None else t_start + self.time_limit
-        max_iter = 1 if self.mode == "rti" else self.max_iter
-        span = p.u_max - p.u_min
-        viol_tol = 1e-6 * min((ko.radius for ko in p.keep_out), default=1.0)
+        if u_guess is not None:
+            U0, rho, trust = p.clip(p.check_inputs(u_guess)), self.rho0, 1.0
+        elif self._warm is None:
+            U0, rho, trust = self.initial_guess(t), self.rho0, COLD_TRUST
+        else:
+            U0, rho, trust = self.initial_guess(t), self._warm.rho, self._warm.trust
+        main = SQP(self, x, theta, prior, gamma, deadline)
+        state = main.start(U0, rho, trust)
+        if state is None:  # the guess itself overflows the dynamics or the FIM
+            return self._failed_plan(x, theta, U0, gamma, t, t_start)
+        cold = self._warm is None and u_guess is None
+        poor = self._warm is not None and state.it.J > (1.0 + self.poor_start) * self._warm.J
+        full = self.mode == "sqp" or cold or poor
+        best = main.run(state, self.max_iter if full else 1)
+        if self.mode == "rti" and not full and best.status == "max_iter":
+            best.status = Status.RTI.value
+        if self.globalize and gamma > 0 and (cold or poor):
+            best = self._better(best, self._homotopy(x, theta, prior, gamma, U0, deadline))
+        self._warm = _Warm(float(t), best.it.U.copy(), best.it.J, best.rho, best.trust)
+        return self._plan(best, gamma, t_start)
 
-        def evaluate(Ut):
-            try:  # a trial step that overflows the dynamics or the FIM is rejected
-                Xt = model.propagate(x, Ut, theta, p.dt, p.substeps)
-                track_t = p.tracking(Xt, Ut)
-                info_t, _ = p.information(x, Ut, theta, prior)
-            except NumericalError:
-                return None
-            return Xt, track_t, info_t, track_t + gamma * info_t, p.violation(Xt)
+    def _check_time(self, t) -> float:
+        if not (isinstance(t, (int, float, np.floating, np.integer)) and math.isfinite(t)):
+            raise fail("t", "a finite time in seconds", repr(t))
+        t = float(t)
+        if self._warm is not None and t <= self._warm.t:
+            warnings.warn(
+                f"NMPC.solve: t = {t:g} s does not advance past the previous solve's "
+                f"t = {self._warm.t:g} s; the warm start is not shifted and a time-based γ "
+                "schedule does not decay (pass the time since the manoeuvre started, or "
+                "call reset() to start over)",
+                RuntimeWarning,
+                stacklevel=3,
+            )
+        return t
 
-        def linearize(Ut):
-            t0 = time.perf_counter()
-            r = model.rollout(x, Ut, theta, p.dt, p.substeps)
-            info_t, g = p.information(x, Ut, theta, prior, gradient=gamma > 0)
-            g = gamma * g if gamma > 0 else np.zeros_like(Ut)
-            timing["rollout"] += time.perf_counter() - t0
-            return r, info_t, g
+    def _homotopy(self, x, theta, prior, gamma, U0, deadline) -> SQPState | None:
+        """The γ = 0 solution from ``U0``, continued at ``γ`` (see Notes)."""
+        track = SQP(self, x, theta, prior, 0.0, deadline)
+        s0 = track.start(U0, self.rho0, COLD_TRUST)
+        if s0 is None:
+            return None
+        s0 = track.run(s0, self.max_iter)
+        cont = SQP(self, x, theta, prior, gamma, deadline)
+        s1 = cont.start(s0.it.U, self.rho0, 1.0)
+        if s1 is None:
+            return None
+        s1.iterations, s1.qp_iterations = s0.iterations, s0.qp_iterations
+        for k, v in s0.timing.items():
+            s1.timing[k] += v
+        return cont.run(s1, self.max_iter)
 
-        def finish(status: Status) -> Plan:
-            # the late-bound locals are the best (last accepted) iterate
-            self._warm = (float(t), U.copy(), rho, trust)
-            info_term = gamma * info if gamma > 0 else 0.0
-            return Plan(
-                u=U, x=X, cost=track + info_term, tracking_cost=track, info_cost=info_term,
-                information=info, gamma=gamma, status=status, iterations=iterations,
-                qp_iterations=qp_iterations, solve_time=time.perf_counter() - t_start,
-                timing=timing, violation=p.violation(X),
-            )  # fmt: skip
+    @staticmethod
+    def _better(a: SQPState, b: SQPState | None) -> SQPState:
+        """The candidate with lower ``J`` (a feasible one first); work of both is counted."""
+        if b is None:
+            return a
+        viol_a, viol_b = a.it.viol > 1e-9, b.it.viol > 1e-9
+        keep_b = (viol_b, b.it.J) < (viol_a, a.it.J)
+        win, lose = (b, a) if keep_b else (a, b)
+        win.iterations += lose.iterations
+        win.qp_iterations += lose.qp_iterations
+        for k, v in lose.timing.items():
+            win.timing[k] += v
+        return win
 
-        iterations = qp_iterations = 0
+    def _plan(self, s: SQPState, gamma: float, t_start: float) -> Plan:
+        it = s.it
+        info_term = gamma * it.info if gamma > 0 else 0.0
+        return Plan(
+            u=it.U, x=it.X, cost=it.track + info_term, tracking_cost=it.track,
+            info_cost=info_term, information=it.info, gamma=gamma, status=Status(s.status),
+            iterations=s.iterations, qp_iterations=s.qp_iterations,
+            solve_time=time.perf_counter() - t_start, timing=s.timing, violation=it.viol,
+        )  # fmt: skip
+
+    def _failed_plan(self, x, theta, U, gamma, t, t_start) -> Plan:
+        """The plan of a guess that cannot be evaluated (status ``numerical_error``)."""
+        p, m = self.problem, self.problem.model
         try:
-            roll, info, g_info = linearize(U)
-        except NumericalError:
-            try:
-                X = model.propagate(x, U, theta, p.dt, p.substeps)
-                track = p.tracking(X, U)
-            except NumericalError:  # the guess itself overflows the dynamics
-                X, track = np.full((len(U) + 1, model.nx), np.nan), math.inf
-            info = math.inf
-            return finish(Status.NUMERICAL_ERROR)
-        X = roll.x
-        track = p.tracking(X, U)
-        J = track + gamma * info
-        viol = p.violation(X)
-        fresh = True  # roll and g_info belong to U
-        status = Status.MAX_ITER
-        last_iteration = last_start = 0.0  # duration and start of the latest SQP iteration
-        probed = gamma <= 0 or self.excitation <= 0
-        while iterations < max_iter:
-            now = time.perf_counter()
-            if iterations:
-                last_iteration = now - last_start
-            if deadline is not None and now + last_iteration > deadline:
-                status = Status.TIME_LIMIT
-                break
-            iterations += 1
-            last_start = now
-            if not fresh:
-                try:
-                    roll, _, g_info = linearize(U)
-                except NumericalError:
-                    status = Status.NUMERICAL_ERROR
-                    break
-                fresh = True
-            t1 = time.perf_counter()
-            qp_data = self._qp_data(roll, U, g_info, rho, trust)
-            t2 = time.perf_counter()
-            timing["qp_assembly"] += t2 - t1
-            dU, model_value, its, ok = self._solve_qps(qp_data, U)
-            qp_iterations += its
-            t3 = time.perf_counter()
-            timing["qp_solve"] += t3 - t2
-            if not ok:
-                status = Status.QP_FAILED
-                break
-            # predicted decrease of J (the proximal term is not part of J's model)
-            pred = -(model_value - rho * float(np.sum(dU * dU)))
-            if not probed:
-                # the zero-input pitfall: a channel that is zero and that the QP leaves at
-                # zero is stationary only because its information gradient vanishes there
-                eps = 1e-9 * span
-                idle = np.all(np.abs(U) <= eps, axis=0) & np.all(np.abs(dU) <= eps, axis=0)
-                if idle.any():
-                    probed = True
-                    best = None
-                    # the smallest amplitude that lowers J: escape the stationary point
-                    # without jumping into a far basin
-                    for a in (0.1, 1.0 / 3.0, 1.0):
-                        Ut = p.clip(U + p.probe(idle, a * self.excitation))
-                        trial = evaluate(Ut)
-                        if (
-                            trial is not None
-                            and trial[4] <= max(viol, viol_tol)
-                            and trial[3] < J - 1e-9 * (1.0 + abs(J))
-                        ):
-                            best = (Ut, *trial)
-                            break
-                    timing["line_search"] += time.perf_counter() - t3
-                    if best is not None:
-                        U, X, track, info, J, viol = best
-                        fresh = False
-                        status = Status.RTI if self.mode == "rti" else Status.MAX_ITER
-                        continue
-            if (
-                pred <= self.tol * (1.0 + abs(J))
-                and viol <= viol_tol
-                and rho <= max(self.rho0, 1.0)
-            ):
-                status = Status.CONVERGED
-                break
-            # line search on the true J
-            accepted = None
-            alpha = 1.0
-            while alpha >= 1e-3:
-                Ut = p.clip(U + alpha * dU)
-                trial = evaluate(Ut)
-                if trial is not None:
-                    Jt, vt = trial[3], trial[4]
-                    if viol <= viol_tol:
-                        ok_t = vt <= viol_tol and Jt <= J - 1e-4 * alpha * max(pred, 0.0)
-                    else:
-                        ok_t = vt < viol
-                    if ok_t:
-                        accepted = (Ut, *trial)
-                        break
-                alpha *= 0.5
-            timing["line_search"] += time.perf_counter() - t3
-            if accepted is None:
-                # shrink the step and try again with the next QP, if the budget allows
-                rho = min(rho * 10.0, 1e8)
-                trust = max(trust * 0.25, 1e-6)
-                status = Status.LINE_SEARCH_FAILED
-                continue
-            decrease = J - accepted[4]
-            ratio = decrease / pred if pred > 0 else 0.0
-            U, X, track, info, J, viol = accepted
-            fresh = False
-            # Levenberg-Marquardt ρ (DESIGN section 8): ÷3 after a good full step, ×4 after
-            # backtracking or a poor model ratio, floor 1e-4
-            if alpha == 1.0 and ratio > 0.5:
-                rho = max(rho / 3.0, 1e-4)
-                trust = min(trust * 2.0, 1.0)
-            elif alpha < 1.0 or ratio < 0.25:
-                rho = min(rho * 4.0, 1e8)
-            status = Status.RTI if self.mode == "rti" else Status.MAX_ITER
-            if alpha == 1.0 and decrease <= self.tol * (1.0 + abs(J)) and viol <= viol_tol:
-                status = Status.CONVERGED
-                break
-        return finish(status)
+            X = m.propagate(x, U, theta, p.dt, p.substeps)
+            track = p.tracking(X, U)
+        except NumericalError:  # the guess itself overflows the dynamics
+            X, track = np.full((len(U) + 1, m.nx), np.nan), math.inf
+        self._warm = _Warm(float(t), U.copy(), math.inf, self.rho0, COLD_TRUST)
+        return Plan(
+            u=U, x=X, cost=math.inf, tracking_cost=track, info_cost=math.inf,
+            information=math.inf, gamma=gamma, status=Status.NUMERICAL_ERROR, iterations=0,
+            qp_iterations=0, solve_time=time.perf_counter() - t_start,
+            timing={"rollout": 0.0, "qp_assembly": 0.0, "qp_solve": 0.0, "line_search": 0.0},
+            violation=p.violation(X) if np.all(np.isfinite(X)) else math.inf,
+        )  # fmt: skip
 
     def _qp_data(self, roll, U: np.ndarray, g_info: np.ndarray, rho: float, trust: float):
         """The QP's stacked arrays at the rollout ``roll`` of ``U`` (see :class:`HorizonQP`)."""
         p, model = self.problem, self.problem.model
         Xr = roll.x
         At, Bt = es.tangent_dynamics(model, Xr, roll.A, roll.B)
-        e = es.error(model, Xr[1:], p.goal)
-        E = es.error_jacobian(model, Xr[1:], p.goal)
+        e = p.node_error(Xr[1:])
+        E = p.node_error_jacobian(Xr[1:])
         QE = p.Q @ E  # (N, ne, ne)
         H = 2.0 * np.swapaxes(E, 1, 2) @ QE  # Gauss-Newton: 2 Eᵀ Q E
         h = 2.0 * np.einsum("kji,kj->ki", QE, e)  # 2 Eᵀ Q e
@@ -561,7 +594,7 @@ class NMPC:
             H[-1] += 2.0 * E[-1].T @ QNE
             h[-1] += 2.0 * QNE.T @ e[-1]
         Hu = 2.0 * (p.R + rho * np.eye(model.nu))
-        gu = 2.0 * U @ p.R + g_info
+        gu = 2.0 * p.input_error(U) @ p.R + g_info
         delta = trust * (p.u_max - p.u_min)
         lo = np.maximum(p.u_min - U, -delta)
         hi = np.minimum(p.u_max - U, delta)
@@ -593,7 +626,7 @@ class NMPC:
             value += res.objective
         return dU, value, its, True
 
-    def evaluate(self, x, theta, P_theta, U, t: float = 0.0) -> tuple[float, float, float]:
+    def evaluate(self, x, theta, P_theta, U, t: float) -> tuple[float, float, float]:
         """``(J, tracking cost, Σ crit)`` of the inputs ``U`` from ``x`` (γ from the schedule)."""
         p = self.problem
         x, theta, prior = p.check(x, theta, P_theta)

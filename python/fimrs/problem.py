@@ -73,11 +73,12 @@ class Problem:
         measurements_per_step: float = 1.0,
         info_scale=None,
         info_mask=None,
+        attitude_error: str = "rotvec",
     ) -> None:
         if not isinstance(model, (RigidBody6, Planar3)):
             raise fail("model", "fimrs.RigidBody6 or fimrs.Planar3", type(model).__name__)
         self.model = model
-        nx, nu, nth = model.nx, model.nu, model.ntheta
+        nu, nth = model.nu, model.ntheta
         self.ne = es.error_dim(model)
         self.N = as_positive_int(horizon, "horizon")
         if not (isinstance(dt, (int, float)) and math.isfinite(dt) and dt > 0):
@@ -90,11 +91,9 @@ class Problem:
         self.u_min, self.u_max = as_bounds(u_min, u_max, nu)
         self.Sigma = as_spd(Sigma, "Sigma", len(model.measured))
         self.schedule = as_schedule(gamma)
-        self.goal = es.default_goal(model) if goal is None else as_vector(goal, "goal", nx)
-        if isinstance(model, RigidBody6):
-            nq = float(np.linalg.norm(self.goal[3:7]))
-            if abs(nq - 1.0) > 1e-6:
-                raise fail("goal[3:7]", "a unit quaternion", f"norm {nq}")
+        self.goal = self._check_goal(es.default_goal(model) if goal is None else goal, "goal")
+        self.X_ref: np.ndarray | None = None
+        self.U_ref: np.ndarray | None = None
         if criterion not in CRITERIA:
             raise fail("criterion", f"one of {CRITERIA}", repr(criterion))
         if accumulate not in ACCUMULATE:
@@ -118,10 +117,84 @@ class Problem:
             if m.shape != (nth,) or m.dtype != bool or not m.any():
                 raise fail("info_mask", f"{nth} booleans, at least one True", info_mask)
             self.info_mask = [bool(v) for v in m]
+        self.attitude_error = es.check_attitude_error(attitude_error)
         self.pos = es.position_indices(model)
         self.keep_out = tuple(self._keep_out(k, i) for i, k in enumerate(keep_out))
 
     # ------------------------------------------------------------------ validation
+    def _check_goal(self, goal, what: str) -> np.ndarray:
+        g = as_vector(goal, what, self.model.nx)
+        if isinstance(self.model, RigidBody6):
+            nq = float(np.linalg.norm(g[3:7]))
+            if abs(nq - 1.0) > 1e-6:
+                raise fail(f"{what}[3:7]", "a unit quaternion", f"norm {nq}")
+        return g
+
+    def set_goal(self, goal) -> None:
+        """Replace the goal state (validated as in the constructor; keep-out spheres too)."""
+        g = self._check_goal(goal, "goal")
+        for i, ko in enumerate(self.keep_out):
+            self._goal_outside(g, ko.center, ko.radius, i)
+        self.goal = g
+
+    def set_reference(self, X_ref=None, U_ref=None) -> None:
+        """A time-varying reference for the nodes ``x_1..x_N`` and inputs ``u_0..u_{N-1}``.
+
+        ``X_ref`` has shape ``(N, nx)`` (or ``(N+1, nx)``, whose first row is dropped);
+        ``U_ref`` has shape ``(N, nu)``. ``None`` returns to the constant goal (states) or
+        to zero input. The γ schedule keeps measuring the current error to the goal.
+        """
+        N, nx, nu = self.N, self.model.nx, self.model.nu
+        if X_ref is None:
+            self.X_ref = None
+        else:
+            X = np.array(X_ref, dtype=float)
+            if X.ndim == 2 and X.shape == (N + 1, nx):
+                X = X[1:]
+            if X.shape != (N, nx):
+                raise fail("X_ref", f"shape ({N}, {nx}) or ({N + 1}, {nx})", f"shape {X.shape}")
+            if not np.all(np.isfinite(X)):
+                raise fail("X_ref", "finite values", "non-finite entries")
+            if isinstance(self.model, RigidBody6):
+                nq = np.linalg.norm(X[:, 3:7], axis=1)
+                if np.any(np.abs(nq - 1.0) > 1e-6):
+                    bad = float(nq[np.argmax(np.abs(nq - 1.0))])
+                    raise fail("X_ref[:, 3:7]", "unit quaternions", f"a norm of {bad}")
+            self.X_ref = X
+        if U_ref is None:
+            self.U_ref = None
+        else:
+            U = np.array(U_ref, dtype=float)
+            if U.shape != (N, nu):
+                raise fail("U_ref", f"shape ({N}, {nu})", f"shape {U.shape}")
+            if not np.all(np.isfinite(U)):
+                raise fail("U_ref", "finite values", "non-finite entries")
+            self.U_ref = U
+
+    def set_weights(self, Q=None, R=None, Q_terminal=None) -> None:
+        """Replace tracking weights (``None`` keeps a weight; validated as in the constructor)."""
+        newQ = self.Q if Q is None else as_psd(Q, "Q", self.ne)
+        newR = self.R if R is None else as_psd(R, "R", self.model.nu)
+        newQN = self.Q_terminal if Q_terminal is None else as_psd(Q_terminal, "Q_terminal", self.ne)
+        self.Q, self.R, self.Q_terminal = newQ, newR, newQN
+
+    def set_bounds(self, u_min, u_max) -> None:
+        """Replace the input bounds (finite, ``u_min < u_max``)."""
+        self.u_min, self.u_max = as_bounds(u_min, u_max, self.model.nu)
+
+    def set_sigma(self, Sigma) -> None:
+        """Replace the measurement covariance of the FIM (SPD)."""
+        self.Sigma = as_spd(Sigma, "Sigma", len(self.model.measured))
+
+    def _goal_outside(self, goal: np.ndarray, c: np.ndarray, r: float, i: int) -> None:
+        d = float(np.linalg.norm(goal[self.pos] - c))
+        if d <= r:
+            raise fail(
+                f"keep_out[{i}]",
+                "a sphere that does not contain the goal",
+                f"goal at distance {d:.6g} <= radius {r:.6g}",
+            )
+
     def _keep_out(self, item, i: int) -> KeepOut:
         try:
             center, radius = item
@@ -131,13 +204,7 @@ class Problem:
         r = float(radius)
         if not (math.isfinite(r) and r > 0):
             raise fail(f"keep_out[{i}] radius", "a positive finite radius", radius)
-        d = float(np.linalg.norm(self.goal[self.pos] - c))
-        if d <= r:
-            raise fail(
-                f"keep_out[{i}]",
-                "a sphere that does not contain the goal",
-                f"goal at distance {d:.6g} <= radius {r:.6g}",
-            )
+        self._goal_outside(self.goal, c, r, i)
         return KeepOut(c, r)
 
     def check(self, x, theta, P_theta) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
@@ -157,7 +224,7 @@ class Problem:
 
     def gamma(self, t: float, x: np.ndarray, P_theta: np.ndarray) -> float:
         """``γ`` of the schedule at ``(t, e(x), P_θ)``; must be finite and >= 0."""
-        e = es.error(self.model, x[None, :], self.goal)[0]
+        e = self.error(x[None, :])[0]
         g = float(self.schedule(float(t), e, np.asarray(P_theta, dtype=float)))
         if not (math.isfinite(g) and g >= 0):
             raise fail("gamma schedule", "a finite value >= 0", g)
@@ -177,6 +244,28 @@ class Problem:
         return U
 
     # ------------------------------------------------------------------ cost
+    def error(self, X: np.ndarray) -> np.ndarray:
+        """Errors ``e`` of states ``X (n, nx)`` to the goal (see :mod:`fimrs.error_state`)."""
+        return es.error(self.model, X, self.goal, self.attitude_error)
+
+    def node_targets(self) -> np.ndarray:
+        """The targets of the nodes ``x_1..x_N``: the reference, or the goal ``(N, nx)``."""
+        if self.X_ref is not None:
+            return self.X_ref
+        return np.broadcast_to(self.goal, (self.N, self.model.nx))
+
+    def node_error(self, Xn: np.ndarray) -> np.ndarray:
+        """Errors of the nodes ``Xn = X[1:] (N, nx)`` to their targets, ``(N, ne)``."""
+        return es.error(self.model, Xn, self.node_targets(), self.attitude_error)
+
+    def node_error_jacobian(self, Xn: np.ndarray) -> np.ndarray:
+        """``∂e/∂δx`` at the nodes ``Xn = X[1:]``, shape ``(N, ne, ne)``."""
+        return es.error_jacobian(self.model, Xn, self.node_targets(), self.attitude_error)
+
+    def input_error(self, U: np.ndarray) -> np.ndarray:
+        """``u − u_ref`` (``u`` when there is no input reference)."""
+        return U if self.U_ref is None else U - self.U_ref
+
     def scale_for(self, theta: np.ndarray):
         """The ``scale`` argument of :func:`fimrs.info_cost` for this estimate."""
         if isinstance(self.info_scale, str):
@@ -184,10 +273,15 @@ class Problem:
         return self.info_scale
 
     def tracking(self, X: np.ndarray, U: np.ndarray) -> float:
-        """``Σ_i e_iᵀ Q e_i + u_{i-1}ᵀ R u_{i-1}`` (+ terminal) for states ``X (N+1, nx)``."""
-        e = es.error(self.model, X[1:], self.goal)
+        """``Σ_i e_iᵀ Q e_i + Δu_{i-1}ᵀ R Δu_{i-1}`` (+ terminal) for states ``X (N+1, nx)``.
+
+        ``e_i`` is the error to the node's target (:meth:`node_targets`) and ``Δu`` the
+        input minus its reference (:meth:`input_error`).
+        """
+        e = self.node_error(X[1:])
+        du = self.input_error(U)
         J = float(np.einsum("ki,ij,kj->", e, self.Q, e)) + float(
-            np.einsum("ki,ij,kj->", U, self.R, U)
+            np.einsum("ki,ij,kj->", du, self.R, du)
         )
         if self.Q_terminal is not None:
             J += float(e[-1] @ self.Q_terminal @ e[-1])
@@ -250,16 +344,21 @@ class Problem:
         """The guess of a solve at time ``t``.
 
         The previous plan ``(t_prev, U_prev)`` shifted by the elapsed intervals
-        ``round((t − t_prev)/dt)`` (zero tail); zeros on a cold start or when the
-        elapsed time is negative or beyond the horizon; clipped to the bounds.
+        ``⌊(t − t_prev)/dt + ½⌋`` (zero tail; halves round up, not to even); zeros on a
+        cold start or when the elapsed time is negative or beyond the horizon; clipped
+        to the bounds.
         """
         U = np.zeros((self.N, self.model.nu))
         if previous is not None:
             t_prev, U_prev = previous
-            k = round((t - t_prev) / self.dt)
+            k = self.elapsed_intervals(t, t_prev)
             if 0 <= k <= self.N:
                 U = self.shifted(U_prev, k)
         return self.clip(U)
+
+    def elapsed_intervals(self, t: float, t_prev: float) -> int:
+        """Planning intervals between ``t_prev`` and ``t``, rounded half up."""
+        return math.floor((t - t_prev) / self.dt + 0.5)
 
     def shifted(self, U: np.ndarray, k: int) -> np.ndarray:
         """``U`` shifted ``k`` intervals ahead, the tail padded with zero input (clipped)."""

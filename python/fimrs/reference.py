@@ -68,6 +68,21 @@ def _needed_sensitivities(problem: Problem) -> np.ndarray:
     return nz & rows[:, None]
 
 
+def _casadi_log_scale(qe):
+    """``k`` with ``Log(q_e) = k·vec(q_e)`` (scalar part ``w >= 0``), casadi-differentiable.
+
+    The same formulas as :mod:`fimrs.error_state`; both branches are evaluated by casadi,
+    so each is kept finite (with its derivatives) where it is not selected.
+    """
+    import casadi as ca
+
+    v2 = ca.dot(qe[0:3], qe[0:3])
+    w = qe[3]
+    n = ca.sqrt(ca.fmax(v2, 1e-30))
+    series = 2.0 / w * (1.0 - v2 / (3.0 * w * w))
+    return ca.if_else(n < 1e-6 * ca.fmax(w, 1e-6), series, 2.0 * ca.atan2(n, w) / n)
+
+
 class CasadiNMPC:
     """IPOPT on the same discretized NLP as :class:`fimrs.NMPC` (the oracle and baseline).
 
@@ -121,6 +136,7 @@ class CasadiNMPC:
         time_limit: float | None = None,
         ipopt_options: dict[str, Any] | None = None,
         warm_duals: bool = True,
+        attitude_error: str = "rotvec",
         **_ignored: Any,
     ) -> None:
         import casadi as ca  # noqa: F401  (fail early if casadi is missing)
@@ -144,6 +160,7 @@ class CasadiNMPC:
             measurements_per_step=measurements_per_step,
             info_scale=info_scale,
             info_mask=info_mask,
+            attitude_error=attitude_error,
         )
         if criterion == "E":
             raise fail("criterion", "'A' or 'D' for the casadi reference", "'E'")
@@ -181,7 +198,10 @@ class CasadiNMPC:
             lg = es.quat_left(np.array(gc))
             qe = ca.mtimes(ca.DM(lg), q)
             s = ca.if_else(qe[3] >= 0, 1.0, -1.0)
-            err = ca.vertcat(x[0:3] - g[0:3], s * qe[0:3], x[7:10] - g[7:10], x[10:13] - g[10:13])
+            eq = s * qe[0:3]
+            if p.attitude_error == "rotvec":
+                eq = _casadi_log_scale(s * qe) * eq
+            err = ca.vertcat(x[0:3] - g[0:3], eq, x[7:10] - g[7:10], x[10:13] - g[10:13])
         else:
             d = x[2] - g[2]
             err = ca.vertcat(x[0:2] - g[0:2], ca.atan2(ca.sin(d), ca.cos(d)), x[3:6] - g[3:6])
@@ -389,7 +409,7 @@ class CasadiNMPC:
         self._warm = None
 
     # ------------------------------------------------------------------ API
-    def solve(self, x, theta, P_theta, t: float = 0.0, *, u_guess=None) -> Plan:
+    def solve(self, x, theta, P_theta, t: float, *, u_guess=None) -> Plan:
         """Solve the NLP with IPOPT; the same signature and result as :meth:`fimrs.NMPC.solve`.
 
         The status is ``"converged"`` when IPOPT reports success, ``"max_iter"`` or
@@ -450,7 +470,7 @@ class CasadiNMPC:
             violation=p.violation(X),
         )
 
-    def evaluate(self, x, theta, P_theta, U, t: float = 0.0) -> tuple[float, float, float]:
+    def evaluate(self, x, theta, P_theta, U, t: float) -> tuple[float, float, float]:
         """``(J, tracking cost, Σ crit)`` of the inputs ``U``, computed in casadi.
 
         The states, sensitivities and FIMs are propagated with the casadi stage functions

@@ -114,8 +114,8 @@ def shared(request):
     model, kw, x0, theta, P, guess = SHARED[request.param]
     sqp = fimrs.NMPC(model, mode="sqp", max_iter=100, tol=1e-7, **kw)
     ref = CasadiNMPC(model, **kw)
-    plan = sqp.solve(x0, theta, P, u_guess=guess)
-    ref_plan = ref.solve(x0, theta, P, u_guess=guess)
+    plan = sqp.solve(x0, theta, P, u_guess=guess, t=0.0)
+    ref_plan = ref.solve(x0, theta, P, u_guess=guess, t=0.0)
     return request.param, sqp, ref, plan, ref_plan, (x0, theta, P)
 
 
@@ -129,7 +129,7 @@ def test_sqp_reaches_ipopt_cost(shared):
 
 def test_plan_cost_is_the_reference_cost(shared):
     name, sqp, ref, plan, _, (x0, theta, P) = shared
-    J, track, info = ref.evaluate(x0, theta, P, plan.u)
+    J, track, info = ref.evaluate(x0, theta, P, plan.u, t=0.0)
     assert plan.cost == pytest.approx(J, rel=1e-8, abs=0)
     assert plan.tracking_cost == pytest.approx(track, rel=1e-8, abs=0)
     assert plan.info_cost == pytest.approx(plan.gamma * info, rel=1e-8, abs=1e-300)
@@ -151,7 +151,7 @@ def planar_pair():
     plans = {}
     for name, g in (("zero", fimrs.gamma.zero()), ("paper", fimrs.gamma.paper(20.0))):
         nmpc = fimrs.NMPC(model, **planar_setup(g))
-        plans[name] = (nmpc, nmpc.solve(PLANAR_START, THETA0_3, P))
+        plans[name] = (nmpc, nmpc.solve(PLANAR_START, THETA0_3, P, t=0.0))
     return model, P, plans
 
 
@@ -178,7 +178,7 @@ def test_information_weight_excites_yaw_and_lowers_the_bound(planar_pair):
 def test_probe_is_needed_for_the_excitation():
     """Without the excitation probe, the zero-input stationary point is kept (the pitfall)."""
     nmpc = fimrs.NMPC(fimrs.Planar3(), excitation=0.0, **planar_setup(1.0, horizon=20))
-    plan = nmpc.solve(PLANAR_START, THETA0_3, 9.0 * np.eye(2))
+    plan = nmpc.solve(PLANAR_START, THETA0_3, 9.0 * np.eye(2), t=0.0)
     assert np.max(np.abs(plan.u[:, 2])) == 0.0
 
 
@@ -204,8 +204,8 @@ def test_decoupled_and_coupled_qps_give_the_same_step():
     dec = fimrs.NMPC(model, mode="rti", **kw)
     cpl = fimrs.NMPC(model, mode="rti", decouple=False, **kw)
     assert len(dec.groups) == 4 and len(cpl.groups) == 1  # x, y, z translation; rotation
-    a = dec.solve(rb6_start(), THETA0_6, 9.0 * np.eye(4))
-    b = cpl.solve(rb6_start(), THETA0_6, 9.0 * np.eye(4))
+    a = dec.solve(rb6_start(), THETA0_6, 9.0 * np.eye(4), t=0.0)
+    b = cpl.solve(rb6_start(), THETA0_6, 9.0 * np.eye(4), t=0.0)
     np.testing.assert_allclose(a.u, b.u, atol=1e-5)
 
 
@@ -231,11 +231,11 @@ def test_keep_out_sphere_on_the_straight_path_is_avoided():
     x0[0], x0[6] = 2.0, 1.0  # at (2, 0, 0), identity attitude, at rest; goal: the origin
     center, radius = np.array([1.0, 0.05, 0.0]), 0.3
     kw = rb6_setup(0.0, horizon=30)
-    free = fimrs.NMPC(model, **kw).solve(x0, THETA0_6, np.eye(4))
+    free = fimrs.NMPC(model, **kw).solve(x0, THETA0_6, np.eye(4), t=0.0)
     d_free = np.linalg.norm(free.x[1:, :3] - center, axis=1)
     assert d_free.min() < radius  # the unconstrained plan goes straight through it
     nmpc = fimrs.NMPC(model, keep_out=[(center, radius)], max_iter=60, **kw)
-    plan = nmpc.solve(x0, THETA0_6, np.eye(4))
+    plan = nmpc.solve(x0, THETA0_6, np.eye(4), t=0.0)
     d = np.linalg.norm(plan.x[1:, :3] - center, axis=1)
     assert d.min() >= radius
     assert plan.violation == 0.0
@@ -243,7 +243,7 @@ def test_keep_out_sphere_on_the_straight_path_is_avoided():
     assert plan.status in (Status.CONVERGED, Status.MAX_ITER)
     # the reference keeps the same constraint and lands on a comparable cost
     ref = CasadiNMPC(model, keep_out=[(center, radius)], **kw)
-    ref_plan = ref.solve(x0, THETA0_6, np.eye(4))
+    ref_plan = ref.solve(x0, THETA0_6, np.eye(4), t=0.0)
     assert ref_plan.violation <= 1e-6
     assert plan.cost <= ref_plan.cost * 1.01
 
@@ -256,7 +256,7 @@ def test_infeasible_qp_is_a_status_and_returns_the_guess():
     kw.update(u_min=-1e-3, u_max=1e-3)
     # the robot starts inside the disc and cannot leave it in one interval
     nmpc = fimrs.NMPC(model, keep_out=[(np.array([1.05, 0.0]), 0.5)], **kw)
-    plan = nmpc.solve(x0, THETA0_3, np.eye(2))
+    plan = nmpc.solve(x0, THETA0_3, np.eye(2), t=0.0)
     assert plan.status == Status.QP_FAILED
     np.testing.assert_array_equal(plan.u, 0.0)
     assert plan.violation > 0
@@ -273,7 +273,7 @@ def test_failed_line_search_returns_the_best_plan(monkeypatch):
         return real(X, U) + (0.0 if np.array_equal(U, guess) else 1e6)
 
     monkeypatch.setattr(nmpc.problem, "tracking", tracking)
-    plan = nmpc.solve(PLANAR_START, THETA0_3, np.eye(2), u_guess=guess)
+    plan = nmpc.solve(PLANAR_START, THETA0_3, np.eye(2), u_guess=guess, t=0.0)
     assert plan.status == Status.LINE_SEARCH_FAILED
     np.testing.assert_array_equal(plan.u, guess)
     assert plan.iterations == 4
@@ -282,12 +282,21 @@ def test_failed_line_search_returns_the_best_plan(monkeypatch):
 def test_budgets_are_statuses():
     model = fimrs.RigidBody6()
     kw = rb6_setup(fimrs.gamma.paper(20.0), horizon=20)
-    plan = fimrs.NMPC(model, max_iter=1, **kw).solve(rb6_start(), THETA0_6, 9 * np.eye(4))
+    one = fimrs.NMPC(model, max_iter=1, globalize=False, **kw)
+    plan = one.solve(rb6_start(), THETA0_6, 9 * np.eye(4), t=0.0)
     assert plan.status == Status.MAX_ITER and plan.iterations == 1
-    plan = fimrs.NMPC(model, time_limit=1e-9, **kw).solve(rb6_start(), THETA0_6, 9 * np.eye(4))
+    # globalized: each candidate (direct, γ = 0, continuation) has the budget
+    plan = fimrs.NMPC(model, max_iter=1, **kw).solve(rb6_start(), THETA0_6, 9 * np.eye(4), t=0.0)
+    assert plan.status == Status.MAX_ITER and plan.iterations == 3
+    plan = fimrs.NMPC(model, time_limit=1e-9, **kw).solve(
+        rb6_start(), THETA0_6, 9 * np.eye(4), t=0.0
+    )
     assert plan.status == Status.TIME_LIMIT and plan.iterations == 0
     np.testing.assert_array_equal(plan.u, 0.0)
-    plan = fimrs.NMPC(model, mode="rti", **kw).solve(rb6_start(), THETA0_6, 9 * np.eye(4))
+    rti = fimrs.NMPC(model, mode="rti", **kw)
+    first = rti.solve(rb6_start(), THETA0_6, 9 * np.eye(4), t=0.0)
+    assert first.iterations > 1  # the cold start is a full (globalized) solve
+    plan = rti.solve(first.x[1], THETA0_6, 9 * np.eye(4), t=1.0)
     assert plan.status == Status.RTI and plan.iterations == 1
     assert set(plan.timing) == {"rollout", "qp_assembly", "qp_solve", "line_search"}
     assert plan.solve_time >= sum(plan.timing.values())
@@ -300,7 +309,7 @@ def test_numerical_failure_of_the_information_is_a_status(monkeypatch):
         raise fimrs.NumericalError("F is not positive definite")
 
     monkeypatch.setattr(nmpc.problem, "information", broken)
-    plan = nmpc.solve(PLANAR_START, THETA0_3, np.eye(2))
+    plan = nmpc.solve(PLANAR_START, THETA0_3, np.eye(2), t=0.0)
     assert plan.status == Status.NUMERICAL_ERROR
     np.testing.assert_array_equal(plan.u, 0.0)
 
@@ -351,18 +360,20 @@ def test_bad_setup_raises_value_error(over, match):
 )
 def test_bad_solve_input_raises_value_error(args, match):
     with pytest.raises(ValueError, match=match):
-        _planar().solve(*args)
+        _planar().solve(*args, t=0.0)
 
 
 def test_bad_guess_and_schedule_raise_value_error():
     with pytest.raises(ValueError, match="u_guess"):
-        _planar().solve(PLANAR_START, THETA0_3, np.eye(2), u_guess=np.zeros((4, 3)))
+        _planar().solve(PLANAR_START, THETA0_3, np.eye(2), 0.0, u_guess=np.zeros((4, 3)))
     with pytest.raises(ValueError, match="gamma schedule"):
-        _planar(gamma=lambda t, e, P: -1.0).solve(PLANAR_START, THETA0_3, np.eye(2))
+        _planar(gamma=lambda t, e, P: -1.0).solve(PLANAR_START, THETA0_3, np.eye(2), t=0.0)
     x = rb6_start()
     x[3:7] *= 1.1
     with pytest.raises(ValueError, match="quaternion"):
-        fimrs.NMPC(fimrs.RigidBody6(), **rb6_setup(0.0, horizon=5)).solve(x, THETA0_6, np.eye(4))
+        fimrs.NMPC(fimrs.RigidBody6(), **rb6_setup(0.0, horizon=5)).solve(
+            x, THETA0_6, np.eye(4), t=0.0
+        )
 
 
 def test_gamma_comes_from_the_schedule_at_t_and_e():
