@@ -452,7 +452,7 @@ class NMPC:
         prev = None if self._warm is None else (self._warm.t, self._warm.U)
         return self.problem.initial_guess(t, prev)
 
-    def solve(self, x, theta, P_theta, t: float, *, u_guess=None) -> Plan:
+    def solve(self, x, theta, P_theta, t: float, *, u_guess=None, x_guess=None) -> Plan:
         """Plan from state ``x`` with estimate ``theta`` and covariance ``P_theta``.
 
         Parameters
@@ -470,6 +470,11 @@ class NMPC:
             start is then not shifted, and a time-decaying γ does not decay).
         u_guess : array_like, shape (N, nu), optional
             Initial inputs (clipped to the bounds) instead of the warm start.
+        x_guess : array_like, shape (N+1, nx) or (N, nx), optional
+            A state guess (e.g. a path from a global planner or the previous plan of
+            another planner): the initial inputs are those whose rollout tracks it, found
+            by a pure-tracking solve with ``x_guess`` as the reference, started from
+            ``u_guess`` (or the warm start). The solve is then globalized as a cold one.
 
         Returns
         -------
@@ -492,11 +497,14 @@ class NMPC:
             U0, rho, trust = self.initial_guess(t), self.rho0, COLD_TRUST
         else:
             U0, rho, trust = self.initial_guess(t), self._warm.rho, self._warm.trust
+        if x_guess is not None:
+            U0 = self._inputs_tracking(x, theta, prior, x_guess, U0, deadline)
+            rho, trust = self.rho0, 1.0
         main = SQP(self, x, theta, prior, gamma, deadline)
         state = main.start(U0, rho, trust)
         if state is None:  # the guess itself overflows the dynamics or the FIM
             return self._failed_plan(x, theta, U0, gamma, t, t_start)
-        cold = self._warm is None and u_guess is None
+        cold = (self._warm is None and u_guess is None) or x_guess is not None
         poor = self._warm is not None and state.it.J > (1.0 + self.poor_start) * self._warm.J
         full = self.mode == "sqp" or cold or poor
         best = main.run(state, self.max_iter if full else 1)
@@ -521,6 +529,20 @@ class NMPC:
                 stacklevel=3,
             )
         return t
+
+    def _inputs_tracking(self, x, theta, prior, X_guess, U0, deadline) -> np.ndarray:
+        """Inputs whose rollout tracks the state guess ``X_guess`` (a γ = 0 solve)."""
+        p = self.problem
+        saved = (p.X_ref, p.U_ref)
+        p.set_reference(X_guess, None, what="x_guess")  # validates the guess
+        try:
+            track = SQP(self, x, theta, prior, 0.0, deadline)
+            s = track.start(U0, self.rho0, COLD_TRUST)
+            if s is None:
+                return U0
+            return track.run(s, self.max_iter).it.U
+        finally:
+            p.X_ref, p.U_ref = saved
 
     def _homotopy(self, x, theta, prior, gamma, U0, deadline) -> SQPState | None:
         """The γ = 0 solution from ``U0``, continued at ``γ`` (see Notes)."""

@@ -137,7 +137,7 @@ class Problem:
             self._goal_outside(g, ko.center, ko.radius, i)
         self.goal = g
 
-    def set_reference(self, X_ref=None, U_ref=None) -> None:
+    def set_reference(self, X_ref=None, U_ref=None, *, what: str = "X_ref") -> None:
         """A time-varying reference for the nodes ``x_1..x_N`` and inputs ``u_0..u_{N-1}``.
 
         ``X_ref`` has shape ``(N, nx)`` (or ``(N+1, nx)``, whose first row is dropped);
@@ -152,14 +152,15 @@ class Problem:
             if X.ndim == 2 and X.shape == (N + 1, nx):
                 X = X[1:]
             if X.shape != (N, nx):
-                raise fail("X_ref", f"shape ({N}, {nx}) or ({N + 1}, {nx})", f"shape {X.shape}")
+                raise fail(what, f"shape ({N}, {nx}) or ({N + 1}, {nx})", f"shape {X.shape}")
             if not np.all(np.isfinite(X)):
-                raise fail("X_ref", "finite values", "non-finite entries")
+                raise fail(what, "finite values", "non-finite entries")
             if isinstance(self.model, RigidBody6):
                 nq = np.linalg.norm(X[:, 3:7], axis=1)
-                if np.any(np.abs(nq - 1.0) > 1e-6):
+                if np.any(np.abs(nq - 1.0) > 1e-3):
                     bad = float(nq[np.argmax(np.abs(nq - 1.0))])
-                    raise fail("X_ref[:, 3:7]", "unit quaternions", f"a norm of {bad}")
+                    raise fail(f"{what}[:, 3:7]", "unit quaternions (within 1e-3)", f"norm {bad}")
+                X[:, 3:7] /= nq[:, None]
             self.X_ref = X
         if U_ref is None:
             self.U_ref = None

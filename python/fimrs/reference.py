@@ -104,6 +104,8 @@ class CasadiNMPC:
     warm_duals : bool, optional
         Warm-start IPOPT's multipliers too (shifted like the inputs), with
         ``warm_start_init_point`` and ``mu_init = 1e-4``; otherwise only the primal guess.
+    attitude_error, globalize, poor_start :
+        As in :class:`fimrs.NMPC` (the same error map and initialization strategy).
     **_ignored :
         The SQP's algorithm options (``qp_tol``, ``rho``, ``excitation``, ...) are
         accepted and ignored, so that one set of keyword arguments builds either planner.
@@ -137,6 +139,8 @@ class CasadiNMPC:
         ipopt_options: dict[str, Any] | None = None,
         warm_duals: bool = True,
         attitude_error: str = "rotvec",
+        globalize: bool = True,
+        poor_start: float = 0.5,
         **_ignored: Any,
     ) -> None:
         import casadi as ca  # noqa: F401  (fail early if casadi is missing)
@@ -173,7 +177,11 @@ class CasadiNMPC:
         self.time_limit = time_limit
         self.ipopt_options = dict(ipopt_options or {})
         self.warm_duals = bool(warm_duals)
-        self._warm: tuple[float, np.ndarray] | None = None
+        self.globalize = bool(globalize)
+        if not (math.isfinite(poor_start) and poor_start > 0):
+            raise fail("poor_start", "a positive number", poor_start)
+        self.poor_start = float(poor_start)
+        self._warm: tuple[float, np.ndarray, float] | None = None
         self._build()
 
     # ------------------------------------------------------------------ NLP
@@ -412,6 +420,11 @@ class CasadiNMPC:
     def solve(self, x, theta, P_theta, t: float, *, u_guess=None) -> Plan:
         """Solve the NLP with IPOPT; the same signature and result as :meth:`fimrs.NMPC.solve`.
 
+        The same initialization strategy as :class:`fimrs.NMPC`: on a cold start and on a
+        poor warm start (``J`` of the guess more than ``poor_start`` above the previous
+        plan's) with ``γ > 0``, IPOPT also solves the ``γ = 0`` problem from the guess and
+        continues from its solution at ``γ``; the plan with the lower ``J`` is kept.
+
         The status is ``"converged"`` when IPOPT reports success, ``"max_iter"`` or
         ``"time_limit"`` when it stops on its budget, and ``"qp_failed"`` otherwise (the
         plan is then the initial guess if IPOPT's iterate is unusable).
@@ -423,17 +436,62 @@ class CasadiNMPC:
         if u_guess is not None:
             U0 = p.clip(p.check_inputs(u_guess))
         else:
-            U0 = p.initial_guess(t, self._warm)
+            U0 = p.initial_guess(t, None if self._warm is None else self._warm[:2])
+        k = None if self._warm is None else p.elapsed_intervals(t, self._warm[0])
+        shift = (
+            k if (u_guess is None and self.warm_duals and k is not None and 0 <= k <= p.N) else None
+        )
+        U, status, iters = self._ipopt(x, theta, prior, gamma, U0, shift)
+        J = p.evaluate(x, U, theta, prior, gamma)[0]
+        cold = self._warm is None and u_guess is None
+        poor = self._warm is not None and (
+            p.evaluate(x, U0, theta, prior, gamma)[0] > (1.0 + self.poor_start) * self._warm[2]
+        )
+        if self.globalize and gamma > 0 and (cold or poor):
+            duals = self._duals
+            U_track, _, it0 = self._ipopt(x, theta, prior, 0.0, U0, None)
+            U_h, status_h, it1 = self._ipopt(x, theta, prior, gamma, U_track, None)
+            J_h = p.evaluate(x, U_h, theta, prior, gamma)[0]
+            iters += it0 + it1
+            if J_h < J:
+                U, status, J = U_h, status_h, J_h
+            else:
+                self._duals = duals
+        J, track, info = p.evaluate(x, U, theta, prior, gamma)
+        self._warm = (float(t), U.copy(), J)
+        X = p.model.propagate(x, U, theta, p.dt, p.substeps)
+        info_term = gamma * info if gamma > 0 else 0.0
+        return Plan(
+            u=U,
+            x=X,
+            cost=track + info_term,
+            tracking_cost=track,
+            info_cost=info_term,
+            information=info,
+            gamma=gamma,
+            status=status,
+            iterations=iters,
+            qp_iterations=0,
+            solve_time=time.perf_counter() - t_start,
+            timing={"nlp": time.perf_counter() - t_start},
+            violation=p.violation(X),
+        )
+
+    def _ipopt(self, x, theta, prior, gamma: float, U0, shift: int | None):
+        """One IPOPT solve from ``U0`` (multipliers shifted by ``shift`` stages if given).
+
+        Returns ``(U, status, iterations)``; ``U`` is ``U0`` if IPOPT's iterate is unusable.
+        """
+        p = self.problem
         par = self._params(x, theta, prior, gamma)
         w0 = self._lift(x, U0, theta, prior)
         args = dict(x0=w0, p=par, lbx=self._lbx, ubx=self._ubx, lbg=self._lbg, ubg=self._ubg)
         solver = self._solver
-        k = None if self._warm is None else round((t - self._warm[0]) / p.dt)
-        if u_guess is None and self.warm_duals and k is not None and 0 <= k <= p.N:
+        if shift is not None:
             # shift the multipliers with the primal guess (stage-ordered vectors)
             solver = self._warm_nlpsol()
-            args["lam_g0"] = self._shift_stages(self._duals[0], self._ng_stage, k)
-            args["lam_x0"] = self._shift_stages(self._duals[1], self._nb, k)
+            args["lam_g0"] = self._shift_stages(self._duals[0], self._ng_stage, shift)
+            args["lam_x0"] = self._shift_stages(self._duals[1], self._nb, shift)
         sol = solver(**args)
         self._duals = (np.asarray(sol["lam_g"]).ravel(), np.asarray(sol["lam_x"]).ravel())
         stats = solver.stats()
@@ -450,25 +508,7 @@ class CasadiNMPC:
             status = Status.QP_FAILED
         if not np.all(np.isfinite(U)):
             U = U0
-        J, track, info = p.evaluate(x, U, theta, prior, gamma)
-        self._warm = (float(t), U.copy())
-        X = p.model.propagate(x, U, theta, p.dt, p.substeps)
-        info_term = gamma * info if gamma > 0 else 0.0
-        return Plan(
-            u=U,
-            x=X,
-            cost=track + info_term,
-            tracking_cost=track,
-            info_cost=info_term,
-            information=info,
-            gamma=gamma,
-            status=status,
-            iterations=int(stats.get("iter_count", 0)),
-            qp_iterations=0,
-            solve_time=time.perf_counter() - t_start,
-            timing={"nlp": float(stats.get("t_wall_total", 0.0))},
-            violation=p.violation(X),
-        )
+        return U, status, int(stats.get("iter_count", 0))
 
     def evaluate(self, x, theta, P_theta, U, t: float) -> tuple[float, float, float]:
         """``(J, tracking cost, Σ crit)`` of the inputs ``U``, computed in casadi.

@@ -163,7 +163,7 @@ class SQP:
 
     def propose(self, s: SQPState) -> Proposal | None:
         """Solve the QP at the current linearization; ``None`` if the QP failed."""
-        pl, p = self.planner, self.problem
+        pl = self.planner
         t1 = time.perf_counter()
         data = pl._qp_data(s.roll, s.it.U, s.g_info, s.rho, s.trust)
         t2 = time.perf_counter()

@@ -1,0 +1,213 @@
+"""The planner's error map, globalization and the interface a robot stack drives.
+
+Oracles: finite differences for the attitude-error Jacobian, IPOPT on the same NLP for
+the globalized first solves, and the constructor's own validation for every setter.
+"""
+
+from __future__ import annotations
+
+import warnings
+
+import numpy as np
+import pytest
+from scipy.spatial.transform import Rotation
+from test_nmpc import SIGMA6, THETA0_6, planar_setup, rb6_setup, rb6_start
+
+import fimrs
+from fimrs import error_state as es
+from fimrs.nmpc import Status
+from fimrs.reference import CasadiNMPC
+
+
+# ---------------------------------------------------------------------------- error map
+@pytest.mark.parametrize("angle", [0.0, 1e-7, 0.4, 2.0, 3.0, 3.1])
+def test_rotation_vector_error_and_its_jacobian(angle):
+    rng = np.random.default_rng(3)
+    model = fimrs.RigidBody6()
+    goal = np.zeros(13)
+    goal[3:7] = Rotation.random(random_state=4).as_quat()
+    axis = rng.normal(size=3)
+    axis /= np.linalg.norm(axis)
+    x = rng.normal(size=13)
+    q = Rotation.from_quat(goal[3:7]) * Rotation.from_rotvec(axis * angle)
+    x[3:7] = -1.002 * q.as_quat()  # either sign, and not exactly unit (as inside a horizon)
+    e = es.error(model, x[None], goal)[0]
+    np.testing.assert_allclose(e[3:6], axis * angle, atol=1e-12)  # geodesic: |e_q| = angle
+    E = es.error_jacobian(model, x[None], goal)[0][3:6, 3:6]
+    # central differences of a right perturbation q ⊗ exp(δϑ/2)
+    h, fd = 1e-6, np.zeros((3, 3))
+    for j in range(3):
+        xs = []
+        for sgn in (1.0, -1.0):
+            d = np.zeros(3)
+            d[j] = sgn * h
+            xp = x.copy()
+            rot = Rotation.from_quat(x[3:7]) * Rotation.from_rotvec(d)
+            xp[3:7] = rot.as_quat() * np.linalg.norm(x[3:7]) * np.sign(x[6] * rot.as_quat()[3])
+            xs.append(es.error(model, xp[None], goal)[0][3:6])
+        fd[:, j] = (xs[0] - xs[1]) / (2 * h)
+    np.testing.assert_allclose(E, fd, atol=1e-7)
+
+
+def test_rotation_vector_error_matches_the_casadi_reference():
+    model = fimrs.RigidBody6()
+    kw = rb6_setup(0.0, horizon=6)
+    ref = CasadiNMPC(model, **kw)
+    nmpc = fimrs.NMPC(model, **kw)
+    x = rb6_start()
+    x[3:7] = Rotation.from_rotvec([2.5, -1.0, 0.4]).as_quat()
+    U = 0.3 * np.random.default_rng(0).normal(size=(6, 6))
+    a = nmpc.evaluate(x, THETA0_6, 9 * np.eye(4), U, t=0.0)
+    b = ref.evaluate(x, THETA0_6, 9 * np.eye(4), U, t=0.0)
+    np.testing.assert_allclose(a, b, rtol=1e-10)
+
+
+def test_bad_attitude_error_name():
+    with pytest.raises(ValueError, match="attitude_error: expected one of"):
+        fimrs.NMPC(fimrs.RigidBody6(), attitude_error="euler", **rb6_setup(0.0, horizon=4))
+
+
+# ---------------------------------------------------------------------------- globalization
+def test_paper_6dof_first_solve_reaches_ipopt():
+    """The shipped scenario's first solve (θ̂ = [12, 5, 5, 7], P = 9 I, paper γ at t = 0)."""
+    sc = fimrs.load_scenario("paper-6dof")
+    from fimrs.sim import build_planner
+
+    sqp, ipopt = build_planner(sc, planner="sqp"), build_planner(sc, planner="ipopt")
+    theta = np.asarray(sc.estimator.theta0)
+    a = sqp.solve(sc.x0, theta, sc.P_theta0, t=0.0)
+    b = ipopt.solve(sc.x0, theta, sc.P_theta0, t=0.0)
+    assert a.cost <= 1.01 * b.cost
+    # and the plan does not rotate the long way: the attitude error never exceeds the start's
+    ang = 2 * np.degrees(
+        np.arccos(np.clip(np.abs(a.x[:, 6]) / np.linalg.norm(a.x[:, 3:7], axis=1), 0, 1))
+    )
+    assert ang.max() <= ang[0] + 1.0
+
+
+def test_homotopy_candidate_is_kept_when_better():
+    """Globalized cold solve is never worse than the plain solve from the same guess."""
+    model = fimrs.RigidBody6(force_frame="inertial")
+    kw = rb6_setup(fimrs.gamma.paper(20.0))
+    x = rb6_start()
+    x[3:7] = Rotation.from_rotvec([0.0, 2.6, 0.5]).as_quat()
+    plain = fimrs.NMPC(model, globalize=False, **kw).solve(x, THETA0_6, 9 * np.eye(4), t=0.0)
+    glob = fimrs.NMPC(model, **kw).solve(x, THETA0_6, 9 * np.eye(4), t=0.0)
+    assert glob.cost <= plain.cost * (1 + 1e-9)
+    assert glob.iterations > plain.iterations  # it did run the second candidate
+
+
+def test_converged_plan_is_stationary():
+    """``converged`` means the projected gradient is small, whatever ρ was."""
+    model = fimrs.Planar3()
+    nmpc = fimrs.NMPC(model, mode="sqp", **planar_setup(fimrs.gamma.constant(1.0)))
+    x = np.array([1.0, -0.5, 0.3, 0.0, 0.0, 0.0])
+    plan = nmpc.solve(x, np.array([12.0, 13.0]), np.eye(2), t=0.0)
+    assert plan.status == Status.CONVERGED
+    # IPOPT from fimrs's plan does not find a meaningfully lower cost
+    ref = CasadiNMPC(model, **planar_setup(fimrs.gamma.constant(1.0)))
+    polished = ref.solve(x, np.array([12.0, 13.0]), np.eye(2), t=0.0, u_guess=plan.u)
+    assert plan.cost <= polished.cost * 1.01
+
+
+# ---------------------------------------------------------------------------- robot-stack API
+def _rb6(**extra):
+    return fimrs.NMPC(fimrs.RigidBody6(), **rb6_setup(0.0, horizon=20, **extra))
+
+
+def test_t_is_required_and_a_stalled_clock_warns():
+    nmpc = _rb6()
+    with pytest.raises(TypeError):
+        nmpc.solve(rb6_start(), THETA0_6, np.eye(4))  # type: ignore[call-arg]
+    nmpc.solve(rb6_start(), THETA0_6, np.eye(4), t=0.0)
+    with pytest.warns(RuntimeWarning, match="does not advance"):
+        nmpc.solve(rb6_start(), THETA0_6, np.eye(4), t=0.0)
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        nmpc.solve(rb6_start(), THETA0_6, np.eye(4), t=1.0)
+        nmpc.reset()
+        nmpc.solve(rb6_start(), THETA0_6, np.eye(4), t=0.0)  # after reset, no warning
+    with pytest.raises(ValueError, match="t: expected a finite time"):
+        nmpc.solve(rb6_start(), THETA0_6, np.eye(4), t=float("nan"))
+
+
+def test_warm_start_shift_rounds_half_up():
+    p = _rb6().problem
+    assert p.elapsed_intervals(2.5, 0.0) == 3  # round() would give 2 (half to even)
+    assert p.elapsed_intervals(0.5, 0.0) == 1
+    assert p.elapsed_intervals(1.49, 0.0) == 1
+
+
+def test_set_goal_moves_the_plan_and_is_validated():
+    nmpc = _rb6()
+    x = rb6_start()
+    goal = np.zeros(13)
+    goal[6] = 1.0
+    goal[:3] = [0.5, 0.5, 0.0]
+    nmpc.set_goal(goal)
+    plan = nmpc.solve(x, THETA0_6, np.eye(4), t=0.0)
+    assert np.linalg.norm(plan.x[-1, :3] - goal[:3]) < 0.05
+    bad = goal.copy()
+    bad[3:7] = [0, 0, 0, 2.0]
+    with pytest.raises(ValueError, match=r"goal\[3:7\]: expected a unit quaternion"):
+        nmpc.set_goal(bad)
+    with pytest.raises(ValueError, match="goal: expected"):
+        nmpc.set_goal(np.zeros(5))
+    np.testing.assert_array_equal(nmpc.problem.goal, goal)  # a rejected goal changes nothing
+
+
+def test_set_reference_tracks_a_moving_target():
+    nmpc = _rb6()
+    N = nmpc.problem.N
+    X_ref = np.zeros((N, 13))
+    X_ref[:, 6] = 1.0
+    X_ref[:, 0] = np.linspace(0.05, 1.0, N)  # a ramp along x
+    x = np.zeros(13)
+    x[6] = 1.0
+    nmpc.set_reference(X_ref)
+    plan = nmpc.solve(x, THETA0_6, np.eye(4), t=0.0)
+    assert np.abs(plan.x[1:, 0] - X_ref[:, 0]).max() < 0.35
+    assert plan.x[-1, 0] > 0.8
+    with pytest.raises(ValueError, match=r"X_ref: expected shape \(20, 13\)"):
+        nmpc.set_reference(np.zeros((3, 13)))
+    with pytest.raises(ValueError, match=r"U_ref: expected shape \(20, 6\)"):
+        nmpc.set_reference(X_ref, np.zeros((20, 5)))
+    nmpc.set_reference(None)
+    assert nmpc.problem.X_ref is None
+
+
+def test_setters_validate_like_the_constructor():
+    nmpc = _rb6()
+    with pytest.raises(ValueError, match="Q"):
+        nmpc.set_weights(Q=-np.ones(12))
+    with pytest.raises(ValueError, match="u_min"):
+        nmpc.set_bounds(1.0, -1.0)
+    with pytest.raises(ValueError, match="Sigma"):
+        nmpc.set_sigma(-SIGMA6)
+    nmpc.set_bounds(-0.2, 0.2)
+    first = nmpc.solve(rb6_start(), THETA0_6, np.eye(4), t=0.0)
+    assert np.abs(first.u).max() <= 0.2 + 1e-9
+    nmpc.set_weights(Q=np.r_[np.zeros(3), np.ones(9)])  # position no longer weighted
+    plan = nmpc.solve(rb6_start(), THETA0_6, np.eye(4), t=1.0)
+    assert np.abs(plan.u[:, :3]).max() < 0.05 * np.abs(first.u[:, :3]).max()  # at rest: no force
+
+
+def test_state_guess_warm_start():
+    nmpc = _rb6()
+    x = rb6_start()
+    ref = nmpc.solve(x, THETA0_6, np.eye(4), t=0.0)
+    fresh = _rb6()
+    plan = fresh.solve(x, THETA0_6, np.eye(4), t=0.0, x_guess=ref.x)
+    assert plan.cost <= ref.cost * 1.001
+    with pytest.raises(ValueError, match="x_guess: expected shape"):
+        fresh.solve(x, THETA0_6, np.eye(4), t=1.0, x_guess=np.zeros((3, 13)))
+
+
+def test_first_rti_step_is_a_real_step():
+    """With information on, the first RTI plan moves (the probe does not eat the step)."""
+    model = fimrs.Planar3()
+    nmpc = fimrs.NMPC(model, mode="rti", **planar_setup(fimrs.gamma.paper(20.0)))
+    x = np.array([1.0, -0.5, 0.0, 0.0, 0.0, 0.0])
+    plan = nmpc.solve(x, np.array([12.0, 13.0]), 9 * np.eye(2), t=0.0)
+    assert np.abs(plan.u[0, :2]).max() > 0.1  # it translates towards the goal now
+    assert np.abs(plan.u[:, 2]).max() > 1e-3  # and excites the rotation
