@@ -44,6 +44,7 @@ __all__ = [
     "quat_left",
     "error",
     "error_jacobian",
+    "error_quaternion_scalar",
     "tangent_dynamics",
 ]
 
@@ -106,6 +107,11 @@ def _error_quaternion(X: np.ndarray, goal: np.ndarray) -> np.ndarray:
     """``q_e = s·(q_g* ⊗ q)`` with ``s`` making the scalar part non-negative, ``(n, 4)``."""
     qe = _apply_left(_conj(goal[..., 3:7]), X[:, 3:7])
     return np.where(qe[:, 3:4] >= 0.0, 1.0, -1.0) * qe
+
+
+def error_quaternion_scalar(X: np.ndarray, goal: np.ndarray) -> np.ndarray:
+    """Scalar part of ``q_g* ⊗ q`` for the rows of ``X`` (negative beyond 180° of error)."""
+    return _apply_left(_conj(goal[..., 3:7]), np.atleast_2d(X)[:, 3:7])[:, 3]
 
 
 def _log_scale(qe: np.ndarray) -> tuple[np.ndarray, np.ndarray]:

@@ -1,6 +1,6 @@
 """Goal errors and summary metrics of a closed-loop run.
 
-The goal error follows the planner's definition (issue 4): for RigidBody6
+The tracking-error norm uses the quaternion form of the goal error: for RigidBody6
 ``e = [r − r_g, vec(q_g^* ⊗ q) (scalar part ≥ 0), v − v_g, ω − ω_g]``; for Planar3
 ``e = [px, py, wrap(ψ), vx, vy, ωz] − goal``. Besides ``‖e‖₂`` (the paper's tracking-error
 norm) the metrics use physical errors: position in m, attitude angle in degrees.

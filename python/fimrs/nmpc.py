@@ -240,11 +240,15 @@ class NMPC:
 
     1. the SQP at ``γ`` from the guess (the warm start, or zero input);
     2. the homotopy: the SQP at ``γ = 0`` (pure tracking, whose basin from rest is the
-       direct motion to the goal) from the same guess, continued at the actual ``γ``.
+       direct motion to the goal) from the same guess, continued at the actual ``γ``;
+    3. only if that tracking solve carried a node's attitude error across 180° (where
+       the error map jumps and the QP's linear model does not see it, so early
+       inaccurate steps can leave a full turn in the tail of the horizon): the same
+       homotopy with such steps rejected.
 
     On the shipped paper problems and random cold 6DoF problems the homotopy is the
     better candidate in most cases (``benches/planner_quality.py`` measures it against
-    IPOPT); the cost is about two solves on those calls and nothing on warm steps. A
+    IPOPT); the cost is two to three solves on those calls and nothing on warm steps. A
     cold start also begins with a small input trust region (a tenth of the range), so
     the first Gauss-Newton step cannot spin the body into a far basin. Together with the
     geodesic attitude error, a plan from a large attitude error does not go round the
@@ -545,20 +549,29 @@ class NMPC:
             p.X_ref, p.U_ref = saved
 
     def _homotopy(self, x, theta, prior, gamma, U0, deadline) -> SQPState | None:
-        """The γ = 0 solution from ``U0``, continued at ``γ`` (see Notes)."""
-        track = SQP(self, x, theta, prior, 0.0, deadline)
-        s0 = track.start(U0, self.rho0, COLD_TRUST)
-        if s0 is None:
-            return None
-        s0 = track.run(s0, self.max_iter)
-        cont = SQP(self, x, theta, prior, gamma, deadline)
-        s1 = cont.start(s0.it.U, self.rho0, 1.0)
-        if s1 is None:
-            return None
-        s1.iterations, s1.qp_iterations = s0.iterations, s0.qp_iterations
-        for k, v in s0.timing.items():
-            s1.timing[k] += v
-        return cont.run(s1, self.max_iter)
+        """The γ = 0 solution from ``U0`` continued at ``γ`` (see Notes).
+
+        If the tracking solve carried a node across the 180° attitude cut, it is run again
+        with the cut guarded and the better of the two continuations is kept.
+        """
+        best = None
+        for guard in (False, True):
+            track = SQP(self, x, theta, prior, 0.0, deadline, cut_guard=guard)
+            s0 = track.start(U0, self.rho0, COLD_TRUST)
+            if s0 is None:
+                return best
+            s0 = track.run(s0, self.max_iter)
+            cont = SQP(self, x, theta, prior, gamma, deadline)
+            s1 = cont.start(s0.it.U, self.rho0, 1.0)
+            if s1 is not None:
+                s1.iterations, s1.qp_iterations = s0.iterations, s0.qp_iterations
+                for k, v in s0.timing.items():
+                    s1.timing[k] += v
+                s1 = cont.run(s1, self.max_iter)
+                best = s1 if best is None else self._better(best, s1)
+            if not s0.crossed:
+                break
+        return best
 
     @staticmethod
     def _better(a: SQPState, b: SQPState | None) -> SQPState:

@@ -82,6 +82,8 @@ class SQPState:
     iterations: int = 0
     qp_iterations: int = 0
     last_chi: float = math.inf
+    qp_data: tuple | None = None
+    crossed: bool = False
     timing: dict[str, float] = field(
         default_factory=lambda: {
             "rollout": 0.0,
@@ -105,10 +107,16 @@ class SQP:
         The information weight of this run.
     deadline : float or None
         ``time.perf_counter()`` value after which no iteration starts.
+    cut_guard : bool, optional
+        Reject trial steps that carry a node's attitude error across 180° (see
+        :meth:`crosses_cut`).
     """
 
-    def __init__(self, planner: NMPC, x, theta, prior, gamma: float, deadline=None) -> None:
+    def __init__(
+        self, planner: NMPC, x, theta, prior, gamma: float, deadline=None, cut_guard=False
+    ) -> None:
         self.planner, self.problem = planner, planner.problem
+        self.cut_guard = bool(cut_guard)
         self.x, self.theta, self.prior, self.gamma = x, theta, prior, float(gamma)
         self.deadline = deadline
         p = self.problem
@@ -165,7 +173,7 @@ class SQP:
         """Solve the QP at the current linearization; ``None`` if the QP failed."""
         pl = self.planner
         t1 = time.perf_counter()
-        data = pl._qp_data(s.roll, s.it.U, s.g_info, s.rho, s.trust)
+        data = s.qp_data = pl._qp_data(s.roll, s.it.U, s.g_info, s.rho, s.trust)
         t2 = time.perf_counter()
         s.timing["qp_assembly"] += t2 - t1
         dU, value, its, ok = pl._solve_qps(data, s.it.U)
@@ -229,13 +237,15 @@ class SQP:
 
     def line_search(self, s: SQPState, prop: Proposal) -> tuple[Iterate, float] | None:
         """Backtracking on the true ``J`` along ``δU``: ``(accepted iterate, α)`` or None."""
-        p = self.problem
         J, viol = s.it.J, s.it.viol
         t0 = time.perf_counter()
         alpha = 1.0
         try:
             while alpha >= 1e-3:
-                trial = self.evaluate(p.clip(s.it.U + alpha * prop.dU))
+                trial = self.evaluate(self.problem.clip(s.it.U + alpha * prop.dU))
+                crossed = trial is not None and self.crosses_cut(s.it.X, trial.X)
+                if crossed and self.cut_guard:
+                    trial = None
                 if trial is not None:
                     if viol <= self.viol_tol:
                         ok = trial.viol <= self.viol_tol and trial.J <= J - ARMIJO * alpha * max(
@@ -244,11 +254,24 @@ class SQP:
                     else:
                         ok = trial.viol < viol
                     if ok:
+                        s.crossed = s.crossed or crossed
                         return trial, alpha
                 alpha *= 0.5
             return None
         finally:
             s.timing["line_search"] += time.perf_counter() - t0
+
+    def crosses_cut(self, X: np.ndarray, Xt: np.ndarray) -> bool:
+        """True if a node's attitude error passes 180° between ``X`` and the trial ``Xt``.
+
+        There the error map jumps (``θ a`` becomes ``−θ a``) while the QP's linear model is
+        continuous: a step across it was not predicted by the model, and a plan whose
+        nodes were carried across it by early, inaccurate steps turns round the long way
+        (a full turn in the tail of the horizon is a local minimum).
+        """
+        w = self.problem.attitude_cut_side
+        a, b = w(X[1:]), w(Xt[1:])
+        return a is not None and bool(np.any(a * b < 0))
 
     def adapt(self, s: SQPState, prop: Proposal, accepted: Iterate | None, alpha: float) -> None:
         """Levenberg-Marquardt ``ρ`` and the trust region from the step's quality.

@@ -211,3 +211,40 @@ def test_first_rti_step_is_a_real_step():
     plan = nmpc.solve(x, np.array([12.0, 13.0]), 9 * np.eye(2), t=0.0)
     assert np.abs(plan.u[0, :2]).max() > 0.1  # it translates towards the goal now
     assert np.abs(plan.u[:, 2]).max() > 1e-3  # and excites the rotation
+
+
+def test_no_full_turn_in_the_tail_from_a_large_attitude_error():
+    """From 147° with a thin body, the plain tracking SQP leaves a full turn in the tail of
+    the horizon (a local minimum); the guarded homotopy finds IPOPT's direct rotation."""
+    model = fimrs.RigidBody6(force_frame="inertial")
+    kw = rb6_setup(fimrs.gamma.paper(20.0))
+    # a random cold problem (benches/planner_quality.py, seed 7, problem 10)
+    x = np.array([0.32238292, 0.26390945, 0.64777098, -0.6117245, -0.40690664, -0.61775216])
+    x = np.r_[x, 0.28036118, 0.01571791, -0.01353951, -0.01893191, 0.0060323, -0.01141295]
+    x = np.r_[x, 0.00254839]
+    x[3:7] /= np.linalg.norm(x[3:7])
+    theta = np.array([10.70877145, 7.93463065, 10.54417087, 3.31428658])
+    P = np.diag([1.39200807, 7.62892724, 19.96372157, 0.52964186])
+    plan = fimrs.NMPC(model, **kw).solve(x, theta, P, t=0.0)
+    q = plan.x[:, 3:7] / np.linalg.norm(plan.x[:, 3:7], axis=1)[:, None]
+    ang = 2 * np.degrees(np.arccos(np.clip(np.abs(q[:, 3]), 0, 1)))
+    assert ang[10:].max() < 20.0  # settled, no turn in the tail
+    ref = CasadiNMPC(model, **kw).solve(x, theta, P, t=0.0)
+    assert plan.cost <= 1.01 * ref.cost
+
+
+def test_crossing_the_attitude_cut_is_detected():
+    model = fimrs.RigidBody6()
+    nmpc = fimrs.NMPC(model, **rb6_setup(0.0, horizon=2))
+    from fimrs.sqp import SQP
+
+    sqp = SQP(nmpc, rb6_start(), THETA0_6, np.eye(4), 0.0)
+    X = np.zeros((3, 13))
+    X[:, 3:7] = Rotation.from_rotvec([0.0, 0.0, np.deg2rad(179.0)]).as_quat()
+    Xt = X.copy()
+    assert not sqp.crosses_cut(X, Xt)
+    Xt[2, 3:7] = Rotation.from_rotvec([0.0, 0.0, np.deg2rad(181.0)]).as_quat()
+    if Xt[2, 6] * X[2, 6] > 0:  # the same rotation as the other sign of the quaternion
+        Xt[2, 3:7] *= -1.0
+    Xt[2, 3:7] *= np.sign(Xt[2, 5] * X[2, 5])  # continuous path: keep q_z's sign
+    assert sqp.crosses_cut(X, Xt)
