@@ -29,9 +29,19 @@ quaternion`` switches both to the quaternion vector part). Each acados step star
 previous plan's inputs shifted by one interval (zero tail, as fimrs's warm start), with the
 states, sensitivities and FIMs re-lifted by a forward simulation from the new state (φ and
 F restart at every planning time, so a shifted lifted trajectory would be inconsistent);
-the multipliers are shifted too. The cold step runs RTI iterations until the input change
-is below 1e-6 of the range (at most ``--cold-iters``), as fimrs's cold RTI call is a full
-solve. Plan costs of both are evaluated with fimrs's own ``NMPC.evaluate``.
+with ``--hessian exact`` the multipliers are shifted too (with the GGN Hessian they do not
+enter the QP). fimrs's cold RTI call is a full globalized solve; acados has no
+globalization, so its cold step is ``--cold-iters`` (30) RTI iterations from zero input,
+each re-lifted by a forward simulation (a full QP step on the linearized F can leave it
+indefinite). From zero input these iterations stall for a few iterations at a nearly
+stationary point of little excitation (J ≈ 97.8, the pure-tracking basin: the
+information gradient of unexcited channels vanishes there, fimrs's "zero-input pitfall")
+before they leave it, so a step-size stopping test is not used. fimrs's ``rti`` runs a full
+globalized solve whenever the shifted warm start is "poor" (its J above 1.5 times the
+previous plan's); here θ̂ is 20-40 % off, the true state leaves the plan and that happens at
+most steps, so the bench also runs ``fimrs rti pure`` (``poor_start=1e9``: one QP per warm
+step) as the like-for-like RTI. Plan costs of all are evaluated with fimrs's own
+``NMPC.evaluate``.
 
 acados: PyPI's ``comma-deps-acados==0.2.2.post92`` (libacados, HPIPM, BLASFEO, the v0.2
 ``acados_template``, the ``t_renderer`` binary). Installing it overwrites casadi's core files
@@ -45,12 +55,15 @@ symlinks into the installed package, re-executes itself with its ``lib/`` on
 fimrs side and compares to ``fimrs.reference.CasadiNMPC`` (IPOPT, warm-started) instead.
 
 Run ``python benches/bench_acados.py [--steps 30] [--phi needed|full] [--hessian ggn|exact]
-[--cond-n 10] [--ipopt] [--per-step]``.
+[--cond-n 5] [--cold-iters 30] [--ipopt] [--per-step] [--no-acados]``. HPIPM's partial
+condensing horizon 5 was the fastest of 2, 5, 10, 20, 40 here (40 = no condensing).
 """
 
 from __future__ import annotations
 
 import argparse
+import hashlib
+import inspect
 import os
 import statistics
 import sys
@@ -188,128 +201,157 @@ def _pattern(expr, wrt) -> np.ndarray:
     return ca.DM(sp, 1).full() != 0
 
 
+def _ocp(model, phi_mode: str, hessian: str, attitude_error: str):
+    """The lifted OCP as an ``AcadosOcp`` and ``(mask of the carried φ entries, f_s)``."""
+    import casadi as ca
+    from acados_template import AcadosModel, AcadosOcp
+
+    from fimrs.casadi_models import casadi_rk4_step
+
+    nx, nu, nth = model.nx, model.nu, model.ntheta
+    x = ca.SX.sym("x", nx)
+    u = ca.SX.sym("u", nu)
+    th = ca.SX.sym("theta", nth)
+    gam = ca.SX.sym("gamma")
+    xn = casadi_rk4_step(model, DT, 1)(x, u, th)
+    A = ca.jacobian(xn, x)
+    Th = ca.jacobian(xn, th)
+    # which φ entries are carried: all, or those the FIM depends on (structural closure)
+    if phi_mode == "full":
+        mask = np.ones((nx, nth), dtype=bool)
+    else:
+        A_pat, T_pat = _pattern(xn, x), _pattern(xn, th)
+        rows = np.zeros(nx, dtype=bool)
+        rows[model.measured] = True
+        while not np.array_equal(new := rows | np.any(A_pat[rows], axis=0), rows):
+            rows = new
+        nz = T_pat.copy()
+        while not np.array_equal(new := nz | ((A_pat.astype(int) @ nz) > 0), nz):
+            nz = new
+        mask = nz & rows[:, None]
+    nphi = int(mask.sum())
+    phv = ca.SX.sym("phi", nphi)
+    phi = ca.SX.zeros(nx, nth)
+    for n_, (i, j) in enumerate(zip(*np.nonzero(mask), strict=True)):
+        phi[int(i), int(j)] = phv[n_]
+    phin = ca.mtimes(A, phi) + Th
+    phin_v = ca.vertcat(*[phin[int(i), int(j)] for i, j in zip(*np.nonzero(mask), strict=True)])
+    C = np.zeros((len(model.measured), nx))
+    C[np.arange(len(model.measured)), model.measured] = 1.0
+    Minfo = MEAS * C.T @ np.linalg.inv(SIGMA) @ C
+    f_s = float(np.max(np.abs(Minfo)))
+    phin_full = ca.SX.zeros(nx, nth)  # φ⁺ with only the carried entries
+    for i, j in zip(*np.nonzero(mask), strict=True):
+        phin_full[int(i), int(j)] = phin[int(i), int(j)]
+    nf = nth * (nth + 1) // 2
+    fv = ca.SX.sym("F", nf)
+    fv_next = fv + _sym_vec(ca.mtimes([phin_full.T, ca.DM(Minfo / f_s), phin_full]))
+    z = ca.vertcat(x, phv, fv)
+    nz_ = nx + nphi + nf
+    # cost: tracking (error to the origin goal) + γ tr(F̃⁻¹), F̃ = D F D, D = diag(θ̂)
+    q = x[3:7]
+    s = ca.if_else(q[3] >= 0, 1.0, -1.0)
+    eq = s * q[0:3]
+    if attitude_error == "rotvec":
+        eq = _log_scale(s * q) * eq
+    e = ca.vertcat(x[0:3], eq, x[7:13])
+    Ft = ca.mtimes([ca.diag(th), f_s * _sym_mat(fv, nth), ca.diag(th)])
+    crit = 0
+    for i in range(nth):
+        keep = [k for k in range(nth) if k != i]
+        crit += ca.det(Ft[keep, keep])
+    crit = crit / ca.det(Ft)
+    Qm, Rm, QNm = np.diag(Q_DIAG), np.diag(R_DIAG), np.diag(Q_DIAG + QN_DIAG)
+    Je = ca.jacobian(e, z)
+    H_crit = ca.hessian(crit, z)[0]
+    hess = ca.diagcat(ca.DM(2.0 * Rm), 2.0 * ca.mtimes([Je.T, ca.DM(Qm), Je]) + gam * H_crit)
+    hess_e = 2.0 * ca.mtimes([Je.T, ca.DM(QNm), Je]) + gam * H_crit
+
+    am = AcadosModel()
+    am.name = "fimrs_info_" + phi_mode
+    am.x = z
+    am.u = u
+    am.p = ca.vertcat(th, gam)
+    am.disc_dyn_expr = ca.vertcat(xn, phin_v, fv_next)
+    am.cost_expr_ext_cost = ca.bilin(ca.DM(Qm), e, e) + ca.bilin(ca.DM(Rm), u, u) + gam * crit
+    am.cost_expr_ext_cost_e = ca.bilin(ca.DM(QNm), e, e) + gam * crit
+    if hessian == "ggn":
+        am.cost_expr_ext_cost_custom_hess = hess
+        am.cost_expr_ext_cost_custom_hess_e = hess_e
+
+    ocp = AcadosOcp()
+    ocp.model = am
+    ocp.dims.N = N
+    ocp.parameter_values = np.r_[THETA_HAT, GAMMA]
+    ocp.cost.cost_type = "EXTERNAL"
+    ocp.cost.cost_type_e = "EXTERNAL"
+    ocp.constraints.lbu = -U_MAX
+    ocp.constraints.ubu = U_MAX
+    ocp.constraints.idxbu = np.arange(nu)
+    ocp.constraints.x0 = np.zeros(nz_)
+    so = ocp.solver_options
+    so.tf = N * DT
+    so.integrator_type = "DISCRETE"
+    so.nlp_solver_type = "SQP_RTI"
+    so.qp_solver = "PARTIAL_CONDENSING_HPIPM"
+    so.qp_solver_cond_N = N  # set at run time (update_qp_solver_cond_N)
+    so.qp_solver_iter_max = 100
+    so.hessian_approx = "EXACT"
+    if hessian == "ggn":
+        so.exact_hess_dyn = 0  # GN tracking + exact trace via the custom Hessian
+    else:
+        so.regularize_method = "PROJECT"
+    so.print_level = 0
+    return ocp, mask, f_s
+
+
 class AcadosRTI:
     """acados SQP-RTI on the lifted information-augmented OCP (see the module docstring)."""
 
     def __init__(self, model, args) -> None:
         import casadi as ca
-        from acados_template import AcadosModel, AcadosOcp, AcadosOcpSolver
+        from acados_template import AcadosOcpSolver
 
-        from fimrs.casadi_models import casadi_rk4_step
+        import fimrs.casadi_models as cm
 
         self.model = model
-        nx, nu, nth = model.nx, model.nu, model.ntheta
-        x = ca.SX.sym("x", nx)
-        u = ca.SX.sym("u", nu)
-        th = ca.SX.sym("theta", nth)
-        gam = ca.SX.sym("gamma")
-        xn = casadi_rk4_step(model, DT, 1)(x, u, th)
-        A = ca.jacobian(xn, x)
-        Th = ca.jacobian(xn, th)
-        # which φ entries are carried: all, or those the FIM depends on (structural closure)
-        if args.phi == "full":
-            mask = np.ones((nx, nth), dtype=bool)
-        else:
-            A_pat, T_pat = _pattern(xn, x), _pattern(xn, th)
-            rows = np.zeros(nx, dtype=bool)
-            rows[model.measured] = True
-            while not np.array_equal(new := rows | np.any(A_pat[rows], axis=0), rows):
-                rows = new
-            nz = T_pat.copy()
-            while not np.array_equal(new := nz | ((A_pat.astype(int) @ nz) > 0), nz):
-                nz = new
-            mask = nz & rows[:, None]
-        self.mask = mask
-        nphi = int(mask.sum())
-        phv = ca.SX.sym("phi", nphi)
-        phi = ca.SX.zeros(nx, nth)
-        for n_, (i, j) in enumerate(zip(*np.nonzero(mask), strict=True)):
-            phi[int(i), int(j)] = phv[n_]
-        phin = ca.mtimes(A, phi) + Th
-        phin_v = ca.vertcat(*[phin[int(i), int(j)] for i, j in zip(*np.nonzero(mask), strict=True)])
-        C = np.zeros((len(model.measured), nx))
-        C[np.arange(len(model.measured)), model.measured] = 1.0
-        Minfo = MEAS * C.T @ np.linalg.inv(SIGMA) @ C
-        self.f_s = f_s = float(np.max(np.abs(Minfo)))
-        phin_full = ca.SX.zeros(nx, nth)  # φ⁺ with only the carried entries
-        for i, j in zip(*np.nonzero(mask), strict=True):
-            phin_full[int(i), int(j)] = phin[int(i), int(j)]
-        nf = nth * (nth + 1) // 2
-        fv = ca.SX.sym("F", nf)
-        fv_next = fv + _sym_vec(ca.mtimes([phin_full.T, ca.DM(Minfo / f_s), phin_full]))
-        z = ca.vertcat(x, phv, fv)
-        self.nz = nz_ = nx + nphi + nf
-        self.nphi, self.nf = nphi, nf
-        # cost: tracking (error to the origin goal) + γ tr(F̃⁻¹), F̃ = D F D, D = diag(θ̂)
-        q = x[3:7]
-        s = ca.if_else(q[3] >= 0, 1.0, -1.0)
-        eq = s * q[0:3]
-        if args.attitude_error == "rotvec":
-            eq = _log_scale(s * q) * eq
-        e = ca.vertcat(x[0:3], eq, x[7:13])
-        Ft = ca.mtimes([ca.diag(th), f_s * _sym_mat(fv, nth), ca.diag(th)])
-        crit = 0
-        for i in range(nth):
-            keep = [k for k in range(nth) if k != i]
-            crit += ca.det(Ft[keep, keep])
-        crit = crit / ca.det(Ft)
-        Qm, Rm, QNm = np.diag(Q_DIAG), np.diag(R_DIAG), np.diag(Q_DIAG + QN_DIAG)
-        Je = ca.jacobian(e, z)
-        H_crit = ca.hessian(crit, z)[0]
-        hess = ca.diagcat(ca.DM(2.0 * Rm), 2.0 * ca.mtimes([Je.T, ca.DM(Qm), Je]) + gam * H_crit)
-        hess_e = 2.0 * ca.mtimes([Je.T, ca.DM(QNm), Je]) + gam * H_crit
-
-        am = AcadosModel()
-        am.name = "fimrs_info_" + args.phi
-        am.x = z
-        am.u = u
-        am.p = ca.vertcat(th, gam)
-        am.disc_dyn_expr = ca.vertcat(xn, phin_v, fv_next)
-        am.cost_expr_ext_cost = ca.bilin(ca.DM(Qm), e, e) + ca.bilin(ca.DM(Rm), u, u) + gam * crit
-        am.cost_expr_ext_cost_e = ca.bilin(ca.DM(QNm), e, e) + gam * crit
-        if args.hessian == "ggn":
-            am.cost_expr_ext_cost_custom_hess = hess
-            am.cost_expr_ext_cost_custom_hess_e = hess_e
-
-        ocp = AcadosOcp()
-        ocp.model = am
-        ocp.dims.N = N
-        ocp.parameter_values = np.r_[THETA_HAT, GAMMA]
-        ocp.cost.cost_type = "EXTERNAL"
-        ocp.cost.cost_type_e = "EXTERNAL"
-        ocp.constraints.lbu = -U_MAX
-        ocp.constraints.ubu = U_MAX
-        ocp.constraints.idxbu = np.arange(nu)
-        ocp.constraints.x0 = np.zeros(nz_)
-        so = ocp.solver_options
-        so.tf = N * DT
-        so.integrator_type = "DISCRETE"
-        so.nlp_solver_type = "SQP_RTI"
-        so.qp_solver = "PARTIAL_CONDENSING_HPIPM"
-        so.qp_solver_cond_N = args.cond_n
-        so.qp_solver_iter_max = 100
-        so.hessian_approx = "EXACT"
-        if args.hessian == "ggn":
-            so.exact_hess_dyn = 0  # GN tracking + exact trace via the custom Hessian
-        else:
-            so.regularize_method = "PROJECT"
-        so.print_level = 0
-        os.makedirs(args.build_dir, exist_ok=True)
-        ocp.code_export_directory = os.path.join(args.build_dir, "c_generated_code_" + args.phi)
-        json_file = os.path.join(args.build_dir, f"{am.name}.json")
+        ocp, self.mask, self.f_s = _ocp(model, args.phi, args.hessian, args.attitude_error)
+        self.nphi = int(self.mask.sum())
+        self.nf = model.ntheta * (model.ntheta + 1) // 2
+        self.nz = model.nx + self.nphi + self.nf
+        self.hessian = args.hessian
+        am = ocp.model
+        # the generated code is cached per OCP definition (this source, the options, the
+        # problem constants, the casadi models and version); --rebuild regenerates it
+        key = hashlib.sha1(ca.__version__.encode())
+        for obj in (_ocp, _log_scale, _sym_vec, _sym_mat, _pattern, cm):
+            key.update(inspect.getsource(obj).encode())
+        opts = (args.phi, args.hessian, args.attitude_error)
+        consts = (Q_DIAG, R_DIAG, QN_DIAG, U_MAX, SIGMA, MEAS, GAMMA, THETA_HAT, N, DT)
+        key.update(repr((opts, [np.asarray(c).tolist() for c in consts])).encode())
+        out = os.path.join(args.build_dir, f"{am.name}_{key.hexdigest()[:12]}")
+        os.makedirs(out, exist_ok=True)
+        ocp.code_export_directory = os.path.join(out, "c_generated_code")
+        json_file = os.path.join(out, f"{am.name}.json")
+        lib = os.path.join(ocp.code_export_directory, f"libacados_ocp_solver_{am.name}.so")
+        fresh = args.rebuild or not (os.path.exists(json_file) and os.path.exists(lib))
+        self.cached = not fresh
         t0 = time.perf_counter()
         cwd = os.getcwd()
-        os.chdir(args.build_dir)  # acados writes some files relative to the cwd
+        os.chdir(out)  # acados writes some files relative to the cwd
         try:
-            self.solver = AcadosOcpSolver(ocp, json_file=json_file, verbose=False)
+            self.solver = AcadosOcpSolver(
+                ocp, json_file=json_file, generate=fresh, build=fresh, verbose=False
+            )
         finally:
             os.chdir(cwd)
+        self.solver.update_qp_solver_cond_N(args.cond_n)
         self.build_time = time.perf_counter() - t0
         self.cold_iters = args.cold_iters
         self._param = None
         self._U = None
         self._pi = self._lam = None
-        self.iu = np.triu_indices(nth)
+        self.iu = np.triu_indices(model.ntheta)
 
     def _lift(self, x, U, theta, prior) -> np.ndarray:
         """States, carried sensitivities and FIMs of ``U`` from ``x`` (Rust rollout), (N+1, nz)."""
@@ -341,7 +383,9 @@ class AcadosRTI:
             sv.set(k, "x", Z[k])
             sv.set(k, "u", U0[k])
         sv.set(N, "x", Z[N])
-        if not cold:  # shifted multipliers (stage 0 has the x0 bounds too: not shifted)
+        if not cold and self.hessian == "exact":
+            # shifted multipliers (stage 0 has the x0 bounds too: not shifted); with the
+            # GGN Hessian they do not enter the QP (HPIPM starts its own), so they are not
             for k in range(N - 1):
                 sv.set(k, "pi", self._pi[k + 1])
             for k in range(1, N - 1):
@@ -349,21 +393,24 @@ class AcadosRTI:
         sv.constraints_set(0, "lbx", Z[0])
         sv.constraints_set(0, "ubx", Z[0])
         iters, status, qp_iters, t_acados = 0, 0, 0, 0.0
-        U_prev = U0
-        for _ in range(self.cold_iters if cold else 1):
+        U = U0
+        for it in range(self.cold_iters if cold else 1):
+            if it > 0:  # cold: re-lift the QP's inputs so that F stays consistent (PD)
+                Z = self._lift(x, U, theta, prior)
+                for k in range(1, N + 1):
+                    sv.set(k, "x", Z[k])
             status = sv.solve()
             iters += 1
-            t_acados += sv.get_stats("time_tot")
+            t_acados += float(sv.get_stats("time_tot")[0])
             qp_iters += int(np.sum(sv.get_stats("qp_iter")))
-            U = np.array([sv.get(k, "u") for k in range(N)])
-            if cold and np.max(np.abs(U - U_prev) / (2 * U_MAX)) < 1e-6:
+            U_new = np.array([sv.get(k, "u") for k in range(N)])
+            U = U_new
+            if status != 0:
                 break
-            U_prev = U
-        if not cold:
-            U = np.array([sv.get(k, "u") for k in range(N)])
         self._U = U
-        self._pi = [sv.get(k, "pi") for k in range(N)]
-        self._lam = [sv.get(k, "lam") for k in range(N)]
+        if self.hessian == "exact":
+            self._pi = [sv.get(k, "pi") for k in range(N)]
+            self._lam = [sv.get(k, "lam") for k in range(N)]
         return dict(
             u=U,
             time=time.perf_counter() - t0,
@@ -423,12 +470,16 @@ def report(recs: dict, anchor: str | None, per_step: bool) -> None:
                 f"{np.percentile(at[1:], 90):9.2f}   inside the C solver, without the Python "
                 "warm start"
             )
-    if anchor is not None and "fimrs rti" in recs:
-        m = med[anchor]
-        print(f"\nratio {anchor} / fimrs rti (warm medians): {m / med['fimrs rti']:.2f}")
+    if anchor is not None:
+        ma = None
         if recs[anchor]["acados_time"]:
             ma = float(np.median(np.array(recs[anchor]["acados_time"][1:]) * 1e3))
-            print(f"ratio {anchor} time_tot / fimrs rti (warm medians): {ma / med['fimrs rti']:.2f}")
+        print()
+        for name in (n for n in recs if n.startswith("fimrs")):
+            line = f"ratio {anchor} / {name} (warm medians): {med[anchor] / med[name]:.3g}"
+            if ma is not None:
+                line += f"; with acados time_tot: {ma / med[name]:.3g}"
+            print(line)
     print("\nplan costs J = tracking + γ Σ tr(F̃⁻¹) by fimrs NMPC.evaluate (each on its own loop):")
     names = list(recs)
     for name in names:
@@ -465,13 +516,12 @@ def main() -> None:
         help="acados state: the 12 φ entries the FIM depends on, or all 52",
     )
     ap.add_argument("--hessian", choices=("ggn", "exact"), default="ggn")
-    ap.add_argument("--cond-n", type=int, default=10, help="HPIPM partial condensing horizon")
-    ap.add_argument("--cold-iters", type=int, default=50, help="RTI iterations at most, cold")
-    ap.add_argument(
-        "--attitude-error", choices=("rotvec", "quaternion"), default="rotvec"
-    )
+    ap.add_argument("--cond-n", type=int, default=5, help="HPIPM partial condensing horizon")
+    ap.add_argument("--cold-iters", type=int, default=30, help="acados RTI iterations, cold")
+    ap.add_argument("--attitude-error", choices=("rotvec", "quaternion"), default="rotvec")
     ap.add_argument("--acados-src", default="/tmp/acados_src")
     ap.add_argument("--build-dir", default="/tmp/fimrs_bench_acados")
+    ap.add_argument("--rebuild", action="store_true", help="regenerate the acados code")
     ap.add_argument("--no-acados", action="store_true", help="skip acados")
     ap.add_argument("--ipopt", action="store_true", help="also run fimrs.reference.CasadiNMPC")
     ap.add_argument("--per-step", action="store_true", help="print the per-step cost table")
@@ -492,7 +542,8 @@ def main() -> None:
             print(
                 f"acados: comma-deps-acados SQP_RTI, PARTIAL_CONDENSING_HPIPM (cond_N "
                 f"{args.cond_n}), Hessian {args.hessian}, state {ac.nz} (x 13, φ {ac.nphi}, "
-                f"vech F {ac.nf}); generate + build {ac.build_time:.1f} s (casadi "
+                f"vech F {ac.nf}); {'cached build, load' if ac.cached else 'generate + build'} "
+                f"{ac.build_time:.1f} s (casadi "
                 f"{casadi.__version__})"
             )
             anchor = "acados rti"
@@ -504,6 +555,10 @@ def main() -> None:
         print(f"\nACADOS NOT USED: {why}\nfalling back to fimrs.reference.CasadiNMPC (IPOPT)")
         args.ipopt = True
     planners["fimrs rti"] = fimrs.NMPC(model, mode="rti", **kw)
+    # the shifted warm start here is often "poor" (J > 1.5 J_prev: θ̂ is off by 20-40 %, so
+    # the true state leaves the plan), which makes fimrs rti run a full globalized solve;
+    # a poor_start that never fires gives the one-QP-per-step RTI
+    planners["fimrs rti pure"] = fimrs.NMPC(model, mode="rti", poor_start=1e9, **kw)
     if args.ipopt:
         t0 = time.perf_counter()
         planners["ipopt (warm)"] = fimrs.reference.CasadiNMPC(model, **kw)

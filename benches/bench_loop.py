@@ -11,7 +11,7 @@ Both loops are :func:`fimrs.sim.run_loop` on the same scenario (100 planning ste
 
 Run ``python benches/bench_loop.py [--repeat 5] [--ref-repeat 1] [--planner rti|sqp]``. It prints
 the median wall time of each loop, the time split (planner / estimator / rest), the ratio and
-the machine. Targets (issue 5): fimrs ≤ 2 s and ≥ 10x faster than the reference loop.
+the machine. Targets: fimrs ≤ 2 s and ≥ 10x faster than the reference loop.
 """
 
 from __future__ import annotations

@@ -19,7 +19,7 @@ information term keeps pulling, the hard case); ``proxy`` (default) stands in fo
 over the warm steps. ``--scenario paper-6dof`` adds the shipped scenario's full closed loop
 (``fimrs.sim.simulate``: truth, UKF updates, NMPC; ``--scenario-ipopt`` includes IPOPT there).
 Run ``python benches/bench_nmpc.py [--steps 30] [--estimator proxy|frozen] [--no-ipopt]
-[--coupled] [--scenario paper-6dof [--scenario-ipopt]]``. Targets (issue 4): rti <= 5 ms,
+[--coupled] [--scenario paper-6dof [--scenario-ipopt]]``. Targets: rti <= 5 ms,
 sqp <= 20 ms median, >= 6x faster than warm-started IPOPT.
 """
 

@@ -120,7 +120,7 @@ RUNS = {
 
 
 def _claims(sc: Scenario, m: dict[str, dict[str, Any]]) -> list[str]:
-    """Check the issue's "What it must show" statements against measured metrics."""
+    """Check the paper's claims against measured metrics."""
     a, b, c = m["info, updating"], m["γ=0, updating"], m["info, frozen"]
     names = _param_names(sc)
     weak = names[-1]  # Izz: the axis a goal-only motion barely excites
@@ -242,7 +242,7 @@ def compare(
         "",
         "## Claims",
         "",
-        "Issue 5's statements (made for `paper-6dof` and `paper-3dof`), checked against the "
+        "The paper's claims (made for `paper-6dof` and `paper-3dof`), checked against the "
         "table above; the weakly excited parameter is the last one (Izz).",
         "",
         *_claims(sc, metrics),

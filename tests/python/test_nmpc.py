@@ -1,4 +1,4 @@
-"""NMPC (issue 4): the SQP against IPOPT on the same NLP, the paper's 3DoF excitation
+"""NMPC: the SQP against IPOPT on the same NLP, the paper's 3DoF excitation
 figure, input bounds, keep-out spheres, failure statuses and bad-input errors."""
 
 from __future__ import annotations
