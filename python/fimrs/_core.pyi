@@ -18,6 +18,7 @@ __all__ = [
     "info_cost",
     "UKF",
     "UKFHistory",
+    "QpStage",
 ]
 __version__: str
 QUATERNION_TOLERANCE: float
@@ -267,3 +268,108 @@ class UKF:
     def dim_x(self) -> int: ...
     @property
     def dim_y(self) -> int: ...
+
+@final
+class QpStage:
+    """Every decoupled QP group of one NMPC's SQP subproblem, solved in one call.
+
+    Group ``(sx, su)`` has the variables ``z = [δu_0, δx_1, δu_1, …, δu_{N-1}, δx_N]``
+    restricted to its error-state indices ``sx`` and input indices ``su``; the QP is
+    ``min Σ ½ δxᵀ H_k δx + h_kᵀ δx + ½ δuᵀ H_u δu + g_kᵀ δu`` subject to the error-state
+    dynamics, ``lo_k <= δu_k <= hi_k`` and the linearized keep-out half-spaces. The
+    sparsity is fixed by the boolean patterns; Clarabel's data is updated in place.
+
+    Parameters
+    ----------
+    horizon : int
+        Number of intervals ``N``.
+    groups : sequence of (array_like of int, array_like of int)
+        The groups' ``(sx, su)``; an input belongs to at most one group.
+    Hx_pat, Hu_pat, A_pat, B_pat : array_like of bool
+        Patterns of ``H_k`` ``(ne, ne)``, ``H_u`` ``(nu, nu)``, ``Ã_k`` ``(ne, ne)`` and
+        ``B̃_k`` ``(ne, nu)``.
+    pos : array_like of int
+        Error-state indices of the position.
+    n_keep_out : int, optional
+        Number of keep-out spheres ``S``.
+    tol : float, optional
+        Clarabel's gap, feasibility and KKT-ratio tolerance.
+    max_iter : int, optional
+        Clarabel's iteration cap.
+    """
+
+    def __new__(
+        cls,
+        horizon: int,
+        groups: Sequence[tuple[ArrayLike, ArrayLike]],
+        Hx_pat: ArrayLike,
+        Hu_pat: ArrayLike,
+        A_pat: ArrayLike,
+        B_pat: ArrayLike,
+        pos: ArrayLike,
+        n_keep_out: int = 0,
+        *,
+        tol: float = 1e-06,
+        max_iter: int = 100,
+    ) -> Self: ...
+    def solve(
+        self,
+        H: ArrayLike,
+        h: ArrayLike,
+        Hu: ArrayLike,
+        g: ArrayLike,
+        At: ArrayLike,
+        Bt: ArrayLike,
+        lo: ArrayLike,
+        hi: ArrayLike,
+        ko_normals: ArrayLike | None = None,
+        ko_rhs: ArrayLike | None = None,
+    ) -> tuple[NDArray[np.float64], float, int, bool, str]:
+        """Solve every group: ``(dU (N, nu), objective, IPM iterations, ok, status)``.
+
+        Parameters
+        ----------
+        H : ndarray, shape (N, ne, ne)
+            Stage Hessians of ``δx_1..δx_N``.
+        h : ndarray, shape (N, ne)
+            Their linear terms.
+        Hu : ndarray, shape (nu, nu)
+            Input Hessian.
+        g : ndarray, shape (N, nu)
+            Input linear terms.
+        At, Bt : ndarray, shapes (N, ne, ne), (N, ne, nu)
+            Error-state dynamics.
+        lo, hi : ndarray, shape (N, nu)
+            Finite bounds of ``δu``.
+        ko_normals : ndarray, shape (S, N, ne), optional
+            Keep-out normals (required when ``n_keep_out > 0``).
+        ko_rhs : ndarray, shape (S, N), optional
+            Keep-out offsets.
+
+        Returns
+        -------
+        dU : ndarray, shape (N, nu)
+            Input steps (zeros unless ``ok``).
+        objective : float
+            Sum of the groups' ``½ zᵀ P z + qᵀ z`` (NaN unless ``ok``).
+        iterations : int
+            Interior-point iterations summed over the groups.
+        ok : bool
+            Every group solved.
+        status : str
+            ``"Solved"`` or Clarabel's status of the first failed group.
+        """
+    @property
+    def groups(self) -> list[tuple[NDArray[np.int64], NDArray[np.int64]]]:
+        """The groups as ``(error-state indices, input indices)``."""
+    @property
+    def horizon(self) -> int: ...
+    @property
+    def ne(self) -> int: ...
+    @property
+    def nu(self) -> int: ...
+    @property
+    def n_keep_out(self) -> int: ...
+    @property
+    def sizes(self) -> list[tuple[int, int]]:
+        """``(variables, constraint rows)`` of every group's QP."""

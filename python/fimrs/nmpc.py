@@ -13,7 +13,9 @@ effort and ``γ Σ_i crit(F_i)``) from the current state and parameter estimate:
    linearized keep-out half-spaces (which lie outside the spheres, so a QP step that meets
    them keeps the nodes outside). The QP splits into independent groups when the
    structure allows it (with inertial-frame forces: each translation axis and the
-   rotation), each a :class:`fimrs.qp.HorizonQP` built once and updated in place.
+   rotation), each a sparse Clarabel QP built once and updated in place; the Rust
+   :class:`fimrs._core.QpStage` solves all groups of an iteration in one call
+   (``qp_backend="python"``: one :class:`fimrs.qp.HorizonQP` per group).
 3. Armijo backtracking on the true nonlinear ``J`` (Rust propagation), adaptation of
    ``ρ`` and the trust region from the ratio of actual to predicted decrease.
 4. ``mode="sqp"`` repeats to ``tol``; ``mode="rti"`` does one QP per call (real-time
@@ -35,7 +37,7 @@ from enum import Enum
 import numpy as np
 
 from fimrs import error_state as es
-from fimrs._core import NumericalError, Planar3, RigidBody6
+from fimrs._core import NumericalError, Planar3, QpStage, RigidBody6
 from fimrs.errors import as_positive_int, fail
 from fimrs.gamma import Schedule
 from fimrs.problem import Problem
@@ -140,6 +142,14 @@ def _components(n: int, edges: Sequence[tuple[int, int]]) -> list[np.ndarray]:
     return [np.array(v) for v in roots.values()]
 
 
+@dataclass(frozen=True)
+class _Group:
+    """The indices of one QP group solved by the Rust stage."""
+
+    sx: np.ndarray
+    su: np.ndarray
+
+
 class NMPC:
     """Information-aware NMPC solved by sequential quadratic programming.
 
@@ -206,6 +216,10 @@ class NMPC:
         Initial proximal weight ``ρ``.
     decouple : bool, optional
         Split the QP into its independent groups (same solution, smaller QPs).
+    qp_backend : {"rust", "python"}, optional
+        Solve the QP groups with the Rust :class:`fimrs._core.QpStage` (one call per SQP
+        iteration) or with one Python :class:`fimrs.qp.HorizonQP` per group (the same
+        QPs and Clarabel settings; slower).
 
     Notes
     -----
@@ -256,6 +270,7 @@ class NMPC:
         qp_tol: float = 1e-6,
         rho: float = 1.0,
         decouple: bool = True,
+        qp_backend: str = "rust",
     ) -> None:
         self.problem = Problem(
             model,
@@ -292,6 +307,9 @@ class NMPC:
             raise fail("excitation", "a non-negative fraction of the input range", excitation)
         self.excitation = float(excitation)
         self.decouple = bool(decouple)
+        if qp_backend not in ("rust", "python"):
+            raise fail("qp_backend", "'rust' or 'python'", repr(qp_backend))
+        self.qp_backend = qp_backend
         self._groups = self._build_groups()
         self._warm: tuple[float, np.ndarray, float, float] | None = None
 
@@ -307,7 +325,7 @@ class NMPC:
             B_pat |= np.any(Bt != 0, axis=0)
         return A_pat, B_pat
 
-    def _build_groups(self) -> list[HorizonQP]:
+    def _build_groups(self) -> list[HorizonQP] | list[_Group]:
         p, m = self.problem, self.problem.model
         ne, nu = p.ne, m.nu
         A_pat, B_pat = self._structure()
@@ -329,17 +347,14 @@ class NMPC:
             comps = _components(ne + nu, edges)
         else:
             comps = [np.arange(ne + nu)]
-        groups = []
-        for c in comps:
-            sx, su = c[c < ne], c[c >= ne] - ne
-            if su.size == 0:
-                continue  # no input reaches these states: their δx stays 0
-            groups.append(
-                HorizonQP(
-                    p.N, sx, su, H_pat, R_pat, A_pat, B_pat, p.pos, len(p.keep_out), tol=self.qp_tol
-                )
-            )
-        return groups
+        # a group without inputs is dropped: no input reaches its states, their δx stays 0
+        defs = [(c[c < ne], c[c >= ne] - ne) for c in comps if np.any(c >= ne)]
+        pats = (H_pat, R_pat, A_pat, B_pat, p.pos, len(p.keep_out))
+        self._stage = None
+        if self.qp_backend == "rust":
+            self._stage = QpStage(p.N, defs, *pats, tol=self.qp_tol)
+            return [_Group(sx, su) for sx, su in defs]
+        return [HorizonQP(p.N, sx, su, *pats, tol=self.qp_tol) for sx, su in defs]
 
     @property
     def groups(self) -> list[tuple[np.ndarray, np.ndarray]]:
@@ -581,6 +596,9 @@ class NMPC:
 
     def _solve_qps(self, qp_data, U: np.ndarray):
         """Solve every group's QP: ``(δU, model value, IPM iterations, ok)``."""
+        if self._stage is not None:
+            dU, value, its, ok, _ = self._stage.solve(*qp_data)
+            return dU, value, its, ok
         dU = np.zeros_like(U)
         value = 0.0
         its = 0

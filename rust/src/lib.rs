@@ -26,6 +26,7 @@ pub mod integrate;
 pub mod jet;
 pub mod lanes;
 pub mod model;
+pub mod qp;
 pub mod sensitivity;
 mod simd;
 pub mod ukf;

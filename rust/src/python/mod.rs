@@ -4,6 +4,7 @@
 pub mod convert;
 pub mod fisher;
 pub mod models;
+pub mod qp;
 pub mod ukf;
 
 use pyo3::prelude::*;
@@ -20,6 +21,7 @@ fn _core(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add_class::<models::PyRollout>()?;
     m.add_function(wrap_pyfunction!(fisher::fisher_information, m)?)?;
     m.add_function(wrap_pyfunction!(fisher::info_cost, m)?)?;
+    m.add_class::<qp::PyQpStage>()?;
     m.add_class::<ukf::PyUkf>()?;
     m.add_class::<ukf::PyUkfHistory>()?;
     Ok(())

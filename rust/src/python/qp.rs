@@ -1,0 +1,396 @@
+//! Python class `fimrs.QpStage`: every QP group of one NMPC, updated and
+//! solved in one call on numpy views of the stacked arrays.
+
+use super::convert::{read, FimrsError, IntoPyResult};
+use crate::qp::{Patterns, QpData, QpSettings, QpStage, StageDims};
+use numpy::ndarray::Array2;
+use numpy::{AllowTypeChange, IntoPyArray, PyArray1, PyArray2, PyArrayLikeDyn};
+use numpy::{PyUntypedArrayMethods, ToPyArray};
+use pyo3::prelude::*;
+use pyo3::types::PyTuple;
+
+/// A shape as Python prints it: `(40, 12)`, `(6,)`.
+fn shape_str(s: &[usize]) -> String {
+    match s {
+        [one] => format!("({one},)"),
+        _ => format!(
+            "({})",
+            s.iter()
+                .map(|d| d.to_string())
+                .collect::<Vec<_>>()
+                .join(", ")
+        ),
+    }
+}
+
+/// A float64 view of an array argument: no copy for a C-contiguous float64
+/// array, one conversion for anything else.
+struct Input<'py> {
+    arr: PyArrayLikeDyn<'py, f64, AllowTypeChange>,
+    copy: Option<Vec<f64>>,
+}
+
+impl<'py> Input<'py> {
+    fn new(obj: &Bound<'py, PyAny>, what: &str, shape: &[usize]) -> PyResult<Self> {
+        let arr: PyArrayLikeDyn<'py, f64, AllowTypeChange> = obj.extract().map_err(|_| {
+            let ty = obj
+                .get_type()
+                .name()
+                .map(|n| n.to_string())
+                .unwrap_or_default();
+            FimrsError::new_err(format!("{what}: expected an array of floats, got {ty}"))
+        })?;
+        if arr.shape() != shape {
+            return Err(FimrsError::new_err(format!(
+                "{what}: expected shape {}, got {}",
+                shape_str(shape),
+                shape_str(arr.shape())
+            )));
+        }
+        let copy = match arr.as_slice() {
+            Ok(_) => None,
+            Err(_) => Some(arr.as_array().iter().copied().collect()),
+        };
+        Ok(Self { arr, copy })
+    }
+
+    fn slice(&self) -> &[f64] {
+        match &self.copy {
+            Some(v) => v,
+            None => self.arr.as_slice().expect("checked contiguous"),
+        }
+    }
+}
+
+/// A boolean pattern of the given shape (`None`: any extent), row-major.
+fn pattern(
+    obj: &Bound<'_, PyAny>,
+    what: &str,
+    shape: [Option<usize>; 2],
+) -> PyResult<(Vec<bool>, Vec<usize>)> {
+    let (v, s) = read(obj, what, &shape)?;
+    Ok((v.iter().map(|&x| x != 0.0).collect(), s))
+}
+
+/// Non-negative integer indices.
+fn indices(obj: &Bound<'_, PyAny>, what: &str) -> PyResult<Vec<usize>> {
+    obj.extract::<Vec<usize>>().map_err(|_| {
+        FimrsError::new_err(format!(
+            "{what}: expected a sequence of non-negative integers"
+        ))
+    })
+}
+
+/// The SQP subproblem of one NMPC iteration: all its decoupled groups of
+/// error states and inputs, each a sparse Clarabel QP of fixed structure.
+///
+/// Group ``(sx, su)`` has the stage-interleaved variables
+/// ``z = [δu_0, δx_1, δu_1, δx_2, …, δu_{N-1}, δx_N]`` restricted to its
+/// error-state indices ``sx`` and input indices ``su`` (``δx_0 = 0``)::
+///
+///     minimize   Σ_k ½ δx_kᵀ H_k δx_k + h_kᵀ δx_k + ½ δu_kᵀ H_u δu_k + g_kᵀ δu_k
+///     subject to δx_{k+1} = Ã_k δx_k + B̃_k δu_k
+///                lo_k <= δu_k <= hi_k
+///                −n_{s,k}ᵀ δr_k <= d_{s,k}        (linearized keep-out s, k = 1..N)
+///
+/// The sparsity is fixed at construction from the boolean patterns; each
+/// :meth:`solve` writes the new values into the compressed-column arrays
+/// and updates Clarabel's data in place (the solver of a group is created on
+/// its first solve, so its equilibration sees real data).
+///
+/// Parameters
+/// ----------
+/// horizon : int
+///     Number of intervals ``N``.
+/// groups : sequence of (array_like of int, array_like of int)
+///     The groups' error-state indices ``sx`` and input indices ``su``; an
+///     input belongs to at most one group.
+/// Hx_pat : array_like of bool, shape (ne, ne)
+///     Pattern of the stage Hessians ``H_k`` (the diagonal is always kept).
+/// Hu_pat : array_like of bool, shape (nu, nu)
+///     Pattern of ``H_u`` (the diagonal is always kept).
+/// A_pat : array_like of bool, shape (ne, ne)
+///     Pattern of ``Ã_k``.
+/// B_pat : array_like of bool, shape (ne, nu)
+///     Pattern of ``B̃_k``.
+/// pos : array_like of int
+///     Error-state indices of the position (the keep-out rows use them).
+/// n_keep_out : int, optional
+///     Number of keep-out spheres ``S``; groups without position states
+///     have no keep-out rows.
+/// tol : float, optional
+///     Clarabel's gap, feasibility and KKT-ratio tolerance.
+/// max_iter : int, optional
+///     Clarabel's iteration cap.
+///
+/// Notes
+/// -----
+/// Clarabel runs without presolve, zero dropping, chordal decomposition
+/// and iterative refinement. A group whose linear terms are all zero and
+/// whose bounds admit ``z = 0`` is not solved: ``z = 0`` is its optimum and
+/// its steps stay exactly zero.
+#[pyclass(name = "QpStage", module = "fimrs._core")]
+pub struct PyQpStage {
+    inner: QpStage,
+}
+
+#[pymethods]
+impl PyQpStage {
+    #[new]
+    #[pyo3(signature = (horizon, groups, Hx_pat, Hu_pat, A_pat, B_pat, pos, n_keep_out=0, *, tol=1e-6, max_iter=100))]
+    #[pyo3(
+        text_signature = "(horizon, groups, Hx_pat, Hu_pat, A_pat, B_pat, pos, n_keep_out=0, *, tol=1e-06, max_iter=100)"
+    )]
+    #[allow(non_snake_case, clippy::too_many_arguments)]
+    fn py_new(
+        horizon: usize,
+        groups: &Bound<'_, PyAny>,
+        Hx_pat: &Bound<'_, PyAny>,
+        Hu_pat: &Bound<'_, PyAny>,
+        A_pat: &Bound<'_, PyAny>,
+        B_pat: &Bound<'_, PyAny>,
+        pos: &Bound<'_, PyAny>,
+        n_keep_out: usize,
+        tol: f64,
+        max_iter: u32,
+    ) -> PyResult<Self> {
+        if horizon == 0 {
+            return Err(FimrsError::new_err(
+                "horizon: expected a positive integer, got 0",
+            ));
+        }
+        if !(tol.is_finite() && tol > 0.0) {
+            return Err(FimrsError::new_err(format!(
+                "tol: expected a positive number, got {tol}"
+            )));
+        }
+        let (hx, s) = pattern(Hx_pat, "Hx_pat", [None, None])?;
+        let ne = s[0];
+        if s[1] != ne {
+            return Err(FimrsError::new_err(format!(
+                "Hx_pat: expected a square pattern, got shape {}",
+                shape_str(&s)
+            )));
+        }
+        let (hu, s) = pattern(Hu_pat, "Hu_pat", [None, None])?;
+        let nu = s[0];
+        if s[1] != nu {
+            return Err(FimrsError::new_err(format!(
+                "Hu_pat: expected a square pattern, got shape {}",
+                shape_str(&s)
+            )));
+        }
+        let (a, _) = pattern(A_pat, "A_pat", [Some(ne), Some(ne)])?;
+        let (b, _) = pattern(B_pat, "B_pat", [Some(ne), Some(nu)])?;
+        let pat = Patterns {
+            hx,
+            hu,
+            a,
+            b,
+            pos: indices(pos, "pos")?,
+        };
+        let mut defs = Vec::new();
+        for (i, g) in groups.try_iter()?.enumerate() {
+            let g = g?;
+            let pair = g.cast::<PyTuple>().ok().filter(|t| t.len() == 2);
+            let Some(t) = pair else {
+                return Err(FimrsError::new_err(format!(
+                    "groups[{i}]: expected a pair (sx, su)"
+                )));
+            };
+            defs.push((
+                indices(&t.get_item(0)?, &format!("groups[{i}] sx"))?,
+                indices(&t.get_item(1)?, &format!("groups[{i}] su"))?,
+            ));
+        }
+        let dims = StageDims {
+            horizon,
+            ne,
+            nu,
+            n_keep_out,
+        };
+        let settings = QpSettings { tol, max_iter };
+        Ok(Self {
+            inner: QpStage::new(dims, &pat, &defs, settings).py()?,
+        })
+    }
+
+    /// Solve every group's QP for the input steps of one SQP iteration.
+    ///
+    /// Parameters
+    /// ----------
+    /// H : ndarray, shape (N, ne, ne)
+    ///     Stage Hessians of ``δx_1..δx_N``.
+    /// h : ndarray, shape (N, ne)
+    ///     Their linear terms.
+    /// Hu : ndarray, shape (nu, nu)
+    ///     Input Hessian (the same at every stage).
+    /// g : ndarray, shape (N, nu)
+    ///     Input linear terms.
+    /// At : ndarray, shape (N, ne, ne)
+    ///     Error-state dynamics ``Ã_k``.
+    /// Bt : ndarray, shape (N, ne, nu)
+    ///     Input matrices ``B̃_k``.
+    /// lo, hi : ndarray, shape (N, nu)
+    ///     Finite bounds of ``δu``.
+    /// ko_normals : ndarray, shape (S, N, ne), optional
+    ///     Keep-out normals ``n_{s,k}`` (only their position entries are
+    ///     used); required when ``n_keep_out > 0``, ignored otherwise.
+    /// ko_rhs : ndarray, shape (S, N), optional
+    ///     Keep-out offsets ``d_{s,k}``; as ``ko_normals``.
+    ///
+    /// Returns
+    /// -------
+    /// dU : ndarray, shape (N, nu)
+    ///     Input steps (zeros unless ``ok``; inputs in no group stay zero).
+    /// objective : float
+    ///     Sum over the groups of ``½ zᵀ P z + qᵀ z`` (NaN unless ``ok``).
+    /// iterations : int
+    ///     Interior-point iterations summed over the groups.
+    /// ok : bool
+    ///     Every group solved (Clarabel ``Solved`` or ``AlmostSolved``).
+    /// status : str
+    ///     ``"Solved"``, or Clarabel's status of the first failed group
+    ///     (e.g. ``"PrimalInfeasible"``).
+    ///
+    /// Raises
+    /// ------
+    /// FimrsError
+    ///     An array of the wrong shape or with non-finite entries.
+    #[pyo3(signature = (H, h, Hu, g, At, Bt, lo, hi, ko_normals=None, ko_rhs=None))]
+    #[allow(non_snake_case, clippy::too_many_arguments)]
+    fn solve<'py>(
+        &mut self,
+        py: Python<'py>,
+        H: &Bound<'py, PyAny>,
+        h: &Bound<'py, PyAny>,
+        Hu: &Bound<'py, PyAny>,
+        g: &Bound<'py, PyAny>,
+        At: &Bound<'py, PyAny>,
+        Bt: &Bound<'py, PyAny>,
+        lo: &Bound<'py, PyAny>,
+        hi: &Bound<'py, PyAny>,
+        ko_normals: Option<&Bound<'py, PyAny>>,
+        ko_rhs: Option<&Bound<'py, PyAny>>,
+    ) -> PyResult<(Bound<'py, PyArray2<f64>>, f64, u32, bool, String)> {
+        let StageDims {
+            horizon: n,
+            ne,
+            nu,
+            n_keep_out: s,
+        } = self.inner.dims();
+        let hx = Input::new(H, "H", &[n, ne, ne])?;
+        let hl = Input::new(h, "h", &[n, ne])?;
+        let huu = Input::new(Hu, "Hu", &[nu, nu])?;
+        let gg = Input::new(g, "g", &[n, nu])?;
+        let at = Input::new(At, "At", &[n, ne, ne])?;
+        let bt = Input::new(Bt, "Bt", &[n, ne, nu])?;
+        let lo = Input::new(lo, "lo", &[n, nu])?;
+        let hi = Input::new(hi, "hi", &[n, nu])?;
+        let ko = if s > 0 {
+            let (Some(kn), Some(kd)) = (
+                ko_normals.filter(|o| !o.is_none()),
+                ko_rhs.filter(|o| !o.is_none()),
+            ) else {
+                return Err(FimrsError::new_err(format!(
+                    "ko_normals, ko_rhs: required with {s} keep-out spheres"
+                )));
+            };
+            Some((
+                Input::new(kn, "ko_normals", &[s, n, ne])?,
+                Input::new(kd, "ko_rhs", &[s, n])?,
+            ))
+        } else {
+            None
+        };
+        let data = QpData {
+            hx: hx.slice(),
+            h: hl.slice(),
+            hu: huu.slice(),
+            g: gg.slice(),
+            at: at.slice(),
+            bt: bt.slice(),
+            lo: lo.slice(),
+            hi: hi.slice(),
+            ko_normals: ko.as_ref().map_or(&[], |k| k.0.slice()),
+            ko_rhs: ko.as_ref().map_or(&[], |k| k.1.slice()),
+        };
+        let stage = &mut self.inner;
+        let out = py.detach(|| stage.solve(&data)).py()?;
+        let du = Array2::from_shape_vec((n, nu), out.du)
+            .expect("dU has N x nu entries")
+            .into_pyarray(py);
+        Ok((
+            du,
+            out.objective,
+            out.iterations,
+            out.ok,
+            format!("{:?}", out.status),
+        ))
+    }
+
+    /// The groups as ``(error-state indices, input indices)``.
+    #[getter]
+    fn groups<'py>(
+        &self,
+        py: Python<'py>,
+    ) -> Vec<(Bound<'py, PyArray1<i64>>, Bound<'py, PyArray1<i64>>)> {
+        let arr = |v: &[usize]| {
+            v.iter()
+                .map(|&i| i as i64)
+                .collect::<Vec<_>>()
+                .to_pyarray(py)
+        };
+        self.inner
+            .groups()
+            .iter()
+            .map(|g| (arr(g.sx()), arr(g.su())))
+            .collect()
+    }
+
+    /// Number of intervals ``N``.
+    #[getter]
+    fn horizon(&self) -> usize {
+        self.inner.dims().horizon
+    }
+
+    /// Error-state dimension ``ne``.
+    #[getter]
+    fn ne(&self) -> usize {
+        self.inner.dims().ne
+    }
+
+    /// Input dimension ``nu``.
+    #[getter]
+    fn nu(&self) -> usize {
+        self.inner.dims().nu
+    }
+
+    /// Number of keep-out spheres ``S``.
+    #[getter]
+    fn n_keep_out(&self) -> usize {
+        self.inner.dims().n_keep_out
+    }
+
+    /// ``(variables, constraint rows)`` of every group's QP.
+    #[getter]
+    fn sizes(&self) -> Vec<(usize, usize)> {
+        self.inner
+            .groups()
+            .iter()
+            .map(|g| (g.n_variables(), g.n_constraints()))
+            .collect()
+    }
+
+    fn __repr__(&self) -> String {
+        let d = self.inner.dims();
+        format!(
+            "QpStage(horizon={}, ne={}, nu={}, groups={}, n_keep_out={})",
+            d.horizon,
+            d.ne,
+            d.nu,
+            self.inner.groups().len(),
+            d.n_keep_out
+        )
+    }
+}

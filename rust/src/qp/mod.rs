@@ -1,0 +1,20 @@
+//! The NMPC's SQP subproblem: sparse QPs of fixed structure solved with
+//! Clarabel and updated in place.
+//!
+//! * [`pattern`]: triplet patterns in compressed-column storage;
+//! * [`solver`]: a Clarabel QP created on its first solve and updated after;
+//! * [`data`]: dimensions, structural patterns and per-iteration data;
+//! * [`horizon`]: one decoupled group of error states and inputs;
+//! * [`stage`]: all the groups of one NMPC in one call.
+
+pub mod data;
+pub mod horizon;
+pub mod pattern;
+pub mod solver;
+pub mod stage;
+
+pub use data::{Patterns, QpData, StageDims};
+pub use horizon::HorizonQp;
+pub use pattern::CscPattern;
+pub use solver::{FixedQp, QpOutcome, QpSettings, QpValues};
+pub use stage::{QpStage, StageOutcome};

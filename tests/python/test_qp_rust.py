@@ -1,0 +1,222 @@
+"""The Rust QP stage (``fimrs._core.QpStage``) against the Python ``HorizonQP`` groups
+on real SQP subproblems, its failure reporting, shape errors and in-place updates."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+from scipy.spatial.transform import Rotation
+
+import fimrs
+from fimrs._core import QpStage
+
+SIGMA6 = np.diag(np.full(6, 0.005**2))
+SIGMA3 = np.diag(np.full(3, 0.005**2))
+
+
+def rb6_start() -> np.ndarray:
+    x = np.zeros(13)
+    x[:3] = [1.0, -0.5, 0.5]
+    x[3:7] = Rotation.from_rotvec(np.array([1.0, 1.0, 0.0]) / np.sqrt(2) * np.pi / 3).as_quat()
+    return x
+
+
+def rb6(frame: str, **extra) -> tuple[dict, np.ndarray, np.ndarray]:
+    kw = dict(
+        horizon=40,
+        dt=1.0,
+        Q=np.ones(12),
+        R=np.full(6, 0.01),
+        u_min=-1.0,
+        u_max=1.0,
+        Sigma=SIGMA6,
+        gamma=fimrs.gamma.paper(20.0),
+        measurements_per_step=10.0,
+        info_scale="nominal",
+        **extra,
+    )
+    return kw, rb6_start(), np.array([12.0, 5.0, 5.0, 13.0])
+
+
+def planar(**extra) -> tuple[dict, np.ndarray, np.ndarray]:
+    kw = dict(
+        horizon=30,
+        dt=1.0,
+        Q=np.ones(6),
+        R=np.full(3, 0.01),
+        u_min=-1.0,
+        u_max=1.0,
+        Sigma=SIGMA3,
+        gamma=0.5,
+        measurements_per_step=10.0,
+        info_scale="nominal",
+        **extra,
+    )
+    x0 = np.array([1.5, -0.5, 0.3, 0.0, 0.0, 0.0])
+    return kw, x0, np.array([12.0, 13.0])
+
+
+CASES = {
+    "paper-6dof": (lambda: fimrs.RigidBody6("inertial"), lambda: rb6("inertial")),
+    "rb6-body-keep-out": (
+        lambda: fimrs.RigidBody6("body"),
+        lambda: rb6("body", keep_out=[(np.array([0.5, -0.25, 0.25]), 0.2)]),
+    ),
+    "planar3-keep-out": (
+        lambda: fimrs.Planar3(),
+        lambda: planar(keep_out=[(np.array([0.8, -0.3]), 0.25), (np.array([0.4, 0.4]), 0.2)]),
+    ),
+}
+
+
+def planners(case: str, **extra) -> tuple[fimrs.NMPC, fimrs.NMPC, np.ndarray, np.ndarray]:
+    """NMPCs with the Rust and the Python QP backend, start state and θ̂ of a case."""
+    make_model, make_setup = CASES[case]
+    model = make_model()
+    kw, x0, theta = make_setup()
+    rust = fimrs.NMPC(model, **kw, **extra)
+    py = fimrs.NMPC(model, qp_backend="python", **kw, **extra)
+    return rust, py, x0, theta
+
+
+def qp_data(nmpc: fimrs.NMPC, x0, theta, seed: int, rho: float = 1.0, trust: float = 1.0):
+    """The NMPC's QP arrays at a random input guess: ``(U, data)``."""
+    p, model = nmpc.problem, nmpc.problem.model
+    x, theta, prior = p.check(x0, theta, np.diag(np.full(theta.size, 9.0)))
+    rng = np.random.default_rng(seed)
+    U = p.clip(0.3 * rng.standard_normal((p.N, model.nu)))
+    roll = model.rollout(x, U, theta, p.dt, p.substeps)
+    _, g = p.information(x, U, theta, prior, gradient=True)
+    return U, nmpc._qp_data(roll, U, 0.1 * g, rho, trust)
+
+
+def subproblem(case: str, seed: int = 0):
+    """A Rust-backend NMPC of a case and its QP data at one guess."""
+    rust, _, x0, theta = planners(case)
+    return rust, qp_data(rust, x0, theta, seed)[1]
+
+
+@pytest.mark.parametrize("case", sorted(CASES))
+def test_rust_stage_matches_python_groups(case):
+    rust, py, x0, theta = planners(case)
+    assert [(a.tolist(), b.tolist()) for a, b in rust.groups] == [
+        (a.tolist(), b.tolist()) for a, b in py.groups
+    ]
+    # the first solve creates the solvers, the later ones update them in place
+    for seed, (rho, trust) in enumerate([(1.0, 1.0), (0.3, 0.5), (3.0, 0.2)]):
+        U, data = qp_data(rust, x0, theta, seed, rho, trust)
+        dU, value, its, ok, status = rust._stage.solve(*data)
+        dU_py, value_py, its_py, ok_py = py._solve_qps(data, U)
+        assert ok and ok_py and status == "Solved"
+        assert dU.shape == U.shape
+        assert np.max(np.abs(dU)) > 1e-3  # a real step, not the zero shortcut
+        np.testing.assert_allclose(dU, dU_py, rtol=0, atol=1e-7)
+        assert value == pytest.approx(value_py, rel=1e-7, abs=1e-9)
+        assert its == its_py
+
+
+@pytest.mark.parametrize("case", sorted(CASES))
+def test_updated_solves_equal_fresh_solves(case):
+    # an updated solver keeps the equilibration of its first data, so updated and fresh
+    # solves agree to the solver tolerance: a tight one makes both the unique optimum
+    rust, _, x0, theta = planners(case, qp_tol=1e-10)
+    fresh, _, _, _ = planners(case, qp_tol=1e-10)
+    _, data0 = qp_data(rust, x0, theta, seed=1)
+    _, data1 = qp_data(rust, x0, theta, seed=2, rho=0.3, trust=0.5)
+    rust._stage.solve(*data0)
+    dU, value, _, ok, _ = rust._stage.solve(*data1)
+    dU_f, value_f, _, ok_f, _ = fresh._stage.solve(*data1)
+    assert ok and ok_f
+    np.testing.assert_allclose(dU, dU_f, rtol=0, atol=1e-6)
+    assert value == pytest.approx(value_f, rel=1e-8)
+    # solving the same data twice gives the same answer
+    again = rust._stage.solve(*data1)
+    np.testing.assert_allclose(again[0], dU, rtol=0, atol=1e-10)
+
+
+def test_nmpc_plans_agree_between_backends():
+    model = fimrs.RigidBody6("inertial")
+    kw, x0, theta = rb6("inertial")
+    P = np.diag(np.full(4, 9.0))
+    plans = {}
+    for backend in ("rust", "python"):
+        nmpc = fimrs.NMPC(model, mode="rti", qp_backend=backend, **kw)
+        plans[backend] = [nmpc.solve(x0, theta, P, t=float(t)) for t in range(3)]
+    for a, b in zip(plans["rust"], plans["python"], strict=True):
+        assert a.status == b.status
+        assert a.qp_iterations == b.qp_iterations
+        np.testing.assert_allclose(a.u, b.u, rtol=0, atol=1e-7)
+        assert set(a.timing) == set(b.timing) >= {"qp_assembly", "qp_solve"}
+
+
+def test_zero_data_gives_exact_zero_step():
+    rust, data = subproblem("paper-6dof")
+    H, h, Hu, g, At, Bt, lo, hi, _, _ = data
+    dU, value, its, ok, status = rust._stage.solve(
+        H, np.zeros_like(h), Hu, np.zeros_like(g), At, Bt, lo, hi
+    )
+    assert ok and status == "Solved" and its == 0 and value == 0.0
+    assert np.all(dU == 0.0)
+
+
+@pytest.mark.parametrize("case", ["paper-6dof", "planar3-keep-out"])
+def test_infeasible_qp_is_reported_not_raised(case):
+    rust, data = subproblem(case)
+    H, h, Hu, g, At, Bt, lo, hi, ko_n, ko_d = data
+    lo, hi = lo.copy(), hi.copy()
+    lo[5, 0], hi[5, 0] = 0.5, -0.5  # empty box
+    dU, value, its, ok, status = rust._stage.solve(H, h, Hu, g, At, Bt, lo, hi, ko_n, ko_d)
+    assert not ok and status not in ("Solved", "AlmostSolved")
+    assert np.isnan(value) and np.all(dU == 0.0)
+    # the stage recovers on the next, feasible data
+    _, _, _, ok, status = rust._stage.solve(*data)
+    assert ok and status == "Solved"
+
+
+def test_bad_shapes_and_values_raise_value_errors():
+    rust, data = subproblem("paper-6dof")
+    H, h, Hu, g, At, Bt, lo, hi, _, _ = data
+    with pytest.raises(ValueError, match=r"H: expected shape \(40, 12, 12\), got \(40, 12\)"):
+        rust._stage.solve(H[:, 0], h, Hu, g, At, Bt, lo, hi)
+    with pytest.raises(ValueError, match=r"Bt: expected shape \(40, 12, 6\), got \(40, 6, 12\)"):
+        rust._stage.solve(H, h, Hu, g, At, np.swapaxes(Bt, 1, 2), lo, hi)
+    with pytest.raises(ValueError, match="lo: expected an array of floats"):
+        rust._stage.solve(H, h, Hu, g, At, Bt, "low", hi)
+    bad = hi.copy()
+    bad[3, 1] = np.nan
+    with pytest.raises(ValueError, match="must be finite"):
+        rust._stage.solve(H, h, Hu, g, At, Bt, lo, bad)
+    ko, data_ko = subproblem("planar3-keep-out")
+    with pytest.raises(ValueError, match="ko_normals, ko_rhs: required"):
+        ko._stage.solve(*data_ko[:8])
+    with pytest.raises(ValueError, match=r"ko_rhs: expected shape \(2, 30\), got \(30,\)"):
+        ko._stage.solve(*data_ko[:9], data_ko[9][0])
+
+
+def test_non_contiguous_and_integer_inputs_are_accepted():
+    rust, data = subproblem("paper-6dof")
+    ref = rust._stage.solve(*data)
+    H, h, Hu, g, At, Bt, lo, hi, _, _ = data
+    Ht = np.ascontiguousarray(np.swapaxes(H, 1, 2)).swapaxes(1, 2)  # same values, F-ordered
+    assert not Ht.flags.c_contiguous
+    out = rust._stage.solve(Ht, h, Hu, g, At, Bt, lo, hi)
+    np.testing.assert_allclose(out[0], ref[0], rtol=0, atol=1e-10)
+    _, _, _, ok, _ = rust._stage.solve(H, h, Hu, g, At, Bt, np.full_like(lo, -1).astype(int), hi)
+    assert ok
+
+
+def test_construction_errors():
+    ne, nu = 4, 2
+    pats = (np.eye(ne, dtype=bool), np.eye(nu, dtype=bool), np.eye(ne, dtype=bool))
+    B = np.ones((ne, nu), dtype=bool)
+    stage = QpStage(5, [([0, 1, 2, 3], [0, 1])], *pats, B, [0, 1])
+    assert stage.sizes == [(5 * 6, 5 * 4 + 2 * 5 * 2)]
+    assert (stage.horizon, stage.ne, stage.nu, stage.n_keep_out) == (5, 4, 2, 0)
+    with pytest.raises(ValueError, match="B_pat: expected shape"):
+        QpStage(5, [([0], [0])], *pats, np.ones((nu, ne)), [0])
+    with pytest.raises(ValueError, match="su"):
+        QpStage(5, [([0], [2])], *pats, B, [0])
+    with pytest.raises(ValueError, match="at most one group"):
+        QpStage(5, [([0], [0]), ([1], [0])], *pats, B, [0])
+    with pytest.raises(ValueError, match="pair"):
+        QpStage(5, [[0]], *pats, B, [0])
