@@ -117,7 +117,9 @@ def main() -> None:
         model = fimrs.RigidBody6(force_frame="inertial")
         sqp = fimrs.NMPC(model, mode="sqp", **paper_kwargs())
         ipopt = CasadiNMPC(model, **paper_kwargs())
-        rows = [compare(f"random {i}", sqp, ipopt, *random_problem(rng)) for i in range(args.random)]
+        rows = [
+            compare(f"random {i}", sqp, ipopt, *random_problem(rng)) for i in range(args.random)
+        ]
         summary(rows, f"random cold (seed {args.seed})")
 
 
