@@ -9,6 +9,12 @@ use numpy::{PyUntypedArrayMethods, ToPyArray};
 use pyo3::prelude::*;
 use pyo3::types::PyTuple;
 
+/// `(dU, objective, iterations, ok, status)` of one stage solve.
+type SolveResult<'py> = (Bound<'py, PyArray2<f64>>, f64, u32, bool, String);
+
+/// One group's `(sx, su)` as integer arrays.
+type GroupIndices<'py> = (Bound<'py, PyArray1<i64>>, Bound<'py, PyArray1<i64>>);
+
 /// A shape as Python prints it: `(40, 12)`, `(6,)`.
 fn shape_str(s: &[usize]) -> String {
     match s {
@@ -272,7 +278,7 @@ impl PyQpStage {
         hi: &Bound<'py, PyAny>,
         ko_normals: Option<&Bound<'py, PyAny>>,
         ko_rhs: Option<&Bound<'py, PyAny>>,
-    ) -> PyResult<(Bound<'py, PyArray2<f64>>, f64, u32, bool, String)> {
+    ) -> PyResult<SolveResult<'py>> {
         let StageDims {
             horizon: n,
             ne,
@@ -331,10 +337,7 @@ impl PyQpStage {
 
     /// The groups as ``(error-state indices, input indices)``.
     #[getter]
-    fn groups<'py>(
-        &self,
-        py: Python<'py>,
-    ) -> Vec<(Bound<'py, PyArray1<i64>>, Bound<'py, PyArray1<i64>>)> {
+    fn groups<'py>(&self, py: Python<'py>) -> Vec<GroupIndices<'py>> {
         let arr = |v: &[usize]| {
             v.iter()
                 .map(|&i| i as i64)

@@ -276,11 +276,16 @@ mod tests {
     /// min ½(6 z0² + 4 z1²) − z0 − 4 z1  s.t.  z0 − 2 z1 = 0, |z| <= 1
     /// (Clarabel's own QP example): the optimum is z = (3/7, 3/14).
     fn example() -> FixedQp {
+        example_tol(QpSettings::default().tol)
+    }
+
+    fn example_tol(tol: f64) -> FixedQp {
         let p = CscPattern::from_triplets(2, 2, &[0, 1], &[0, 1]).unwrap();
         let rows = [0, 0, 1, 2, 3, 4];
         let cols = [0, 1, 0, 1, 0, 1];
         let a = CscPattern::from_triplets(5, 2, &rows, &cols).unwrap();
-        let mut qp = FixedQp::new(p, a, 1, 4, QpSettings::default()).unwrap();
+        let settings = QpSettings { tol, max_iter: 100 };
+        let mut qp = FixedQp::new(p, a, 1, 4, settings).unwrap();
         set(&mut qp, &[-1.0, -4.0], &[0.0, 1.0, 1.0, 1.0, 1.0]);
         qp
     }
@@ -310,18 +315,23 @@ mod tests {
 
     #[test]
     fn updated_solve_equals_fresh_solve() {
+        // the updated solver keeps the first data's equilibration: both agree to the
+        // tolerance, here tight, and with the optimum z = (-3/14, -3/28)
         let (q2, b2) = ([2.0, -1.0], [0.0, 0.5, 0.5, 0.5, 0.5]);
-        let mut qp = example();
+        let mut qp = example_tol(1e-10);
         qp.solve().unwrap();
         set(&mut qp, &q2, &b2);
         let upd = qp.solve().unwrap();
-        let mut fresh = example();
+        let mut fresh = example_tol(1e-10);
         set(&mut fresh, &q2, &b2);
         let new = fresh.solve().unwrap();
         assert!(upd.ok && new.ok);
         assert!((upd.objective - new.objective).abs() < 1e-9);
-        for (u, f) in qp.x().iter().zip(fresh.x()) {
-            assert!((u - f).abs() < 1e-9);
+        assert!((upd.objective + 126.0 / 784.0).abs() < 1e-9);
+        let z = [-3.0 / 14.0, -3.0 / 28.0];
+        for i in 0..2 {
+            assert!((qp.x()[i] - fresh.x()[i]).abs() < 1e-8);
+            assert!((qp.x()[i] - z[i]).abs() < 1e-8);
         }
     }
 

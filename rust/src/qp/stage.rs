@@ -105,3 +105,70 @@ impl QpStage {
         Ok(total)
     }
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// Two decoupled scalar integrators `δx_{k+1} = δx_k + δu_k` over N = 2,
+    /// cost `Σ ½·2 δx² − 2 δx + ½·2 δu²` on the first, zero data on the second.
+    fn stage() -> QpStage {
+        let dims = StageDims {
+            horizon: 2,
+            ne: 2,
+            nu: 2,
+            n_keep_out: 0,
+        };
+        let eye = vec![true, false, false, true];
+        let pat = Patterns {
+            hx: eye.clone(),
+            hu: eye.clone(),
+            a: eye.clone(),
+            b: eye,
+            pos: vec![],
+        };
+        let groups = [(vec![0], vec![0]), (vec![1], vec![1])];
+        let settings = QpSettings {
+            tol: 1e-10,
+            max_iter: 100,
+        };
+        QpStage::new(dims, &pat, &groups, settings).unwrap()
+    }
+
+    #[test]
+    fn decoupled_integrators_have_their_known_steps() {
+        let diag = [2.0, 0.0, 0.0, 2.0];
+        let stack = [diag, diag].concat();
+        let eye2 = [1.0, 0.0, 0.0, 1.0];
+        let eyes = [eye2, eye2].concat();
+        let data = QpData {
+            hx: &stack,
+            h: &[-2.0, 0.0, -2.0, 0.0],
+            hu: &diag,
+            g: &[0.0; 4],
+            at: &eyes,
+            bt: &eyes,
+            lo: &[-1.0; 4],
+            hi: &[1.0; 4],
+            ko_normals: &[],
+            ko_rhs: &[],
+        };
+        // x1 = u0, x2 = u0 + u1: J = x1² − 2 x1 + x2² − 2 x2 + u0² + u1² is stationary
+        // where 6 u0 + 2 u1 = 4 and 2 u0 + 4 u1 = 2 (inside the bounds)
+        let (u0, u1) = (0.6, 0.2);
+        let mut s = stage();
+        let out = s.solve(&data).unwrap();
+        assert!(out.ok, "{:?}", out.status);
+        assert!((out.du[0] - u0).abs() < 1e-7 && (out.du[2] - u1).abs() < 1e-7);
+        // the second group has q = 0 and b >= 0: exactly zero, no iterations spent
+        assert_eq!((out.du[1], out.du[3]), (0.0, 0.0));
+        let j = |a: f64, b: f64| a * a - 2.0 * a + (a + b).powi(2) - 2.0 * (a + b) + a * a + b * b;
+        assert!((out.objective - j(u0, u1)).abs() < 1e-8);
+        // a shorter vector is a shape error, not a panic
+        let short = QpData {
+            g: &[0.0; 3],
+            ..data
+        };
+        assert!(s.solve(&short).is_err());
+    }
+}
