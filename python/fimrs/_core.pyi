@@ -359,6 +359,70 @@ class QpStage:
         status : str
             ``"Solved"`` or Clarabel's status of the first failed group.
         """
+    def set_objective(
+        self,
+        model: RigidBody6 | Planar3,
+        goal: ArrayLike,
+        Q: ArrayLike,
+        R: ArrayLike,
+        u_min: ArrayLike,
+        u_max: ArrayLike,
+        Q_terminal: ArrayLike | None = None,
+        centers: ArrayLike | None = None,
+        radii: ArrayLike | None = None,
+    ) -> None:
+        """Set the objective that :meth:`assemble` builds the QP data from.
+
+        Parameters
+        ----------
+        model : RigidBody6 or Planar3
+            The dynamics (selects the error-state coordinates).
+        goal : array_like, shape (nx,)
+        Q : array_like, shape (ne, ne)
+            Error weight.
+        R : array_like, shape (nu, nu)
+            Input weight.
+        u_min, u_max : array_like, shape (nu,)
+            Input bounds.
+        Q_terminal : array_like, shape (ne, ne), optional
+            Extra weight of the last error.
+        centers : array_like, shape (S, npos), optional
+            Keep-out centers (required when ``n_keep_out > 0``).
+        radii : array_like, shape (S,), optional
+            Keep-out radii.
+        """
+    def assemble(
+        self,
+        x: ArrayLike,
+        A: ArrayLike,
+        B: ArrayLike,
+        U: ArrayLike,
+        g_info: ArrayLike,
+        rho: float,
+        trust: float,
+    ) -> None:
+        """Assemble the QP data of one SQP iteration from a rollout.
+
+        Parameters
+        ----------
+        x : ndarray, shape (N+1, nx)
+            The rollout's states.
+        A, B : ndarray, shapes (N, nx, nx), (N, nx, nu)
+            Its discrete Jacobians.
+        U : ndarray, shape (N, nu)
+            The rollout's inputs.
+        g_info : ndarray, shape (N, nu)
+            Weighted gradient of the information cost.
+        rho : float
+            Proximal weight (``H_u = 2 (R + ρ I)``).
+        trust : float
+            Trust region as a fraction of the input range.
+        """
+    def solve_assembled(self) -> tuple[NDArray[np.float64], float, int, bool, str]:
+        """Solve the data of the last :meth:`assemble`; returns as :meth:`solve`."""
+    @property
+    def assembled(self) -> tuple[NDArray[np.float64] | None, ...]:
+        """The arrays of the last :meth:`assemble` in the argument order of :meth:`solve`."""
     @property
     def groups(self) -> list[tuple[NDArray[np.int64], NDArray[np.int64]]]:
         """The groups as ``(error-state indices, input indices)``."""

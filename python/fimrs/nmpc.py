@@ -13,9 +13,10 @@ effort and ``γ Σ_i crit(F_i)``) from the current state and parameter estimate:
    linearized keep-out half-spaces (which lie outside the spheres, so a QP step that meets
    them keeps the nodes outside). The QP splits into independent groups when the
    structure allows it (with inertial-frame forces: each translation axis and the
-   rotation), each a sparse Clarabel QP built once and updated in place; the Rust
-   :class:`fimrs._core.QpStage` solves all groups of an iteration in one call
-   (``qp_backend="python"``: one :class:`fimrs.qp.HorizonQP` per group).
+   rotation), each a sparse Clarabel QP built once and updated in place. The Rust
+   :class:`fimrs._core.QpStage` assembles these arrays from the rollout and solves all
+   groups of an iteration in one call (``qp_backend="python"``: numpy assembly and one
+   :class:`fimrs.qp.HorizonQP` per group).
 3. Armijo backtracking on the true nonlinear ``J`` (Rust propagation), adaptation of
    ``ρ`` and the trust region from the ratio of actual to predicted decrease.
 4. ``mode="sqp"`` repeats to ``tol``; ``mode="rti"`` does one QP per call (real-time
@@ -217,9 +218,9 @@ class NMPC:
     decouple : bool, optional
         Split the QP into its independent groups (same solution, smaller QPs).
     qp_backend : {"rust", "python"}, optional
-        Solve the QP groups with the Rust :class:`fimrs._core.QpStage` (one call per SQP
-        iteration) or with one Python :class:`fimrs.qp.HorizonQP` per group (the same
-        QPs and Clarabel settings; slower).
+        Assemble and solve the QP groups with the Rust :class:`fimrs._core.QpStage`, or
+        in numpy with one Python :class:`fimrs.qp.HorizonQP` per group (the same QPs and
+        Clarabel settings; slower).
 
     Notes
     -----
@@ -353,6 +354,11 @@ class NMPC:
         self._stage = None
         if self.qp_backend == "rust":
             self._stage = QpStage(p.N, defs, *pats, tol=self.qp_tol)
+            centers = np.array([ko.center for ko in p.keep_out]).reshape(-1, p.pos.size)
+            radii = np.array([ko.radius for ko in p.keep_out])
+            self._stage.set_objective(
+                m, p.goal, p.Q, p.R, p.u_min, p.u_max, p.Q_terminal, centers, radii
+            )
             return [_Group(sx, su) for sx, su in defs]
         return [HorizonQP(p.N, sx, su, *pats, tol=self.qp_tol) for sx, su in defs]
 
@@ -562,7 +568,13 @@ class NMPC:
         return finish(status)
 
     def _qp_data(self, roll, U: np.ndarray, g_info: np.ndarray, rho: float, trust: float):
-        """The QP's stacked arrays at the rollout ``roll`` of ``U`` (see :class:`HorizonQP`)."""
+        """The QP's stacked arrays at the rollout ``roll`` of ``U`` (see :class:`HorizonQP`).
+
+        The Rust stage assembles the same arrays itself and keeps them (returns ``None``).
+        """
+        if self._stage is not None:
+            self._stage.assemble(roll.x, roll.A, roll.B, U, g_info, rho, trust)
+            return None
         p, model = self.problem, self.problem.model
         Xr = roll.x
         At, Bt = es.tangent_dynamics(model, Xr, roll.A, roll.B)
@@ -597,7 +609,7 @@ class NMPC:
     def _solve_qps(self, qp_data, U: np.ndarray):
         """Solve every group's QP: ``(δU, model value, IPM iterations, ok)``."""
         if self._stage is not None:
-            dU, value, its, ok, _ = self._stage.solve(*qp_data)
+            dU, value, its, ok, _ = self._stage.solve_assembled()
             return dU, value, its, ok
         dU = np.zeros_like(U)
         value = 0.0

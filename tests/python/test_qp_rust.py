@@ -64,7 +64,10 @@ CASES = {
     ),
     "planar3-keep-out": (
         lambda: fimrs.Planar3(),
-        lambda: planar(keep_out=[(np.array([0.8, -0.3]), 0.25), (np.array([0.4, 0.4]), 0.2)]),
+        lambda: planar(
+            keep_out=[(np.array([0.8, -0.3]), 0.25), (np.array([0.4, 0.4]), 0.2)],
+            Q_terminal=np.full(6, 10.0),
+        ),
     ),
 }
 
@@ -79,21 +82,27 @@ def planners(case: str, **extra) -> tuple[fimrs.NMPC, fimrs.NMPC, np.ndarray, np
     return rust, py, x0, theta
 
 
-def qp_data(nmpc: fimrs.NMPC, x0, theta, seed: int, rho: float = 1.0, trust: float = 1.0):
-    """The NMPC's QP arrays at a random input guess: ``(U, data)``."""
+def linearization(nmpc: fimrs.NMPC, x0, theta, seed: int):
+    """Rollout, inputs and weighted information gradient at a random input guess."""
     p, model = nmpc.problem, nmpc.problem.model
     x, theta, prior = p.check(x0, theta, np.diag(np.full(theta.size, 9.0)))
     rng = np.random.default_rng(seed)
     U = p.clip(0.3 * rng.standard_normal((p.N, model.nu)))
     roll = model.rollout(x, U, theta, p.dt, p.substeps)
     _, g = p.information(x, U, theta, prior, gradient=True)
-    return U, nmpc._qp_data(roll, U, 0.1 * g, rho, trust)
+    return roll, U, 0.1 * g
+
+
+def qp_data(py: fimrs.NMPC, x0, theta, seed: int, rho: float = 1.0, trust: float = 1.0):
+    """The QP arrays assembled in Python at a random input guess: ``(U, data)``."""
+    roll, U, g = linearization(py, x0, theta, seed)
+    return U, py._qp_data(roll, U, g, rho, trust)
 
 
 def subproblem(case: str, seed: int = 0):
-    """A Rust-backend NMPC of a case and its QP data at one guess."""
-    rust, _, x0, theta = planners(case)
-    return rust, qp_data(rust, x0, theta, seed)[1]
+    """A Rust-backend NMPC of a case and the Python-assembled QP data at one guess."""
+    rust, py, x0, theta = planners(case)
+    return rust, qp_data(py, x0, theta, seed)[1]
 
 
 @pytest.mark.parametrize("case", sorted(CASES))
@@ -104,7 +113,7 @@ def test_rust_stage_matches_python_groups(case):
     ]
     # the first solve creates the solvers, the later ones update them in place
     for seed, (rho, trust) in enumerate([(1.0, 1.0), (0.3, 0.5), (3.0, 0.2)]):
-        U, data = qp_data(rust, x0, theta, seed, rho, trust)
+        U, data = qp_data(py, x0, theta, seed, rho, trust)
         dU, value, its, ok, status = rust._stage.solve(*data)
         dU_py, value_py, its_py, ok_py = py._solve_qps(data, U)
         assert ok and ok_py and status == "Solved"
@@ -115,14 +124,36 @@ def test_rust_stage_matches_python_groups(case):
         assert its == its_py
 
 
+NAMES = ("H", "h", "Hu", "g", "At", "Bt", "lo", "hi", "ko_normals", "ko_rhs")
+
+
+@pytest.mark.parametrize("case", sorted(CASES))
+def test_rust_assembly_matches_python(case):
+    rust, py, x0, theta = planners(case)
+    for seed, (rho, trust) in enumerate([(1.0, 1.0), (0.3, 0.5), (3.0, 0.2)]):
+        roll, U, g = linearization(py, x0, theta, seed)
+        data = py._qp_data(roll, U, g, rho, trust)
+        assert rust._qp_data(roll, U, g, rho, trust) is None  # kept inside the stage
+        for name, got, want in zip(NAMES, rust._stage.assembled, data, strict=True):
+            if want is None:
+                assert got is None, name
+            else:
+                np.testing.assert_allclose(got, want, rtol=1e-12, atol=1e-12, err_msg=name)
+        dU, value, its, ok = rust._solve_qps(None, U)
+        dU_py, value_py, its_py, ok_py = py._solve_qps(data, U)
+        assert ok and ok_py and its == its_py
+        np.testing.assert_allclose(dU, dU_py, rtol=0, atol=1e-7)
+        assert value == pytest.approx(value_py, rel=1e-7, abs=1e-9)
+
+
 @pytest.mark.parametrize("case", sorted(CASES))
 def test_updated_solves_equal_fresh_solves(case):
     # an updated solver keeps the equilibration of its first data, so updated and fresh
     # solves agree to the solver tolerance: a tight one makes both the unique optimum
-    rust, _, x0, theta = planners(case, qp_tol=1e-10)
+    rust, py, x0, theta = planners(case, qp_tol=1e-10)
     fresh, _, _, _ = planners(case, qp_tol=1e-10)
-    _, data0 = qp_data(rust, x0, theta, seed=1)
-    _, data1 = qp_data(rust, x0, theta, seed=2, rho=0.3, trust=0.5)
+    _, data0 = qp_data(py, x0, theta, seed=1)
+    _, data1 = qp_data(py, x0, theta, seed=2, rho=0.3, trust=0.5)
     rust._stage.solve(*data0)
     dU, value, _, ok, _ = rust._stage.solve(*data1)
     dU_f, value_f, _, ok_f, _ = fresh._stage.solve(*data1)
@@ -220,3 +251,15 @@ def test_construction_errors():
         QpStage(5, [([0], [0]), ([1], [0])], *pats, B, [0])
     with pytest.raises(ValueError, match="pair"):
         QpStage(5, [[0]], *pats, B, [0])
+    with pytest.raises(ValueError, match="set_objective"):
+        stage.solve_assembled()
+    with pytest.raises(ValueError, match="set_objective"):
+        stage.assemble(
+            np.zeros((6, 4)),
+            np.zeros((5, 4, 4)),
+            np.zeros((5, 4, 2)),
+            np.zeros((5, 2)),
+            np.zeros((5, 2)),
+            1.0,
+            1.0,
+        )

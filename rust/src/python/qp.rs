@@ -1,8 +1,12 @@
 //! Python class `fimrs.QpStage`: every QP group of one NMPC, updated and
 //! solved in one call on numpy views of the stacked arrays.
 
-use super::convert::{read, FimrsError, IntoPyResult};
-use crate::qp::{Patterns, QpData, QpSettings, QpStage, StageDims};
+use super::convert::{array, read, scalar_or_vector, square, vector, FimrsError, IntoPyResult};
+use super::models::AnyModel;
+use crate::qp::{
+    ErrorKind, Linearization, Objective, Patterns, QpData, QpSettings, QpStage, StageDims,
+    StageOutcome,
+};
 use numpy::ndarray::Array2;
 use numpy::{AllowTypeChange, IntoPyArray, PyArray1, PyArray2, PyArrayLikeDyn};
 use numpy::{PyUntypedArrayMethods, ToPyArray};
@@ -78,6 +82,11 @@ fn pattern(
     Ok((v.iter().map(|&x| x != 0.0).collect(), s))
 }
 
+/// An optional argument that is neither absent nor `None`.
+fn given<'a, 'py>(o: Option<&'a Bound<'py, PyAny>>) -> Option<&'a Bound<'py, PyAny>> {
+    o.filter(|o| !o.is_none())
+}
+
 /// Non-negative integer indices.
 fn indices(obj: &Bound<'_, PyAny>, what: &str) -> PyResult<Vec<usize>> {
     obj.extract::<Vec<usize>>().map_err(|_| {
@@ -85,6 +94,20 @@ fn indices(obj: &Bound<'_, PyAny>, what: &str) -> PyResult<Vec<usize>> {
             "{what}: expected a sequence of non-negative integers"
         ))
     })
+}
+
+/// The Python result tuple of a stage outcome.
+fn result(py: Python<'_>, n: usize, nu: usize, out: StageOutcome) -> SolveResult<'_> {
+    let du = Array2::from_shape_vec((n, nu), out.du)
+        .expect("dU has N x nu entries")
+        .into_pyarray(py);
+    (
+        du,
+        out.objective,
+        out.iterations,
+        out.ok,
+        format!("{:?}", out.status),
+    )
 }
 
 /// The SQP subproblem of one NMPC iteration: all its decoupled groups of
@@ -323,16 +346,165 @@ impl PyQpStage {
         };
         let stage = &mut self.inner;
         let out = py.detach(|| stage.solve(&data)).py()?;
-        let du = Array2::from_shape_vec((n, nu), out.du)
-            .expect("dU has N x nu entries")
-            .into_pyarray(py);
-        Ok((
-            du,
-            out.objective,
-            out.iterations,
-            out.ok,
-            format!("{:?}", out.status),
-        ))
+        Ok(result(py, n, nu, out))
+    }
+
+    /// Set the objective that :meth:`assemble` builds the QP data from.
+    ///
+    /// Parameters
+    /// ----------
+    /// model : RigidBody6 or Planar3
+    ///     The dynamics (selects the error-state coordinates).
+    /// goal : array_like, shape (nx,)
+    ///     Goal state.
+    /// Q : array_like, shape (ne, ne)
+    ///     Error weight.
+    /// R : array_like, shape (nu, nu)
+    ///     Input weight.
+    /// u_min, u_max : array_like, shape (nu,)
+    ///     Input bounds.
+    /// Q_terminal : array_like, shape (ne, ne), optional
+    ///     Extra weight of the last error.
+    /// centers : array_like, shape (S, npos), optional
+    ///     Keep-out centers (required when ``n_keep_out > 0``).
+    /// radii : array_like, shape (S,), optional
+    ///     Keep-out radii.
+    #[pyo3(signature = (model, goal, Q, R, u_min, u_max, Q_terminal=None, centers=None, radii=None))]
+    #[allow(non_snake_case, clippy::too_many_arguments)]
+    fn set_objective(
+        &mut self,
+        model: &Bound<'_, PyAny>,
+        goal: &Bound<'_, PyAny>,
+        Q: &Bound<'_, PyAny>,
+        R: &Bound<'_, PyAny>,
+        u_min: &Bound<'_, PyAny>,
+        u_max: &Bound<'_, PyAny>,
+        Q_terminal: Option<&Bound<'_, PyAny>>,
+        centers: Option<&Bound<'_, PyAny>>,
+        radii: Option<&Bound<'_, PyAny>>,
+    ) -> PyResult<()> {
+        let d = self.inner.dims();
+        let (kind, pos) = match AnyModel::from_py(model)? {
+            AnyModel::RigidBody6(_) => (ErrorKind::RigidBody6, vec![0, 1, 2]),
+            AnyModel::Planar3(_) => (ErrorKind::Planar3, vec![0, 1]),
+        };
+        let (nx, ne) = kind.dims();
+        let (centers, radii) = match (given(centers), given(radii)) {
+            (Some(c), Some(r)) => (
+                read(c, "centers", &[Some(d.n_keep_out), Some(pos.len())])?.0,
+                vector(r, "radii", d.n_keep_out)?,
+            ),
+            _ if d.n_keep_out == 0 => (Vec::new(), Vec::new()),
+            _ => {
+                return Err(FimrsError::new_err(format!(
+                    "centers, radii: required with {} keep-out spheres",
+                    d.n_keep_out
+                )))
+            }
+        };
+        let obj = Objective {
+            kind,
+            goal: vector(goal, "goal", nx)?,
+            q: square(Q, "Q", ne)?,
+            q_terminal: match given(Q_terminal) {
+                Some(qt) => square(qt, "Q_terminal", ne)?,
+                None => Vec::new(),
+            },
+            r: square(R, "R", d.nu)?,
+            u_min: scalar_or_vector(u_min, "u_min", d.nu)?,
+            u_max: scalar_or_vector(u_max, "u_max", d.nu)?,
+            centers,
+            radii,
+            pos,
+        };
+        self.inner.set_objective(obj).py()
+    }
+
+    /// Assemble the QP data of one SQP iteration from a rollout (Gauss-Newton
+    /// tracking terms in error-state coordinates, input terms, bounds
+    /// intersected with the trust region, linearized keep-out half-spaces);
+    /// :meth:`solve_assembled` solves it.
+    ///
+    /// Parameters
+    /// ----------
+    /// x : ndarray, shape (N+1, nx)
+    ///     The rollout's states.
+    /// A, B : ndarray, shapes (N, nx, nx), (N, nx, nu)
+    ///     Its discrete Jacobians.
+    /// U : ndarray, shape (N, nu)
+    ///     The inputs of the rollout.
+    /// g_info : ndarray, shape (N, nu)
+    ///     Weighted gradient of the information cost.
+    /// rho : float
+    ///     Proximal weight ``ρ`` (``H_u = 2 (R + ρ I)``).
+    /// trust : float
+    ///     Trust region as a fraction of the input range.
+    #[pyo3(signature = (x, A, B, U, g_info, rho, trust))]
+    #[allow(non_snake_case, clippy::too_many_arguments)]
+    fn assemble(
+        &mut self,
+        x: &Bound<'_, PyAny>,
+        A: &Bound<'_, PyAny>,
+        B: &Bound<'_, PyAny>,
+        U: &Bound<'_, PyAny>,
+        g_info: &Bound<'_, PyAny>,
+        rho: f64,
+        trust: f64,
+    ) -> PyResult<()> {
+        let d = self.inner.dims();
+        let nx = if d.ne == 12 { 13 } else { d.ne };
+        let (n, nu) = (d.horizon, d.nu);
+        let x = Input::new(x, "x", &[n + 1, nx])?;
+        let a = Input::new(A, "A", &[n, nx, nx])?;
+        let b = Input::new(B, "B", &[n, nx, nu])?;
+        let u = Input::new(U, "U", &[n, nu])?;
+        let g = Input::new(g_info, "g_info", &[n, nu])?;
+        let lin = Linearization {
+            x: x.slice(),
+            a: a.slice(),
+            b: b.slice(),
+            u: u.slice(),
+            g_info: g.slice(),
+            rho,
+            trust,
+        };
+        self.inner.assemble(&lin).py()
+    }
+
+    /// Solve the data of the last :meth:`assemble`; returns as :meth:`solve`.
+    fn solve_assembled<'py>(&mut self, py: Python<'py>) -> PyResult<SolveResult<'py>> {
+        let d = self.inner.dims();
+        let stage = &mut self.inner;
+        let out = py.detach(|| stage.solve_assembled()).py()?;
+        Ok(result(py, d.horizon, d.nu, out))
+    }
+
+    /// The arrays of the last :meth:`assemble`, in the argument order of
+    /// :meth:`solve` (the keep-out pair is ``None`` without spheres).
+    #[getter]
+    fn assembled<'py>(&self, py: Python<'py>) -> PyResult<Bound<'py, PyTuple>> {
+        let d = self.inner.dims();
+        let (n, ne, nu, s) = (d.horizon, d.ne, d.nu, d.n_keep_out);
+        let a = self.inner.arrays();
+        let arr = |v: &Vec<f64>, shape: &[usize]| array(py, v.clone(), shape).into_any();
+        let mut items = vec![
+            arr(&a.hx, &[n, ne, ne]),
+            arr(&a.h, &[n, ne]),
+            arr(&a.hu, &[nu, nu]),
+            arr(&a.g, &[n, nu]),
+            arr(&a.at, &[n, ne, ne]),
+            arr(&a.bt, &[n, ne, nu]),
+            arr(&a.lo, &[n, nu]),
+            arr(&a.hi, &[n, nu]),
+        ];
+        if s > 0 {
+            items.push(arr(&a.ko_normals, &[s, n, ne]));
+            items.push(arr(&a.ko_rhs, &[s, n]));
+        } else {
+            items.push(py.None().into_bound(py));
+            items.push(py.None().into_bound(py));
+        }
+        PyTuple::new(py, items)
     }
 
     /// The groups as ``(error-state indices, input indices)``.

@@ -3,16 +3,19 @@
 //!
 //! * [`pattern`]: triplet patterns in compressed-column storage;
 //! * [`solver`]: a Clarabel QP created on its first solve and updated after;
+//! * [`assembly`]: the stacked arrays of an iteration from a rollout;
 //! * [`data`]: dimensions, structural patterns and per-iteration data;
 //! * [`horizon`]: one decoupled group of error states and inputs;
 //! * [`stage`]: all the groups of one NMPC in one call.
 
+pub mod assembly;
 pub mod data;
 pub mod horizon;
 pub mod pattern;
 pub mod solver;
 pub mod stage;
 
+pub use assembly::{ErrorKind, Linearization, Objective, QpArrays};
 pub use data::{Patterns, QpData, StageDims};
 pub use horizon::HorizonQp;
 pub use pattern::CscPattern;

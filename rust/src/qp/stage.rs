@@ -1,5 +1,6 @@
 //! All the groups of one NMPC's SQP subproblem, solved in one call.
 
+use super::assembly::{assemble, Linearization, Objective, QpArrays};
 use super::data::{Patterns, QpData, StageDims};
 use super::horizon::HorizonQp;
 use super::solver::{QpOutcome, QpSettings};
@@ -26,6 +27,9 @@ pub struct StageOutcome {
 pub struct QpStage {
     dims: StageDims,
     groups: Vec<HorizonQp>,
+    /// The objective the stage assembles its data from, if set.
+    objective: Option<Objective>,
+    arrays: QpArrays,
 }
 
 impl QpStage {
@@ -55,7 +59,12 @@ impl QpStage {
             .iter()
             .map(|(sx, su)| HorizonQp::new(dims, pat, sx, su, settings))
             .collect::<Result<_>>()?;
-        Ok(Self { dims, groups })
+        Ok(Self {
+            dims,
+            groups,
+            objective: None,
+            arrays: QpArrays::default(),
+        })
     }
 
     /// The stage's dimensions.
@@ -66,6 +75,60 @@ impl QpStage {
     /// The groups.
     pub fn groups(&self) -> &[HorizonQp] {
         &self.groups
+    }
+
+    /// Set the objective that [`QpStage::assemble`] uses.
+    ///
+    /// # Errors
+    /// Sizes that do not match the stage.
+    pub fn set_objective(&mut self, obj: Objective) -> Result<()> {
+        obj.check(&self.dims)?;
+        self.objective = Some(obj);
+        self.arrays = QpArrays::new(&self.dims);
+        Ok(())
+    }
+
+    /// Whether an objective is set.
+    pub fn has_objective(&self) -> bool {
+        self.objective.is_some()
+    }
+
+    /// Assemble the stage's own data at the iterate `lin`.
+    ///
+    /// # Errors
+    /// No objective set, or arrays of the wrong length.
+    pub fn assemble(&mut self, lin: &Linearization<'_>) -> Result<()> {
+        let Some(obj) = &self.objective else {
+            return Err(FimError::value(
+                "QpStage",
+                "an objective (set_objective)",
+                "none",
+            ));
+        };
+        assemble(obj, &self.dims, lin, &mut self.arrays)
+    }
+
+    /// The data of the last [`QpStage::assemble`].
+    pub fn arrays(&self) -> &QpArrays {
+        &self.arrays
+    }
+
+    /// Solve every group with the data of the last [`QpStage::assemble`].
+    ///
+    /// # Errors
+    /// As [`QpStage::solve`].
+    pub fn solve_assembled(&mut self) -> Result<StageOutcome> {
+        if self.objective.is_none() {
+            return Err(FimError::value(
+                "QpStage",
+                "an objective (set_objective)",
+                "none",
+            ));
+        }
+        let arrays = std::mem::take(&mut self.arrays);
+        let out = self.solve(&arrays.data());
+        self.arrays = arrays;
+        out
     }
 
     /// Solve every group with the data of one SQP iteration. Groups are
