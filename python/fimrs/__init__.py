@@ -3,8 +3,9 @@
 A Rust core (``fimrs._core``) implements quaternion rigid-body propagation, the
 exact derivatives of the discrete RK4 map, the parameter sensitivities, the
 Fisher information matrix with its optimality criteria and their exact input
-gradient, and an Unscented Kalman Filter. Python runs the information-aware
-sequential-QP NMPC (Clarabel) and the closed loop.
+gradient, an Unscented Kalman Filter, and the NMPC's QP stage (assembly and
+Clarabel solves). Python runs the information-aware sequential-QP NMPC and the
+closed loop.
 
 Reference: K. Albee, M. Ekal, R. Ventura, R. Linares, "Combining Parameter
 Identification and Trajectory Optimization: Real-time Planning for Information

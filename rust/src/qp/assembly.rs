@@ -388,3 +388,51 @@ fn keep_out(obj: &Objective, dims: &StageDims, x: &[f64], nx: usize, out: &mut Q
         }
     }
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn planar_heading_error_wraps() {
+        let (mut e, mut jac) = ([0.0; 6], [0.0; 36]);
+        let x = [1.0, 2.0, 1.5 * std::f64::consts::PI, 0.1, 0.2, 0.3];
+        error(ErrorKind::Planar3, &x, &[0.0; 6], &mut e, &mut jac);
+        assert!((e[2] + 0.5 * std::f64::consts::PI).abs() < 1e-12);
+        assert_eq!((e[0], e[5]), (1.0, 0.3));
+        assert!((0..6).all(|i| jac[i * 6 + i] == 1.0) && jac.iter().sum::<f64>() == 6.0);
+    }
+
+    #[test]
+    fn rigid_body_identity_jacobian_maps_to_identity() {
+        // A = I between unit quaternions: T⁺ T = I in error-state coordinates
+        let mut x0 = [0.0; 13];
+        let h = std::f64::consts::FRAC_1_SQRT_2;
+        x0[3..7].copy_from_slice(&[0.0, 0.0, h, h]);
+        let mut a = [0.0; 169];
+        (0..13).for_each(|i| a[i * 13 + i] = 1.0);
+        let b = [0.5; 13];
+        let (mut at, mut bt) = ([0.0; 144], [0.0; 12]);
+        rb6_tangent(&x0, &x0, &a, &b, 1, &mut at, &mut bt);
+        for r in 0..12 {
+            for c in 0..12 {
+                let want = if r == c { 1.0 } else { 0.0 };
+                assert!((at[r * 12 + c] - want).abs() < 1e-12, "({r},{c})");
+            }
+        }
+        assert!(bt[..3].iter().chain(&bt[6..]).all(|&v| v == 0.5));
+    }
+
+    #[test]
+    fn rigid_body_error_sign_makes_the_scalar_part_positive() {
+        let mut goal = [0.0; 13];
+        goal[6] = 1.0;
+        let mut x = goal;
+        x[3..7].copy_from_slice(&[0.0, 0.0, -0.6, -0.8]); // q and −q: the same attitude
+        let (mut e, mut jac) = ([0.0; 12], [0.0; 144]);
+        error(ErrorKind::RigidBody6, &x, &goal, &mut e, &mut jac);
+        assert!((e[5] - 0.6).abs() < 1e-12);
+        // ∂e/∂δϑ = ½ s (L(q_g*) L(q))[:3, :3]: here s = −1 and L(q) has w = −0.8
+        assert!((jac[3 * 12 + 3] - 0.4).abs() < 1e-12);
+    }
+}
