@@ -1,0 +1,71 @@
+"""Benchmark: the NMPC's QP backends, Rust ``QpStage`` against Python ``HorizonQP`` groups.
+
+The paper's 6DoF problem (the settings of ``bench_nmpc.py``) in an RTI loop with the
+estimate frozen at the poor initial guess (the information term keeps pulling, so every
+step is an active RTI step). Both backends plan at every state, interleaved step by step
+in one process, each from its own warm start; the loop follows the Rust plan (the plans
+agree to 1e-7). Reported per backend: the median wall and CPU (process) time of a step
+and the median ``Plan.timing`` parts. On a shared machine the CPU time is the steadier
+figure (preemption inflates the wall times). Run
+``python benches/bench_qp.py [--steps 30] [--loops 3]``.
+"""
+
+from __future__ import annotations
+
+import argparse
+import statistics
+import time
+
+import numpy as np
+from bench_nmpc import P0, THETA0, problem, start_state
+
+import fimrs
+
+
+def run(steps: int, loops: int) -> dict[str, dict[str, list]]:
+    """Per backend: wall and CPU times and the timing dicts of the warm steps."""
+    model = fimrs.RigidBody6("inertial")
+    rec: dict[str, dict[str, list]] = {
+        b: {"wall": [], "cpu": [], "timing": []} for b in ("rust", "python")
+    }
+    for _ in range(loops):
+        planners = {b: fimrs.NMPC(model, mode="rti", qp_backend=b, **problem()) for b in rec}
+        x = start_state()
+        for k in range(steps):
+            plans = {}
+            for b, nmpc in planners.items():
+                c0 = time.process_time()
+                plans[b] = nmpc.solve(x, THETA0, P0, t=float(k))
+                cpu = time.process_time() - c0
+                if k:  # step 0 is the cold start
+                    rec[b]["wall"].append(plans[b].solve_time)
+                    rec[b]["cpu"].append(cpu)
+                    rec[b]["timing"].append(plans[b].timing)
+            x = model.propagate(x, plans["rust"].u[:1], THETA0, 1.0, 1)[-1]
+            x[3:7] /= np.linalg.norm(x[3:7])
+    return rec
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
+    ap.add_argument("--steps", type=int, default=30)
+    ap.add_argument("--loops", type=int, default=3)
+    args = ap.parse_args()
+    rec = run(args.steps, args.loops)
+
+    def ms(v: list[float]) -> float:
+        return statistics.median(v) * 1e3
+
+    print(f"RTI steps, medians over {args.loops} loops x {args.steps - 1} warm steps (ms):")
+    for b, r in rec.items():
+        parts = {k: ms([t[k] for t in r["timing"]]) for k in r["timing"][0]}
+        print(
+            f"  {b:7s} wall {ms(r['wall']):7.3f}  cpu {ms(r['cpu']):7.3f}  "
+            + ", ".join(f"{k} {v:.3f}" for k, v in parts.items())
+        )
+    for key in ("wall", "cpu"):
+        print(f"  rust / python ({key}): {ms(rec['rust'][key]) / ms(rec['python'][key]):.2f}")
+
+
+if __name__ == "__main__":
+    main()
