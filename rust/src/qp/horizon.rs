@@ -131,11 +131,12 @@ impl HorizonQp {
     }
 
     /// Solve with the data of one SQP iteration (checked by the caller
-    /// against the stage's dimensions) and add the group's input steps into
-    /// `du` (`(N, nu)`, row-major).
+    /// against the stage's dimensions) and write the group's input steps
+    /// into their entries of `du` (`(N, nu)`, row-major; left as they are
+    /// when the QP fails).
     ///
     /// When `q = 0` and `b >= 0`, `z = 0` is feasible and optimal (`P` is
-    /// positive semi-definite): the QP is not solved and the steps stay
+    /// positive semi-definite): the QP is not solved and the steps are
     /// exactly zero.
     ///
     /// # Errors
@@ -143,16 +144,18 @@ impl HorizonQp {
     pub fn solve(&mut self, d: &QpData<'_>, du: &mut [f64]) -> Result<QpOutcome> {
         self.fill(d);
         let v = self.qp.values();
-        if v.q.iter().all(|&x| x == 0.0) && v.b[self.n_eq()..].iter().all(|&x| x >= 0.0) {
-            return Ok(QpOutcome::zero());
-        }
-        let out = self.qp.solve()?;
+        let zero = v.q.iter().all(|&x| x == 0.0) && v.b[self.n_eq()..].iter().all(|&x| x >= 0.0);
+        let out = if zero {
+            QpOutcome::zero()
+        } else {
+            self.qp.solve()?
+        };
         if out.ok {
             let (nb, nu) = (self.su.len() + self.sx.len(), self.dims.nu);
             let x = self.qp.x();
             for k in 0..self.dims.horizon {
                 for (j, &c) in self.su.iter().enumerate() {
-                    du[k * nu + c] = x[k * nb + j];
+                    du[k * nu + c] = if zero { 0.0 } else { x[k * nb + j] };
                 }
             }
         }
