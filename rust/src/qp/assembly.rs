@@ -44,11 +44,13 @@ pub struct Objective {
     pub q_terminal: Vec<f64>,
     /// Input weight, `nu x nu`.
     pub r: Vec<f64>,
-    /// Input bounds, `nu` each.
+    /// Lower input bounds, `nu`.
     pub u_min: Vec<f64>,
+    /// Upper input bounds, `nu`.
     pub u_max: Vec<f64>,
-    /// Keep-out centers `(S, npos)` and radii `S`.
+    /// Keep-out centers, `(S, npos)`.
     pub centers: Vec<f64>,
+    /// Keep-out radii, `S`.
     pub radii: Vec<f64>,
     /// Indices of the position in the state and the error state.
     pub pos: Vec<usize>,
@@ -97,19 +99,24 @@ impl Objective {
 pub struct Linearization<'a> {
     /// States `x_0..x_N`, `(N+1, nx)`.
     pub x: &'a [f64],
-    /// Discrete Jacobians `A_k`, `(N, nx, nx)`, and `B_k`, `(N, nx, nu)`.
+    /// Discrete Jacobians `A_k`, `(N, nx, nx)`.
     pub a: &'a [f64],
+    /// Discrete Jacobians `B_k`, `(N, nx, nu)`.
     pub b: &'a [f64],
-    /// Inputs `(N, nu)` and the weighted information gradient `(N, nu)`.
+    /// Inputs, `(N, nu)`.
     pub u: &'a [f64],
+    /// Weighted gradient of the information cost, `(N, nu)`.
     pub g_info: &'a [f64],
-    /// Proximal weight `ρ` and trust-region fraction of the input range.
+    /// Proximal weight `ρ`.
     pub rho: f64,
+    /// Trust region as a fraction of the input range.
     pub trust: f64,
 }
 
-/// Owned stacked arrays of one SQP iteration (see [`QpData`]).
+/// Owned stacked arrays of one SQP iteration; the fields are those of
+/// [`QpData`].
 #[derive(Debug, Clone, Default, PartialEq)]
+#[allow(missing_docs)]
 pub struct QpArrays {
     pub hx: Vec<f64>,
     pub h: Vec<f64>,
