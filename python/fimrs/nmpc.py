@@ -13,7 +13,9 @@ effort and ``γ Σ_i crit(F_i)``) from the current state and parameter estimate:
    linearized keep-out half-spaces (which lie outside the spheres, so a QP step that meets
    them keeps the nodes outside). The QP splits into independent groups when the
    structure allows it (with inertial-frame forces: each translation axis and the
-   rotation), each a :class:`fimrs.qp.HorizonQP` built once and updated in place.
+   rotation), each a sparse Clarabel QP built once and updated in place. The Rust
+   :class:`fimrs._core.QpStage` updates and solves all groups of an iteration in one
+   call (``qp_backend="python"``: one :class:`fimrs.qp.HorizonQP` per group).
 3. Armijo backtracking on the true nonlinear ``J`` (Rust propagation), adaptation of
    ``ρ`` and the trust region from the ratio of actual to predicted decrease.
 4. ``mode="sqp"`` repeats to ``tol``; ``mode="rti"`` does one QP per call (real-time
@@ -36,7 +38,7 @@ from enum import Enum
 import numpy as np
 
 from fimrs import error_state as es
-from fimrs._core import NumericalError, Planar3, RigidBody6
+from fimrs._core import NumericalError, Planar3, QpStage, RigidBody6
 from fimrs.errors import as_positive_int, fail
 from fimrs.gamma import Schedule
 from fimrs.problem import Problem
@@ -157,6 +159,14 @@ def _components(n: int, edges: Sequence[tuple[int, int]]) -> list[np.ndarray]:
     return [np.array(v) for v in roots.values()]
 
 
+@dataclass(frozen=True)
+class _Group:
+    """The indices of one QP group solved by the Rust stage."""
+
+    sx: np.ndarray
+    su: np.ndarray
+
+
 class NMPC:
     """Information-aware NMPC solved by sequential quadratic programming.
 
@@ -228,14 +238,19 @@ class NMPC:
     globalize : bool, optional
         Compare the homotopy candidate on cold and poor warm starts (see Notes).
     poor_start : float, optional
-        A warm start is poor when its ``J`` exceeds the previous plan's by this fraction.
+        In ``"sqp"`` mode, a warm start is poor when its ``J`` exceeds the previous plan's
+        by this fraction (default: it doubles).
+    qp_backend : {"rust", "python"}, optional
+        Update and solve the QP groups with the Rust :class:`fimrs._core.QpStage` (one
+        call per iteration), or with one Python :class:`fimrs.qp.HorizonQP` per group (the
+        same QPs and Clarabel settings; slower). The QP data is assembled in numpy.
 
     Notes
     -----
     **Globalization.** The NLP has several local minima (an information-seeking plan
     can settle in a basin of large excitation that ruins tracking). A cold solve, and
-    any solve whose warm start is poor (its ``J`` more than ``poor_start`` above the
-    previous plan's, e.g. after a jump of the estimate or of the goal), runs two
+    in ``"sqp"`` mode any solve whose warm start is poor (its ``J`` more than
+    ``poor_start`` above the previous plan's, e.g. after a jump of the goal), runs the
     candidates and keeps the one with the lower true ``J`` (feasible first):
 
     1. the SQP at ``γ`` from the guess (the warm start, or zero input);
@@ -253,7 +268,8 @@ class NMPC:
     the first Gauss-Newton step cannot spin the body into a far basin. Together with the
     geodesic attitude error, a plan from a large attitude error does not go round the
     long way. In ``"rti"`` mode the cold (first) call is a full globalized solve; every
-    later call is one QP step.
+    later call is one QP step, whatever the warm start (a bounded step time is the
+    point of real-time iteration; after a large change of goal, call :meth:`reset`).
 
     **The zero-input pitfall**: with a translation-only goal the
     information gradient of an unexcited axis is exactly zero at zero input and rest, so
@@ -306,7 +322,8 @@ class NMPC:
         attitude_error: str = "rotvec",
         stat_tol: float = 1e-3,
         globalize: bool = True,
-        poor_start: float = 0.5,
+        poor_start: float = 1.0,
+        qp_backend: str = "rust",
     ) -> None:
         self.problem = Problem(
             model,
@@ -352,6 +369,9 @@ class NMPC:
             raise fail("excitation", "a non-negative fraction of the input range", excitation)
         self.excitation = float(excitation)
         self.decouple = bool(decouple)
+        if qp_backend not in ("rust", "python"):
+            raise fail("qp_backend", "'rust' or 'python'", repr(qp_backend))
+        self.qp_backend = qp_backend
         self._groups = self._build_groups()
         self._warm: _Warm | None = None
 
@@ -367,7 +387,7 @@ class NMPC:
             B_pat |= np.any(Bt != 0, axis=0)
         return A_pat, B_pat
 
-    def _build_groups(self) -> list[HorizonQP]:
+    def _build_groups(self) -> list[HorizonQP] | list[_Group]:
         p, m = self.problem, self.problem.model
         ne, nu = p.ne, m.nu
         A_pat, B_pat = self._structure()
@@ -389,17 +409,14 @@ class NMPC:
             comps = _components(ne + nu, edges)
         else:
             comps = [np.arange(ne + nu)]
-        groups = []
-        for c in comps:
-            sx, su = c[c < ne], c[c >= ne] - ne
-            if su.size == 0:
-                continue  # no input reaches these states: their δx stays 0
-            groups.append(
-                HorizonQP(
-                    p.N, sx, su, H_pat, R_pat, A_pat, B_pat, p.pos, len(p.keep_out), tol=self.qp_tol
-                )
-            )
-        return groups
+        # a group without inputs is dropped: no input reaches its states, their δx stays 0
+        defs = [(c[c < ne], c[c >= ne] - ne) for c in comps if np.any(c >= ne)]
+        pats = (H_pat, R_pat, A_pat, B_pat, p.pos, len(p.keep_out))
+        self._stage = None
+        if self.qp_backend == "rust":
+            self._stage = QpStage(p.N, defs, *pats, tol=self.qp_tol)
+            return [_Group(sx, su) for sx, su in defs]
+        return [HorizonQP(p.N, sx, su, *pats, tol=self.qp_tol) for sx, su in defs]
 
     @property
     def groups(self) -> list[tuple[np.ndarray, np.ndarray]]:
@@ -509,8 +526,12 @@ class NMPC:
         if state is None:  # the guess itself overflows the dynamics or the FIM
             return self._failed_plan(x, theta, U0, gamma, t, t_start)
         cold = (self._warm is None and u_guess is None) or x_guess is not None
-        poor = self._warm is not None and state.it.J > (1.0 + self.poor_start) * self._warm.J
-        full = self.mode == "sqp" or cold or poor
+        poor = (
+            self.mode == "sqp"
+            and self._warm is not None
+            and state.it.J > (1.0 + self.poor_start) * self._warm.J
+        )
+        full = self.mode == "sqp" or cold
         best = main.run(state, self.max_iter if full else 1)
         if self.mode == "rti" and not full and best.status == "max_iter":
             best.status = Status.RTI.value
@@ -615,7 +636,10 @@ class NMPC:
         )  # fmt: skip
 
     def _qp_data(self, roll, U: np.ndarray, g_info: np.ndarray, rho: float, trust: float):
-        """The QP's stacked arrays at the rollout ``roll`` of ``U`` (see :class:`HorizonQP`)."""
+        """The QP's stacked arrays at the rollout ``roll`` of ``U`` (see :class:`HorizonQP`).
+
+        The stationarity test of :mod:`fimrs.sqp` reads them too (the reduced gradient).
+        """
         p, model = self.problem, self.problem.model
         Xr = roll.x
         At, Bt = es.tangent_dynamics(model, Xr, roll.A, roll.B)
@@ -649,6 +673,9 @@ class NMPC:
 
     def _solve_qps(self, qp_data, U: np.ndarray):
         """Solve every group's QP: ``(δU, model value, IPM iterations, ok)``."""
+        if self._stage is not None:
+            dU, value, its, ok, _ = self._stage.solve(*qp_data)
+            return dU, value, its, ok
         dU = np.zeros_like(U)
         value = 0.0
         its = 0

@@ -140,7 +140,7 @@ class CasadiNMPC:
         warm_duals: bool = True,
         attitude_error: str = "rotvec",
         globalize: bool = True,
-        poor_start: float = 0.5,
+        poor_start: float = 1.0,
         **_ignored: Any,
     ) -> None:
         import casadi as ca  # noqa: F401  (fail early if casadi is missing)

@@ -1,0 +1,237 @@
+//! All the groups of one NMPC's SQP subproblem, solved in one call.
+
+use super::assembly::{assemble, Linearization, Objective, QpArrays};
+use super::data::{Patterns, QpData, StageDims};
+use super::horizon::HorizonQp;
+use super::solver::{QpOutcome, QpSettings};
+use crate::error::{FimError, Result};
+use clarabel::solver::SolverStatus;
+
+/// The outcome of one SQP iteration's QPs.
+#[derive(Debug, Clone, PartialEq)]
+pub struct StageOutcome {
+    /// Input steps `δU`, `(N, nu)` row-major (zeros unless `ok`; inputs in
+    /// no group stay zero).
+    pub du: Vec<f64>,
+    /// Sum of the groups' objectives `½ zᵀ P z + qᵀ z` (NaN unless `ok`).
+    pub objective: f64,
+    /// Interior-point iterations summed over the groups solved.
+    pub iterations: u32,
+    /// Every group solved.
+    pub ok: bool,
+    /// `Solved`, or the status of the first group that failed.
+    pub status: SolverStatus,
+}
+
+/// The decoupled groups of one NMPC, each a [`HorizonQp`] built once.
+pub struct QpStage {
+    dims: StageDims,
+    groups: Vec<HorizonQp>,
+    /// The objective the stage assembles its data from, if set.
+    objective: Option<Objective>,
+    arrays: QpArrays,
+}
+
+impl QpStage {
+    /// The groups `(sx, su)` of a stage of size `dims` and structure `pat`.
+    ///
+    /// # Errors
+    /// Bad patterns or indices, or an input index in two groups.
+    pub fn new(
+        dims: StageDims,
+        pat: &Patterns,
+        groups: &[(Vec<usize>, Vec<usize>)],
+        settings: QpSettings,
+    ) -> Result<Self> {
+        let mut seen = vec![false; dims.nu];
+        for (_, su) in groups {
+            for &j in su {
+                if j < dims.nu && std::mem::replace(&mut seen[j], true) {
+                    return Err(FimError::value(
+                        "groups",
+                        "each input index in at most one group",
+                        format!("input {j} twice"),
+                    ));
+                }
+            }
+        }
+        let groups = groups
+            .iter()
+            .map(|(sx, su)| HorizonQp::new(dims, pat, sx, su, settings))
+            .collect::<Result<_>>()?;
+        Ok(Self {
+            dims,
+            groups,
+            objective: None,
+            arrays: QpArrays::default(),
+        })
+    }
+
+    /// The stage's dimensions.
+    pub fn dims(&self) -> StageDims {
+        self.dims
+    }
+
+    /// The groups.
+    pub fn groups(&self) -> &[HorizonQp] {
+        &self.groups
+    }
+
+    /// Set the objective that [`QpStage::assemble`] uses.
+    ///
+    /// # Errors
+    /// Sizes that do not match the stage.
+    pub fn set_objective(&mut self, obj: Objective) -> Result<()> {
+        obj.check(&self.dims)?;
+        self.objective = Some(obj);
+        self.arrays = QpArrays::new(&self.dims);
+        Ok(())
+    }
+
+    /// Whether an objective is set.
+    pub fn has_objective(&self) -> bool {
+        self.objective.is_some()
+    }
+
+    /// Assemble the stage's own data at the iterate `lin`.
+    ///
+    /// # Errors
+    /// No objective set, or arrays of the wrong length.
+    pub fn assemble(&mut self, lin: &Linearization<'_>) -> Result<()> {
+        let Some(obj) = &self.objective else {
+            return Err(FimError::value(
+                "QpStage",
+                "an objective (set_objective)",
+                "none",
+            ));
+        };
+        assemble(obj, &self.dims, lin, &mut self.arrays)
+    }
+
+    /// The data of the last [`QpStage::assemble`].
+    pub fn arrays(&self) -> &QpArrays {
+        &self.arrays
+    }
+
+    /// Solve every group with the data of the last [`QpStage::assemble`].
+    ///
+    /// # Errors
+    /// As [`QpStage::solve`].
+    pub fn solve_assembled(&mut self) -> Result<StageOutcome> {
+        if self.objective.is_none() {
+            return Err(FimError::value(
+                "QpStage",
+                "an objective (set_objective)",
+                "none",
+            ));
+        }
+        let arrays = std::mem::take(&mut self.arrays);
+        let out = self.solve(&arrays.data());
+        self.arrays = arrays;
+        out
+    }
+
+    /// Solve every group with the data of one SQP iteration. Groups are
+    /// solved in order; the first failure stops the stage.
+    ///
+    /// # Errors
+    /// Data of the wrong size, non-finite data, or a Clarabel setup/update
+    /// failure.
+    pub fn solve(&mut self, d: &QpData<'_>) -> Result<StageOutcome> {
+        d.check(&self.dims)?;
+        let mut du = vec![0.0; self.dims.horizon * self.dims.nu];
+        let mut total = StageOutcome {
+            du: Vec::new(),
+            objective: 0.0,
+            iterations: 0,
+            ok: true,
+            status: SolverStatus::Solved,
+        };
+        for g in &mut self.groups {
+            let QpOutcome {
+                status,
+                ok,
+                iterations,
+                objective,
+            } = g.solve(d, &mut du)?;
+            total.iterations += iterations;
+            if !ok {
+                du.fill(0.0);
+                total.ok = false;
+                total.status = status;
+                total.objective = f64::NAN;
+                break;
+            }
+            total.objective += objective;
+        }
+        total.du = du;
+        Ok(total)
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// Two decoupled scalar integrators `δx_{k+1} = δx_k + δu_k` over N = 2,
+    /// cost `Σ ½·2 δx² − 2 δx + ½·2 δu²` on the first, zero data on the second.
+    fn stage() -> QpStage {
+        let dims = StageDims {
+            horizon: 2,
+            ne: 2,
+            nu: 2,
+            n_keep_out: 0,
+        };
+        let eye = vec![true, false, false, true];
+        let pat = Patterns {
+            hx: eye.clone(),
+            hu: eye.clone(),
+            a: eye.clone(),
+            b: eye,
+            pos: vec![],
+        };
+        let groups = [(vec![0], vec![0]), (vec![1], vec![1])];
+        let settings = QpSettings {
+            tol: 1e-10,
+            max_iter: 100,
+        };
+        QpStage::new(dims, &pat, &groups, settings).unwrap()
+    }
+
+    #[test]
+    fn decoupled_integrators_have_their_known_steps() {
+        let diag = [2.0, 0.0, 0.0, 2.0];
+        let stack = [diag, diag].concat();
+        let eye2 = [1.0, 0.0, 0.0, 1.0];
+        let eyes = [eye2, eye2].concat();
+        let data = QpData {
+            hx: &stack,
+            h: &[-2.0, 0.0, -2.0, 0.0],
+            hu: &diag,
+            g: &[0.0; 4],
+            at: &eyes,
+            bt: &eyes,
+            lo: &[-1.0; 4],
+            hi: &[1.0; 4],
+            ko_normals: &[],
+            ko_rhs: &[],
+        };
+        // x1 = u0, x2 = u0 + u1: J = x1² − 2 x1 + x2² − 2 x2 + u0² + u1² is stationary
+        // where 6 u0 + 2 u1 = 4 and 2 u0 + 4 u1 = 2 (inside the bounds)
+        let (u0, u1) = (0.6, 0.2);
+        let mut s = stage();
+        let out = s.solve(&data).unwrap();
+        assert!(out.ok, "{:?}", out.status);
+        assert!((out.du[0] - u0).abs() < 1e-7 && (out.du[2] - u1).abs() < 1e-7);
+        // the second group has q = 0 and b >= 0: exactly zero, no iterations spent
+        assert_eq!((out.du[1], out.du[3]), (0.0, 0.0));
+        let j = |a: f64, b: f64| a * a - 2.0 * a + (a + b).powi(2) - 2.0 * (a + b) + a * a + b * b;
+        assert!((out.objective - j(u0, u1)).abs() < 1e-8);
+        // a shorter vector is a shape error, not a panic
+        let short = QpData {
+            g: &[0.0; 3],
+            ..data
+        };
+        assert!(s.solve(&short).is_err());
+    }
+}
