@@ -236,10 +236,11 @@ class NMPC:
         RigidBody6 attitude error of the tracking cost: the rotation vector (geodesic,
         default) or the quaternion vector part (see :mod:`fimrs.error_state`).
     globalize : bool, optional
-        Compare the homotopy candidate on cold and poor warm starts (see Notes).
+        Run the globalization candidates on cold starts, after the problem changed and
+        after a poor warm start (see Notes).
     poor_start : float, optional
-        In ``"sqp"`` mode, a warm start is poor when its ``J`` exceeds the previous plan's
-        by this fraction (default: it doubles).
+        In ``"sqp"`` mode, a warm-started solve is poor when it ends with a ``J`` more than
+        this fraction above the previous plan's (default: double).
     qp_backend : {"rust", "python"}, optional
         Update and solve the QP groups with the Rust :class:`fimrs._core.QpStage` (one
         call per iteration), or with one Python :class:`fimrs.qp.HorizonQP` per group (the
@@ -249,9 +250,11 @@ class NMPC:
     -----
     **Globalization.** The NLP has several local minima (an information-seeking plan
     can settle in a basin of large excitation that ruins tracking). A cold solve, and
-    in ``"sqp"`` mode any solve whose warm start is poor (its ``J`` more than
-    ``poor_start`` above the previous plan's, e.g. after a jump of the goal), runs the
-    candidates and keeps the one with the lower true ``J`` (feasible first):
+    any solve whose warm start was made for another problem (after :meth:`set_goal`,
+    :meth:`set_reference`, :meth:`set_weights` or :meth:`set_bounds`), and in ``"sqp"``
+    mode any warm-started solve that ends with a ``J`` more than ``poor_start`` above the
+    previous plan's (a receding-horizon plan normally costs less than its predecessor),
+    runs the candidates and keeps the one with the lower true ``J`` (feasible first):
 
     1. the SQP at ``γ`` from the guess (the warm start, or zero input);
     2. the homotopy: the SQP at ``γ = 0`` (pure tracking, whose basin from rest is the
@@ -268,8 +271,10 @@ class NMPC:
     the first Gauss-Newton step cannot spin the body into a far basin. Together with the
     geodesic attitude error, a plan from a large attitude error does not go round the
     long way. In ``"rti"`` mode the cold (first) call is a full globalized solve; every
-    later call is one QP step, whatever the warm start (a bounded step time is the
-    point of real-time iteration; after a large change of goal, call :meth:`reset`).
+    later call is one QP step, unless the problem changed. The test is on the cost the
+    warm-started SQP reaches, not on the cost of the shifted guess: with a poor
+    estimate, the shifted open-loop plan from the true state costs tens of times its
+    prediction on every step of the paper's loop, yet it is usually a good start.
 
     **The zero-input pitfall**: with a translation-only goal the
     information gradient of an unexcited axis is exactly zero at zero input and rest, so
@@ -361,6 +366,7 @@ class NMPC:
                 raise fail(name, "a positive number", v)
         self.tol, self.qp_tol, self.rho0 = float(tol), float(qp_tol), float(rho)
         self.stat_tol, self.poor_start = float(stat_tol), float(poor_start)
+        self._changed = False  # the problem changed since the warm start was planned
         self.globalize = bool(globalize)
         if time_limit is not None and not (math.isfinite(time_limit) and time_limit > 0):
             raise fail("time_limit", "a positive number of seconds or None", time_limit)
@@ -431,10 +437,10 @@ class NMPC:
     def set_goal(self, x_goal) -> None:
         """Replace the goal state ``(nx,)`` (validated as in the constructor).
 
-        The warm start is kept; a plan far from the new goal is a poor warm start, so the
-        next solve is globalized.
+        The warm start is kept as a candidate, and the next solve is globalized.
         """
         self.problem.set_goal(x_goal)
+        self._changed = True
 
     def set_reference(self, X_ref=None, U_ref=None) -> None:
         """Track a time-varying reference over the next horizon.
@@ -453,15 +459,18 @@ class NMPC:
         is passed again (shifted by the caller) before each solve.
         """
         self.problem.set_reference(X_ref, U_ref)
+        self._changed = True
 
     def set_weights(self, Q=None, R=None, Q_terminal=None) -> None:
         """Replace tracking weights; ``None`` keeps a weight (validated as in the constructor)."""
         self.problem.set_weights(Q, R, Q_terminal)
+        self._changed = True
         self._groups = self._build_groups()  # the sparsity of the QP may have changed
 
     def set_bounds(self, u_min, u_max) -> None:
         """Replace the input bounds (finite, ``u_min < u_max``, scalars broadcast)."""
         self.problem.set_bounds(u_min, u_max)
+        self._changed = True
 
     def set_sigma(self, Sigma) -> None:
         """Replace the measurement covariance ``Sigma`` of the planned FIM (SPD)."""
@@ -526,15 +535,18 @@ class NMPC:
         if state is None:  # the guess itself overflows the dynamics or the FIM
             return self._failed_plan(x, theta, U0, gamma, t, t_start)
         cold = (self._warm is None and u_guess is None) or x_guess is not None
-        poor = (
-            self.mode == "sqp"
-            and self._warm is not None
-            and state.it.J > (1.0 + self.poor_start) * self._warm.J
-        )
-        full = self.mode == "sqp" or cold
+        poor = self._changed and self._warm is not None
+        full = self.mode == "sqp" or cold or poor
+        self._changed = False
         best = main.run(state, self.max_iter if full else 1)
         if self.mode == "rti" and not full and best.status == "max_iter":
             best.status = Status.RTI.value
+        # a warm-started SQP that ends well above the last plan's cost started poorly
+        poor = poor or (
+            self.mode == "sqp"
+            and self._warm is not None
+            and best.it.J > (1.0 + self.poor_start) * self._warm.J
+        )
         if self.globalize and gamma > 0 and (cold or poor):
             best = self._better(best, self._homotopy(x, theta, prior, gamma, U0, deadline))
         self._warm = _Warm(float(t), best.it.U.copy(), best.it.J, best.rho, best.trust)

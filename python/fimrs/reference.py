@@ -104,7 +104,7 @@ class CasadiNMPC:
     warm_duals : bool, optional
         Warm-start IPOPT's multipliers too (shifted like the inputs), with
         ``warm_start_init_point`` and ``mu_init = 1e-4``; otherwise only the primal guess.
-    attitude_error, globalize, poor_start :
+    attitude_error, globalize :
         As in :class:`fimrs.NMPC` (the same error map and initialization strategy).
     **_ignored :
         The SQP's algorithm options (``qp_tol``, ``rho``, ``excitation``, ...) are
@@ -140,7 +140,6 @@ class CasadiNMPC:
         warm_duals: bool = True,
         attitude_error: str = "rotvec",
         globalize: bool = True,
-        poor_start: float = 1.0,
         **_ignored: Any,
     ) -> None:
         import casadi as ca  # noqa: F401  (fail early if casadi is missing)
@@ -178,10 +177,7 @@ class CasadiNMPC:
         self.ipopt_options = dict(ipopt_options or {})
         self.warm_duals = bool(warm_duals)
         self.globalize = bool(globalize)
-        if not (math.isfinite(poor_start) and poor_start > 0):
-            raise fail("poor_start", "a positive number", poor_start)
-        self.poor_start = float(poor_start)
-        self._warm: tuple[float, np.ndarray, float] | None = None
+        self._warm: tuple[float, np.ndarray] | None = None
         self._build()
 
     # ------------------------------------------------------------------ NLP
@@ -420,9 +416,8 @@ class CasadiNMPC:
     def solve(self, x, theta, P_theta, t: float, *, u_guess=None) -> Plan:
         """Solve the NLP with IPOPT; the same signature and result as :meth:`fimrs.NMPC.solve`.
 
-        The same initialization strategy as :class:`fimrs.NMPC`: on a cold start and on a
-        poor warm start (``J`` of the guess more than ``poor_start`` above the previous
-        plan's) with ``γ > 0``, IPOPT also solves the ``γ = 0`` problem from the guess and
+        The same initialization strategy as :class:`fimrs.NMPC`: on a cold start with
+        ``γ > 0``, IPOPT also solves the ``γ = 0`` problem from the guess and
         continues from its solution at ``γ``; the plan with the lower ``J`` is kept.
 
         The status is ``"converged"`` when IPOPT reports success, ``"max_iter"`` or
@@ -444,10 +439,7 @@ class CasadiNMPC:
         U, status, iters = self._ipopt(x, theta, prior, gamma, U0, shift)
         J = p.evaluate(x, U, theta, prior, gamma)[0]
         cold = self._warm is None and u_guess is None
-        poor = self._warm is not None and (
-            p.evaluate(x, U0, theta, prior, gamma)[0] > (1.0 + self.poor_start) * self._warm[2]
-        )
-        if self.globalize and gamma > 0 and (cold or poor):
+        if self.globalize and gamma > 0 and cold:
             duals = self._duals
             U_track, _, it0 = self._ipopt(x, theta, prior, 0.0, U0, None)
             U_h, status_h, it1 = self._ipopt(x, theta, prior, gamma, U_track, None)
@@ -458,7 +450,7 @@ class CasadiNMPC:
             else:
                 self._duals = duals
         J, track, info = p.evaluate(x, U, theta, prior, gamma)
-        self._warm = (float(t), U.copy(), J)
+        self._warm = (float(t), U.copy())
         X = p.model.propagate(x, U, theta, p.dt, p.substeps)
         info_term = gamma * info if gamma > 0 else 0.0
         return Plan(
