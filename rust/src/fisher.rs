@@ -24,7 +24,7 @@ use crate::sensitivity::check_horizon;
 use nalgebra::{DMatrix, SMatrix, SVector};
 
 /// Largest `measurements x parameters` product (stack buffers of the FIM kernel).
-const MAXMP: usize = 64;
+pub(crate) const MAXMP: usize = 64;
 
 /// Scalar optimality criterion of a FIM.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
@@ -196,7 +196,12 @@ impl InfoSpec {
 
     /// `Σ⁻¹ C φ` into `out` (row-major `m x nθ`); returns `C φ` likewise.
     #[inline(always)]
-    fn weighted_rows(&self, phi: &[f64], np: usize, out: &mut [f64; MAXMP]) -> [f64; MAXMP] {
+    pub(crate) fn weighted_rows(
+        &self,
+        phi: &[f64],
+        np: usize,
+        out: &mut [f64; MAXMP],
+    ) -> [f64; MAXMP] {
         let m = self.measured.len();
         let mut cphi = [0.0; MAXMP];
         for (r, &row) in self.measured.iter().enumerate() {
@@ -260,12 +265,7 @@ impl InfoSpec {
             d.copy_from_slice(sc);
         }
         let ft = SMatrix::<f64, P, P>::from_fn(|i, j| d[i] * f[(i, j)] * d[j]);
-        let chol = ft.cholesky().ok_or_else(|| {
-            FimError::numerical(
-                "Fisher information",
-                "F is not positive definite (no prior information and too little excitation?)",
-            )
-        })?;
+        let chol = ft.cholesky().ok_or_else(not_positive_definite)?;
         let sigma = chol.inverse();
         let e = SVector::<f64, P>::from_fn(|i, _| match &self.mask {
             Some(mk) if !mk[i] => 0.0,
@@ -300,6 +300,14 @@ impl InfoSpec {
             SMatrix::<f64, P, P>::from_fn(|i, j| d[i] * wt[(i, j)] * d[j]),
         ))
     }
+}
+
+/// The error of a Fisher information that is not positive definite.
+pub(crate) fn not_positive_definite() -> FimError {
+    FimError::numerical(
+        "Fisher information",
+        "F is not positive definite (no prior information and too little excitation?)",
+    )
 }
 
 /// The accumulated FIM stack `F_1..F_N` (flat row-major `N x nθ x nθ`) from a

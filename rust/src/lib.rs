@@ -22,6 +22,8 @@
 
 pub mod error;
 pub mod fisher;
+pub mod gauss_newton;
+pub mod hyper;
 pub mod integrate;
 pub mod jet;
 pub mod lanes;
@@ -35,6 +37,7 @@ mod python;
 
 pub use error::{FimError, Result};
 pub use fisher::{fim_stack, info_cost, Accumulate, Criterion, InfoSpec};
+pub use gauss_newton::{info_gauss_newton, GaussNewton};
 pub use integrate::{rk4, rk4_vjp, step};
 pub use model::{ForceFrame, Model, Planar3, RigidBody6};
 pub use sensitivity::{propagate, rollout, Rollout};

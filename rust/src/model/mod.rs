@@ -53,6 +53,20 @@ macro_rules! dual_kernels {
                 with_gradient,
             )
         }
+
+        fn info_gauss_newton(
+            &self,
+            x0: &[f64],
+            u: &[f64],
+            theta: &[f64],
+            dt: f64,
+            substeps: usize,
+            spec: &$crate::fisher::InfoSpec,
+        ) -> $crate::error::Result<$crate::gauss_newton::GaussNewton> {
+            $crate::gauss_newton::info_gauss_newton::<Self, $p, { $d - $p }>(
+                self, x0, u, theta, dt, substeps, spec,
+            )
+        }
     };
 }
 pub(crate) use dual_kernels;
@@ -92,6 +106,7 @@ pub trait Scalar:
 impl<T: DualNum<f64> + Copy> Scalar for T {}
 impl<const P: usize> Scalar for crate::lanes::Lanes<P> {}
 impl<const D: usize> Scalar for crate::jet::Jet<D> {}
+impl<const P: usize, const C: usize> Scalar for crate::hyper::Hyper<P, C> {}
 
 /// Accepted deviation of a state quaternion from unit norm, `| |q| - 1 |`.
 ///
@@ -159,6 +174,18 @@ pub trait Model: Clone + Send + Sync + 'static {
         spec: &crate::fisher::InfoSpec,
         with_gradient: bool,
     ) -> Result<(f64, Option<Vec<f64>>)>;
+
+    /// Gauss-Newton residuals of the A-criterion information cost and their
+    /// input Jacobian (see [`crate::gauss_newton`]).
+    fn info_gauss_newton(
+        &self,
+        x0: &[f64],
+        u: &[f64],
+        theta: &[f64],
+        dt: f64,
+        substeps: usize,
+        spec: &crate::fisher::InfoSpec,
+    ) -> Result<crate::gauss_newton::GaussNewton>;
 
     /// Distinguishes instances whose Jacobian sparsity differs (e.g. the force
     /// frame of [`RigidBody6`]); the rollout caches its colouring by it.
