@@ -78,6 +78,13 @@ fn kernels(c: &mut Criterion) {
                 .unwrap()
         })
     });
+    c.bench_function("info_gauss_newton N=40", |b| {
+        b.iter(|| {
+            model
+                .info_gauss_newton(black_box(&x0), &u, &theta, 1.0, 1, &spec)
+                .unwrap()
+        })
+    });
 }
 
 criterion_group!(benches, kernels);

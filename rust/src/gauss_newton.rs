@@ -544,58 +544,77 @@ pub fn info_gauss_newton<M: Model, const P: usize, const CM: usize>(
         }};
     }
     match st.lanes {
-        0..=4 => with_lanes!(4),
-        5..=8 => with_lanes!(8),
+        0..=2 => with_lanes!(2),
+        3..=4 => with_lanes!(4),
+        5..=6 => with_lanes!(6),
+        7..=8 => with_lanes!(8),
         9..=12 => with_lanes!(12),
         _ => with_lanes!(CM),
     }
 }
 
-/// `y[..] += c x[..]`.
+/// Width of a column block of the tangent recursion (two AVX2 vectors).
+const W: usize = 8;
+
+/// A block of `W` input columns of one row.
+type Block = [f64; W];
+
+/// `y += c x` on a block.
 #[inline(always)]
-fn axpy(y: &mut [f64], c: f64, x: &[f64]) {
+fn axpy(y: &mut Block, c: f64, x: &Block) {
     for (a, b) in y.iter_mut().zip(x) {
         *a += c * b;
     }
 }
 
-/// Stage-wise buffers of the tangent recursion: row `t` of `delta` holds
-/// `∂(δx_X, δφ)_t / ∂U` over the `N nu` input columns.
+/// Column-blocked buffers of the tangent recursion, block `c` holding input
+/// columns `c W .. (c+1) W`: the tangents `∂(δx_X, δφ)/∂U` (`nt` rows) and
+/// `vech(∂F_i/∂U)` (`P(P+1)/2` rows), so that one block's work stays in L1.
 struct Tangents {
-    ncol: usize,
-    delta: Vec<f64>,
-    next: Vec<f64>,
+    nt: usize,
+    nv: usize,
+    delta: Vec<Block>,
+    df: Vec<Block>,
+    scratch: Vec<Block>,
+}
+
+/// One stage's coefficients: the tangent map `G_k`, the input block `E_k`
+/// (`(row, column, value)`), and `∂ vech(F_{k+1}) / ∂δ` (`(row, e, value)`).
+struct StageMaps {
+    g: Vec<f64>,
+    e: Vec<(usize, usize, f64)>,
+    dfc: Vec<(usize, usize, f64)>,
 }
 
 impl Tangents {
-    fn row(&self, t: usize, cols: usize) -> &[f64] {
-        &self.delta[t * self.ncol..t * self.ncol + cols]
-    }
-
-    /// `δ_{k+1} = G_k δ_k` on the first `k nu` columns, `E_k` in the next `nu`.
+    /// Advance block `c` through stage `k` (`δ ← G_k δ`, then `E_k` into the
+    /// columns of `u_k`), and add the stage's FIM increment to `∂F/∂U`.
     #[inline(always)]
-    fn step<const P: usize, const C: usize>(
-        &mut self,
-        st: &Structure,
-        y: &[Hyper<P, C>],
-        k: usize,
-        nu: usize,
-    ) {
-        let (ncol, active) = (self.ncol, k * nu);
-        let nt = st.xs.len() + st.phis.len();
-        for d in 0..nt {
-            self.next[d * ncol..d * ncol + active + nu].fill(0.0);
+    fn advance(&mut self, st: &Structure, maps: &StageMaps, c: usize) {
+        let (nt, nv) = (self.nt, self.nv);
+        let blk = &mut self.delta[c * nt..(c + 1) * nt];
+        let tmp = &mut self.scratch[..nt];
+        tmp.iter_mut().for_each(|b| *b = [0.0; W]);
+        for (&(d, s, _), &g) in st.g_terms.iter().zip(&maps.g) {
+            axpy(&mut tmp[d], g, &blk[s]);
         }
-        for &(d, s, cf) in &st.g_terms {
-            let c = cf.read(y);
-            let src = &self.delta[s * ncol..s * ncol + active];
-            axpy(&mut self.next[d * ncol..d * ncol + active], c, src);
+        for &(d, col, v) in &maps.e {
+            if col / W == c {
+                tmp[d][col % W] = v;
+            }
         }
-        for &(d, j, cf) in &st.e_terms {
-            self.next[d * ncol + active + j] = cf.read(y);
+        blk.copy_from_slice(tmp);
+        let df = &mut self.df[c * nv..(c + 1) * nv];
+        for &(t, e, v) in &maps.dfc {
+            axpy(&mut df[e], v, &blk[t]);
         }
-        std::mem::swap(&mut self.delta, &mut self.next);
     }
+}
+
+/// Columns of the inputs `u_0..u_{k}` in blocks.
+#[inline(always)]
+fn blocks(cols: usize) -> usize {
+    cols.div_ceil(W)
 }
 
 #[inline(always)]
@@ -625,12 +644,20 @@ fn gn_impl<M: Model, const P: usize, const C: usize>(
         residuals: vec![0.0; nrows],
         jacobian: vec![0.0; nrows * ncol],
     };
+    let nb = blocks(ncol);
     let mut tan = Tangents {
-        ncol,
-        delta: vec![0.0; nt * ncol],
-        next: vec![0.0; nt * ncol],
+        nt,
+        nv,
+        delta: vec![[0.0; W]; nb * nt],
+        df: vec![[0.0; W]; nb * nv],
+        scratch: vec![[0.0; W]; nt],
     };
-    let mut df = vec![0.0; nv * ncol]; // vech(∂F_i/∂U), row e over the columns
+    let mut maps = StageMaps {
+        g: vec![0.0; st.g_terms.len()],
+        e: Vec::with_capacity(st.e_terms.len()),
+        dfc: Vec::with_capacity(st.measured_phis.len() * P),
+    };
+    let mut grad = vec![[0.0; W]; nb];
     let mut tmat = vec![0.0; nres * nv];
     let zero = Hyper::<P, C>::constant(0.0);
     let mut th = [zero; MAXN];
@@ -672,33 +699,55 @@ fn gn_impl<M: Model, const P: usize, const C: usize>(
         if yh[..nx].iter().any(|y| !y.re.is_finite()) {
             crate::integrate::check_trajectory(&traj, nx)?;
         }
-        tan.step(st, &yh[..nx], k, nu);
         for i in 0..nx {
             xh[i] = Hyper::constant(yh[i].re);
             xh[i].a = yh[i].a;
             phi[i * P..(i + 1) * P].copy_from_slice(&yh[i].a);
         }
-        // F_{k+1} and vech(∂F_{k+1}/∂U) on the columns of u_0..u_k
+        // F_{k+1}, and the stage's maps: G_k, E_k, and ∂ vech(w φᵀMφ)/∂δφ
         let w = spec.weights[k];
         spec.add_increment(&phi[..nx * P], P, w, f.as_mut_slice());
-        let cols = (k + 1) * nu;
+        let y = &yh[..nx];
+        for (g, &(_, _, cf)) in maps.g.iter_mut().zip(&st.g_terms) {
+            *g = cf.read(y);
+        }
+        maps.e.clear();
+        maps.e.extend(
+            st.e_terms
+                .iter()
+                .map(|&(d, j, cf)| (d, k * nu + j, cf.read(y))),
+        );
         let mut s = [0.0; crate::fisher::MAXMP];
         spec.weighted_rows(&phi[..nx * P], P, &mut s);
+        maps.dfc.clear();
         for &(t, q, c) in &st.measured_phis {
             for e in 0..P {
-                let coef = w * s[q * P + e] * if e == c { 2.0 } else { 1.0 };
-                let at = vech(P, c, e) * ncol;
-                axpy(&mut df[at..at + cols], coef, tan.row(t, cols));
+                let v = w * s[q * P + e] * if e == c { 2.0 } else { 1.0 };
+                maps.dfc.push((t, vech(P, c, e), v));
             }
         }
-        if counts(k + 1) {
+        let cols = (k + 1) * nu;
+        let stage_counts = counts(k + 1);
+        if stage_counts {
             res.eval(&f, &mut out.residuals[row..row + nres], &mut tmat)?;
-            for r in 0..nres {
-                let jrow = &mut out.jacobian[(row + r) * ncol..(row + r) * ncol + cols];
-                for e in 0..nv {
-                    axpy(jrow, tmat[r * nv + e], &df[e * ncol..e * ncol + cols]);
+        }
+        for c in 0..blocks(cols) {
+            tan.advance(st, &maps, c);
+            if stage_counts {
+                let df = &tan.df[c * nv..(c + 1) * nv];
+                let width = W.min(cols - c * W);
+                for r in 0..nres {
+                    let mut v = [0.0; W];
+                    for e in 0..nv {
+                        axpy(&mut v, tmat[r * nv + e], &df[e]);
+                    }
+                    axpy(&mut grad[c], 2.0 * out.residuals[row + r], &v);
+                    let at = (row + r) * ncol + c * W;
+                    out.jacobian[at..at + width].copy_from_slice(&v[..width]);
                 }
             }
+        }
+        if stage_counts {
             row += nres;
         }
     }
@@ -709,8 +758,8 @@ fn gn_impl<M: Model, const P: usize, const C: usize>(
             format!("value is {}", out.value),
         ));
     }
-    for (r, jrow) in out.residuals.iter().zip(out.jacobian.chunks_exact(ncol)) {
-        axpy(&mut out.gradient, 2.0 * r, jrow);
+    for (c, g) in out.gradient.chunks_mut(W).enumerate() {
+        g.copy_from_slice(&grad[c][..g.len()]);
     }
     Ok(out)
 }
