@@ -24,6 +24,7 @@ from fimrs._core import (
     __version__,
     fisher_information,
     info_cost,
+    info_gauss_newton,
 )
 from fimrs.nmpc import NMPC, Plan
 from fimrs.scenario import Scenario, load_scenario
@@ -37,6 +38,7 @@ __all__ = [
     # information
     "fisher_information",
     "info_cost",
+    "info_gauss_newton",
     # estimation
     "UKF",
     "UKFHistory",

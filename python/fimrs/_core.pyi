@@ -16,6 +16,7 @@ __all__ = [
     "Rollout",
     "fisher_information",
     "info_cost",
+    "info_gauss_newton",
     "UKF",
     "UKFHistory",
 ]
@@ -148,6 +149,28 @@ def info_cost(
     gradient: bool = True,
 ) -> tuple[float, NDArray[np.float64] | None]:
     """Information cost and its exact gradient ``d value / dU``, shape ``(N, nu)``."""
+
+def info_gauss_newton(
+    model: RigidBody6 | Planar3,
+    x0: ArrayLike,
+    U: ArrayLike,
+    theta: ArrayLike,
+    dt: float,
+    Sigma: ArrayLike,
+    prior_information: ArrayLike | None = None,
+    accumulate: Literal["sum", "terminal"] = "sum",
+    substeps: int = 1,
+    *,
+    weights: ArrayLike | float | None = None,
+    scale: ArrayLike | None = None,
+    mask: Sequence[bool] | None = None,
+) -> tuple[float, NDArray[np.float64], NDArray[np.float64], NDArray[np.float64]]:
+    """Gauss-Newton residuals of the A-criterion information cost.
+
+    Returns ``(value, grad, residuals, jacobian)``: ``value = r @ r``,
+    ``grad = 2 J^T r`` of shape ``(N, nu)``, ``r`` of shape ``(n_r,)`` and
+    ``J = dr/dU`` of shape ``(n_r, N * nu)``.
+    """
 
 @final
 class UKFHistory:

@@ -20,6 +20,7 @@ fn _core(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add_class::<models::PyRollout>()?;
     m.add_function(wrap_pyfunction!(fisher::fisher_information, m)?)?;
     m.add_function(wrap_pyfunction!(fisher::info_cost, m)?)?;
+    m.add_function(wrap_pyfunction!(fisher::info_gauss_newton, m)?)?;
     m.add_class::<ukf::PyUkf>()?;
     m.add_class::<ukf::PyUkfHistory>()?;
     Ok(())
