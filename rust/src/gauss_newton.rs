@@ -288,9 +288,7 @@ impl Structure {
             }
         }
         let mut input_lane = [0; MAXN];
-        for j in 0..M::NU {
-            input_lane[j] = lane_of[nc + j];
-        }
+        input_lane[..M::NU].copy_from_slice(&lane_of[nc..nc + M::NU]);
         let nxs = xs.len();
         let tx = |s: usize| xs.iter().position(|&v| v == s);
         let tphi = |i: usize, p: usize| phis.iter().position(|&e| e == (i, p)).map(|t| nxs + t);
