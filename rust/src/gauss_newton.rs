@@ -557,12 +557,15 @@ const W: usize = 8;
 /// A block of `W` input columns of one row.
 type Block = [f64; W];
 
-/// `y += c x` on a block.
+/// `y += c x` on a block (through locals, so that the block is one vector
+/// operation rather than eight scalar read-modify-writes).
 #[inline(always)]
 fn axpy(y: &mut Block, c: f64, x: &Block) {
-    for (a, b) in y.iter_mut().zip(x) {
-        *a += c * b;
+    let (xv, mut yv) = (*x, *y);
+    for i in 0..W {
+        yv[i] += c * xv[i];
     }
+    *y = yv;
 }
 
 /// Column-blocked buffers of the tangent recursion, block `c` holding input
