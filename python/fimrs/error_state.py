@@ -42,6 +42,7 @@ __all__ = [
     "position_indices",
     "default_goal",
     "quat_left",
+    "tangent_index",
     "error",
     "error_jacobian",
     "error_quaternion_scalar",
@@ -74,6 +75,16 @@ def default_goal(model: RigidBody6 | Planar3) -> np.ndarray:
     if isinstance(model, RigidBody6):
         g[6] = 1.0
     return g
+
+
+def tangent_index(model: RigidBody6 | Planar3, state_index: np.ndarray) -> np.ndarray:
+    """Error-state indices of full-state indices (quaternion entries have none: error)."""
+    idx = np.asarray(state_index, dtype=int)
+    if not isinstance(model, RigidBody6):
+        return idx
+    if np.any((idx >= 3) & (idx < 7)):
+        raise fail("state bounds", "no bound on the quaternion x[3:7]", idx.tolist())
+    return np.where(idx < 3, idx, idx - 1)
 
 
 def quat_left(q: np.ndarray) -> np.ndarray:

@@ -39,7 +39,7 @@ import numpy as np
 
 from fimrs import error_state as es
 from fimrs._core import NumericalError, Planar3, QpStage, RigidBody6
-from fimrs.errors import as_positive_int, fail
+from fimrs.errors import as_positive_int, as_vector, fail
 from fimrs.gamma import Schedule
 from fimrs.problem import Problem
 from fimrs.qp import HorizonQP
@@ -135,6 +135,10 @@ class _Warm:
     trust: float
 
 
+#: Models of the information term's curvature in the QP.
+HESSIANS = ("proximal", "gauss-newton")
+#: Rank of the lifted Gauss-Newton factor.
+GN_RANK = 10
 #: Input trust region of a cold start, as a fraction of the input range.
 COLD_TRUST = 0.1
 
@@ -241,6 +245,24 @@ class NMPC:
     poor_start : float, optional
         In ``"sqp"`` mode, a warm-started solve is poor when it ends with a ``J`` more than
         this fraction above the previous plan's (default: double).
+    hessian : {"proximal", "gauss-newton"}, optional
+        Curvature of the information term in the QP: only the Levenberg-Marquardt
+        proximal ``ρ‖δu‖²`` (default), or in addition the Gauss-Newton model of the
+        A-criterion, ``2γ JᵀJ`` with ``J`` the exact Jacobian of the residuals
+        ``vech(L_i⁻¹)`` (``F̃_i = L_i L_iᵀ``, :func:`fimrs.info_gauss_newton`), truncated to
+        rank 10 and lifted into the QP (one coupled QP, numpy backend).
+    du_max : array_like or float, optional
+        Input-rate limits ``|u_k − u_{k−1}| <= du_max`` per interval (hard; the initial
+        guess is made to satisfy them, so every QP is feasible), with ``u_{−1}`` the
+        input applied before the solve (see :meth:`solve`).
+    x_max : array_like, shape (nx,), optional
+        Soft bounds ``|x_{k,i}| <= x_max[i]`` on the nodes (``inf``: none; not on the
+        quaternion), e.g. speed and rate limits, with the exact L1 penalty
+        ``soft_weight · Σ max(0, |x_{k,i}| − x_max[i])`` in ``J`` and slacks in the QP
+        (so it stays feasible).
+    soft_weight : float, optional
+        The penalty weight of ``x_max`` (above the constraint's multiplier the bound
+        holds exactly wherever it can).
     qp_backend : {"rust", "python"}, optional
         Update and solve the QP groups with the Rust :class:`fimrs._core.QpStage` (one
         call per iteration), or with one Python :class:`fimrs.qp.HorizonQP` per group (the
@@ -325,10 +347,14 @@ class NMPC:
         rho: float = 1.0,
         decouple: bool = True,
         attitude_error: str = "rotvec",
+        du_max=None,
+        x_max=None,
+        soft_weight: float = 1e3,
         stat_tol: float = 1e-3,
         globalize: bool = True,
         poor_start: float = 1.0,
         qp_backend: str = "rust",
+        hessian: str = "proximal",
     ) -> None:
         self.problem = Problem(
             model,
@@ -350,6 +376,9 @@ class NMPC:
             info_scale=info_scale,
             info_mask=info_mask,
             attitude_error=attitude_error,
+            du_max=du_max,
+            x_max=x_max,
+            soft_weight=soft_weight,
         )
         if mode not in ("sqp", "rti"):
             raise fail("mode", "'sqp' or 'rti'", repr(mode))
@@ -377,7 +406,19 @@ class NMPC:
         self.decouple = bool(decouple)
         if qp_backend not in ("rust", "python"):
             raise fail("qp_backend", "'rust' or 'python'", repr(qp_backend))
+        if hessian not in HESSIANS:
+            raise fail("hessian", f"one of {HESSIANS}", repr(hessian))
+        if hessian == "gauss-newton" and criterion != "A":
+            raise fail("hessian", "'proximal' with criterion 'D' or 'E'", repr(hessian))
+        self.hessian = hessian
+        # the Gauss-Newton model couples every input: one QP, lifted, numpy backend
+        self.lift_rank = GN_RANK if hessian == "gauss-newton" else 0
+        if self.lift_rank:
+            self.decouple, qp_backend = False, "python"
+        if self.problem.du_max is not None or self.problem.soft is not None:
+            qp_backend = "python"  # the Rust stage has no rate or soft-bound rows yet
         self.qp_backend = qp_backend
+        self._u_prev: np.ndarray | None = None
         self._groups = self._build_groups()
         self._warm: _Warm | None = None
 
@@ -422,7 +463,19 @@ class NMPC:
         if self.qp_backend == "rust":
             self._stage = QpStage(p.N, defs, *pats, tol=self.qp_tol)
             return [_Group(sx, su) for sx, su in defs]
-        return [HorizonQP(p.N, sx, su, *pats, tol=self.qp_tol) for sx, su in defs]
+        return [
+            HorizonQP(
+                p.N,
+                sx,
+                su,
+                *pats,
+                tol=self.qp_tol,
+                lift_rank=self.lift_rank,
+                rate_limits=p.du_max is not None,
+                soft=None if p.soft is None else p.soft.tangent,
+            )  # fmt: skip
+            for sx, su in defs
+        ]
 
     @property
     def groups(self) -> list[tuple[np.ndarray, np.ndarray]]:
@@ -482,7 +535,9 @@ class NMPC:
         prev = None if self._warm is None else (self._warm.t, self._warm.U)
         return self.problem.initial_guess(t, prev)
 
-    def solve(self, x, theta, P_theta, t: float, *, u_guess=None, x_guess=None) -> Plan:
+    def solve(
+        self, x, theta, P_theta, t: float, *, u_guess=None, x_guess=None, u_prev=None
+    ) -> Plan:
         """Plan from state ``x`` with estimate ``theta`` and covariance ``P_theta``.
 
         Parameters
@@ -505,6 +560,10 @@ class NMPC:
             another planner): the initial inputs are those whose rollout tracks it, found
             by a pure-tracking solve with ``x_guess`` as the reference, started from
             ``u_guess`` (or the warm start). The solve is then globalized as a cold one.
+        u_prev : array_like, shape (nu,), optional
+            The input applied over the last interval, from which ``du_max`` limits
+            ``u_0``; default: the previous plan's first input if ``t`` advanced by one
+            interval, otherwise none (no limit on ``u_0``).
 
         Returns
         -------
@@ -527,9 +586,11 @@ class NMPC:
             U0, rho, trust = self.initial_guess(t), self.rho0, COLD_TRUST
         else:
             U0, rho, trust = self.initial_guess(t), self._warm.rho, self._warm.trust
+        self._u_prev = self._previous_input(t, u_prev)
         if x_guess is not None:
             U0 = self._inputs_tracking(x, theta, prior, x_guess, U0, deadline)
             rho, trust = self.rho0, 1.0
+        U0 = p.rate_feasible(U0, self._u_prev)
         main = SQP(self, x, theta, prior, gamma, deadline)
         state = main.start(U0, rho, trust)
         if state is None:  # the guess itself overflows the dynamics or the FIM
@@ -551,6 +612,14 @@ class NMPC:
             best = self._better(best, self._homotopy(x, theta, prior, gamma, U0, deadline))
         self._warm = _Warm(float(t), best.it.U.copy(), best.it.J, best.rho, best.trust)
         return self._plan(best, gamma, t_start)
+
+    def _previous_input(self, t: float, u_prev) -> np.ndarray | None:
+        p = self.problem
+        if u_prev is not None:
+            return p.clip(as_vector(u_prev, "u_prev", p.model.nu))
+        if self._warm is not None and p.elapsed_intervals(t, self._warm.t) == 1:
+            return self._warm.U[0].copy()
+        return None
 
     def _check_time(self, t) -> float:
         if not (isinstance(t, (int, float, np.floating, np.integer)) and math.isfinite(t)):
@@ -647,7 +716,9 @@ class NMPC:
             violation=p.violation(X) if np.all(np.isfinite(X)) else math.inf,
         )  # fmt: skip
 
-    def _qp_data(self, roll, U: np.ndarray, g_info: np.ndarray, rho: float, trust: float):
+    def _qp_data(
+        self, roll, U: np.ndarray, g_info: np.ndarray, rho: float, trust: float, lift=None
+    ):
         """The QP's stacked arrays at the rollout ``roll`` of ``U`` (see :class:`HorizonQP`).
 
         The stationarity test of :mod:`fimrs.sqp` reads them too (the reduced gradient).
@@ -681,12 +752,40 @@ class NMPC:
                 ko_n[s][:, p.pos] = nrm
                 # n·(r + δr − c) >= radius (1 + 1e-6): the half-space lies outside the sphere
                 ko_d[s] = np.sum(nrm * d, axis=1) - ko.radius * (1.0 + 1e-6)
-        return H, h, Hu, gu, At, Bt, lo, hi, ko_n, ko_d
+        return (H, h, Hu, gu, At, Bt, lo, hi, ko_n, ko_d, lift, *self._rate_rows(U),
+                *self._soft_rows(Xr))  # fmt: skip
+
+    def _rate_rows(self, U: np.ndarray):
+        """Bounds of ``δu_k − δu_{k−1}`` from ``|u_k − u_{k−1}| <= du_max`` (or Nones)."""
+        p = self.problem
+        if p.du_max is None:
+            return None, None
+        prev = np.vstack([U[:1] if self._u_prev is None else self._u_prev[None, :], U[:-1]])
+        d = U - prev
+        hi, lo = p.du_max - d, -p.du_max - d
+        if self._u_prev is None:  # nothing applied before: no limit on u_0
+            big = 1e3 * (p.u_max - p.u_min)
+            hi[0], lo[0] = big, -big
+        return lo, hi
+
+    def _soft_rows(self, Xr: np.ndarray):
+        """Soft bounds of ``δx_k`` from ``|x_{k,i}| <= bound_i``, and the penalty weights."""
+        p = self.problem
+        if p.soft is None:
+            return None, None, None
+        sb = p.soft
+        val = np.zeros((p.N, p.ne))
+        val[:, sb.tangent] = Xr[1:, sb.index]
+        bound = np.full(p.ne, 1e9)
+        bound[sb.tangent] = sb.bound
+        weight = np.zeros(p.ne)
+        weight[sb.tangent] = sb.weight
+        return -bound - val, bound - val, weight
 
     def _solve_qps(self, qp_data, U: np.ndarray):
         """Solve every group's QP: ``(δU, model value, IPM iterations, ok)``."""
         if self._stage is not None:
-            dU, value, its, ok, _ = self._stage.solve(*qp_data)
+            dU, value, its, ok, _ = self._stage.solve(*qp_data[:10])  # no extra rows
             return dU, value, its, ok
         dU = np.zeros_like(U)
         value = 0.0

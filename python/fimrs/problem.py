@@ -32,7 +32,7 @@ from fimrs._core import Planar3, RigidBody6, info_cost
 from fimrs.errors import as_bounds, as_positive_int, as_psd, as_spd, as_vector, fail
 from fimrs.gamma import Schedule, as_schedule
 
-__all__ = ["Problem", "KeepOut"]
+__all__ = ["Problem", "KeepOut", "SoftBounds"]
 
 CRITERIA = ("A", "D", "E")
 ACCUMULATE = ("sum", "terminal")
@@ -44,6 +44,21 @@ class KeepOut:
 
     center: np.ndarray
     radius: float
+
+
+@dataclass(frozen=True)
+class SoftBounds:
+    """Soft bounds ``|x_i| <= bound_i`` on the nodes, with the exact L1 penalty.
+
+    ``J += weight · Σ_k Σ_i max(0, |x_{k,i}| − bound_i)``: with a weight above the
+    largest multiplier the bounds hold exactly whenever they can, and the QP stays
+    feasible when they cannot (a slack takes the excess).
+    """
+
+    index: np.ndarray  # full-state indices
+    tangent: np.ndarray  # their error-state indices
+    bound: np.ndarray
+    weight: float
 
 
 class Problem:
@@ -74,6 +89,9 @@ class Problem:
         info_scale=None,
         info_mask=None,
         attitude_error: str = "rotvec",
+        du_max=None,
+        x_max=None,
+        soft_weight: float = 1e3,
     ) -> None:
         if not isinstance(model, (RigidBody6, Planar3)):
             raise fail("model", "fimrs.RigidBody6 or fimrs.Planar3", type(model).__name__)
@@ -120,6 +138,22 @@ class Problem:
         self.attitude_error = es.check_attitude_error(attitude_error)
         self.pos = es.position_indices(model)
         self.keep_out = tuple(self._keep_out(k, i) for i, k in enumerate(keep_out))
+        self.du_max = None
+        if du_max is not None:
+            d = as_vector(du_max, "du_max", nu, allow_scalar=True)
+            if np.any(d <= 0):
+                raise fail("du_max", "positive input-rate limits (per interval)", d)
+            self.du_max = d
+        self.soft = None
+        if x_max is not None:
+            xm = np.array(x_max, dtype=float)
+            if xm.shape != (model.nx,) or np.any(np.isnan(xm)) or np.any(xm <= 0):
+                raise fail("x_max", f"{model.nx} positive bounds (inf: none)", x_max)
+            idx = np.flatnonzero(np.isfinite(xm))
+            if not (math.isfinite(soft_weight) and soft_weight > 0):
+                raise fail("soft_weight", "a positive penalty weight", soft_weight)
+            if idx.size:
+                self.soft = SoftBounds(idx, es.tangent_index(model, idx), xm[idx], soft_weight)
 
     # ------------------------------------------------------------------ validation
     def _check_goal(self, goal, what: str) -> np.ndarray:
@@ -286,7 +320,8 @@ class Problem:
         """``Σ_i e_iᵀ Q e_i + Δu_{i-1}ᵀ R Δu_{i-1}`` (+ terminal) for states ``X (N+1, nx)``.
 
         ``e_i`` is the error to the node's target (:meth:`node_targets`) and ``Δu`` the
-        input minus its reference (:meth:`input_error`).
+        input minus its reference (:meth:`input_error`); the soft-bound penalty
+        (:meth:`soft_penalty`) is included.
         """
         e = self.node_error(X[1:])
         du = self.input_error(U)
@@ -295,7 +330,28 @@ class Problem:
         )
         if self.Q_terminal is not None:
             J += float(e[-1] @ self.Q_terminal @ e[-1])
-        return J
+        return J + self.soft_penalty(X)
+
+    def soft_penalty(self, X: np.ndarray) -> float:
+        """``weight · Σ max(0, |x_{k,i}| − bound_i)`` over the nodes ``x_1..x_N`` (0 if none)."""
+        if self.soft is None:
+            return 0.0
+        over = np.abs(X[1:, self.soft.index]) - self.soft.bound
+        return self.soft.weight * float(np.sum(np.maximum(over, 0.0)))
+
+    def rate_feasible(self, U: np.ndarray, u_prev: np.ndarray | None) -> np.ndarray:
+        """``U`` clipped in sequence so that ``|u_k − u_{k−1}| <= du_max`` (from ``u_prev``)."""
+        if self.du_max is None:
+            return U
+        out = self.clip(U)
+        prev = u_prev
+        for k in range(len(out)):
+            if prev is not None:
+                lo = np.maximum(prev - self.du_max, self.u_min)
+                hi = np.minimum(prev + self.du_max, self.u_max)
+                out[k] = np.clip(out[k], lo, hi)
+            prev = out[k]
+        return out
 
     def information(self, x0, U, theta, prior, gradient: bool = False):
         """``Σ_i crit(F_i)`` (or the terminal criterion) and optionally its input gradient."""

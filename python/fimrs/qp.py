@@ -215,12 +215,22 @@ class HorizonQP:
         *,
         tol: float = 1e-6,
         max_iter: int = 100,
+        lift_rank: int = 0,
+        rate_limits: bool = False,
+        soft: np.ndarray | None = None,
     ) -> None:
         self.N, self.sx, self.su = N, np.asarray(sx), np.asarray(su)
         ns, ni = self.sx.size, self.su.size
         nb = ns + ni
         self.nb, self.ns, self.ni = nb, ns, ni
-        n = N * nb
+        self.lift_rank = r = int(lift_rank)
+        # soft-bounded error states of this group (local indices) and their slacks
+        soft = np.array([], dtype=int) if soft is None else np.asarray(soft, dtype=int)
+        self._soft_local = np.flatnonzero(np.isin(self.sx, soft))
+        self._soft_global = self.sx[self._soft_local]
+        nsb = self._soft_local.size
+        self.rate_limits = bool(rate_limits)
+        n = N * nb + r + N * nsb
         k = np.arange(N)
 
         def sub(pat, r_idx, c_idx, upper=False):
@@ -239,8 +249,9 @@ class HorizonQP:
         ur, uc, self._ur, self._uc = sub(
             Hu_pat | np.eye(len(Hu_pat), dtype=bool), self.su, self.su, upper=True
         )
-        P_rows = np.concatenate([(xoff[:, None] + hr).ravel(), (uoff[:, None] + ur).ravel()])
-        P_cols = np.concatenate([(xoff[:, None] + hc).ravel(), (uoff[:, None] + uc).ravel()])
+        wcol = N * nb + np.arange(r)  # the lifted variables w = Lᵀ δU
+        P_rows = np.concatenate([(xoff[:, None] + hr).ravel(), (uoff[:, None] + ur).ravel(), wcol])
+        P_cols = np.concatenate([(xoff[:, None] + hc).ravel(), (uoff[:, None] + uc).ravel(), wcol])
         # A: dynamics rows (ns per stage), then box rows, then keep-out rows
         ar, ac, self._ar, self._ac = sub(A_pat, self.sx, self.sx)
         br, bc, self._br, self._bc = sub(B_pat, self.sx, self.su)
@@ -256,18 +267,43 @@ class HorizonQP:
             (xoff[:-1, None] + ac).ravel(),
             (uoff[:, None] + bc).ravel(),
         ]
-        n_eq = N * ns
-        ub = n_eq + np.arange(N * ni)
         ucols = (uoff[:, None] + np.arange(ni)).ravel()
+        # lifted rows w_j − Σ L_ij δu_i = 0 (after the dynamics rows)
+        rows += [N * ns + np.arange(r), np.repeat(N * ns + np.arange(r), N * ni)]
+        cols += [wcol, np.tile(ucols, r)]
+        n_eq = N * ns + r
+        ub = n_eq + np.arange(N * ni)
         rows += [ub, ub + N * ni]
         cols += [ucols, ucols]
         self._pos_local = np.flatnonzero(np.isin(self.sx, pos))
         self.n_keep_out = n_keep_out if self._pos_local.size else 0
         ko0 = n_eq + 2 * N * ni
         for s in range(self.n_keep_out):
-            r = ko0 + s * N + k
-            rows.append(np.repeat(r, self._pos_local.size))
+            rk = ko0 + s * N + k
+            rows.append(np.repeat(rk, self._pos_local.size))
             cols.append((xoff[:, None] + self._pos_local).ravel())
+        n_in = 2 * N * ni + self.n_keep_out * N
+        if self.rate_limits:
+            # ±(δu_k − δu_{k−1}) <= rhs, k = 0..N−1 (no δu_{−1})
+            for sign in (0, 1):
+                r0 = n_eq + n_in + sign * N * ni
+                rk = r0 + np.arange(N * ni)
+                rows += [rk, rk[ni:]]
+                cols += [ucols, ucols[:-ni]]
+            n_in += 2 * N * ni
+        if nsb:
+            # δx_{k,j} − s_{k,j} <= hi, −δx_{k,j} − s_{k,j} <= −lo, −s_{k,j} <= 0
+            scol = N * nb + r + np.arange(N * nsb)
+            xcols = (xoff[:, None] + self._soft_local).ravel()
+            for block in range(3):
+                rk = n_eq + n_in + block * N * nsb + np.arange(N * nsb)
+                if block < 2:
+                    rows.append(rk)
+                    cols.append(xcols)
+                rows.append(rk)
+                cols.append(scol)
+            n_in += 3 * N * nsb
+        self.n_soft = nsb
         self.qp = SparseQP(
             n,
             P_rows,
@@ -275,13 +311,19 @@ class HorizonQP:
             np.concatenate(rows),
             np.concatenate(cols),
             n_eq,
-            2 * N * ni + self.n_keep_out * N,
+            n_in,
             tol=tol,
             max_iter=max_iter,
         )
         self._box_vals = np.concatenate([np.ones(N * ni), -np.ones(N * ni)])
         self._eye_vals = np.ones(N * ns)
         self._b_eq = np.zeros(n_eq)
+        self._w_vals = np.ones(r)
+        self._rate_vals = np.concatenate(
+            [np.ones(N * ni), -np.ones((N - 1) * ni), -np.ones(N * ni), np.ones((N - 1) * ni)]
+        )
+        ones = np.ones(N * nsb)
+        self._soft_vals = np.concatenate([ones, -ones, -ones, -ones, -ones])
 
     def solve(
         self,
@@ -295,6 +337,12 @@ class HorizonQP:
         hi: np.ndarray,
         ko_normals: np.ndarray | None = None,
         ko_rhs: np.ndarray | None = None,
+        lift: np.ndarray | None = None,
+        rate_lo: np.ndarray | None = None,
+        rate_hi: np.ndarray | None = None,
+        soft_lo: np.ndarray | None = None,
+        soft_hi: np.ndarray | None = None,
+        soft_weight: np.ndarray | None = None,
     ) -> tuple[QPResult, np.ndarray | None]:
         """Solve for the group's input steps.
 
@@ -316,6 +364,16 @@ class HorizonQP:
             Keep-out normals ``n_{s,k}`` (only their position entries are used).
         ko_rhs : ndarray (S, N) or None
             ``d_{s,k}``.
+        lift : ndarray (N, nu, r) or None
+            A low-rank input Hessian ``L Lᵀ`` (with ``lift_rank = r``), lifted as
+            ``w = Lᵀ δU`` with cost ``½ |w|²`` so that the QP stays sparse.
+        rate_lo, rate_hi : ndarray (N, nu) or None
+            Bounds of ``δu_k − δu_{k−1}`` (``δu_{−1} = 0``), with ``rate_limits``.
+        soft_lo, soft_hi : ndarray (N, ne) or None
+            Soft bounds of ``δx_k`` (only the ``soft`` entries are used): each excess is
+            a slack ``s >= 0`` with the linear cost ``soft_weight`` (exact penalty).
+        soft_weight : ndarray (ne,) or None
+            Penalty per soft-bounded error state.
 
         Returns
         -------
@@ -324,27 +382,43 @@ class HorizonQP:
             The group's input steps (``None`` when the QP failed).
         """
         P_values = np.concatenate(
-            [H[:, self._hr, self._hc].ravel(), np.tile(Hu[self._ur, self._uc], self.N)]
+            [
+                H[:, self._hr, self._hc].ravel(),
+                np.tile(Hu[self._ur, self._uc], self.N),
+                self._w_vals,
+            ]
         )
-        q = np.zeros((self.N, self.nb))
-        q[:, : self.ni] = g[:, self.su]
-        q[:, self.ni :] = h[:, self.sx]
+        q = np.zeros(self.qp.n)
+        qs = q[: self.N * self.nb].reshape(self.N, self.nb)
+        qs[:, : self.ni] = g[:, self.su]
+        qs[:, self.ni :] = h[:, self.sx]
         A_values = [
             self._eye_vals,
             -At[1:, self._ar, self._ac].ravel(),
             -Bt[:, self._br, self._bc].ravel(),
-            self._box_vals,
         ]
+        if self.lift_rank:
+            L = np.zeros((self.N, self.ni, self.lift_rank)) if lift is None else lift[:, self.su]
+            A_values += [self._w_vals, -L.reshape(-1, self.lift_rank).T.ravel()]
+        A_values.append(self._box_vals)
         b = [self._b_eq, hi[:, self.su].ravel(), -lo[:, self.su].ravel()]
         if self.n_keep_out:
             A_values.append(-ko_normals[:, :, self.sx[self._pos_local]].ravel())
             b.append(ko_rhs.ravel())
+        if self.rate_limits:
+            A_values.append(self._rate_vals)
+            b += [rate_hi[:, self.su].ravel(), -rate_lo[:, self.su].ravel()]
+        if self.n_soft:
+            sg = self._soft_global
+            A_values.append(self._soft_vals)
+            b += [soft_hi[:, sg].ravel(), -soft_lo[:, sg].ravel(), np.zeros(self.N * self.n_soft)]
+            q[self.N * self.nb + self.lift_rank :] = np.tile(soft_weight[sg], self.N)
         if not q.any() and all(np.all(bi >= 0.0) for bi in b[1:]):
             # z = 0 is feasible and P is PSD: 0 is optimal (an axis nothing drives stays
             # exactly at zero instead of at an interior-point approximation of it)
             zero = QPResult(np.zeros(self.qp.n), clarabel.SolverStatus.Solved, True, 0, 0.0, 0.0)
             return zero, np.zeros((self.N, self.ni))
-        res = self.qp.solve(P_values, q.ravel(), np.concatenate(A_values), np.concatenate(b))
+        res = self.qp.solve(P_values, q, np.concatenate(A_values), np.concatenate(b))
         if not res.ok:
             return res, None
-        return res, res.z.reshape(self.N, self.nb)[:, : self.ni]
+        return res, res.z[: self.N * self.nb].reshape(self.N, self.nb)[:, : self.ni]

@@ -31,7 +31,7 @@ from typing import TYPE_CHECKING
 
 import numpy as np
 
-from fimrs._core import NumericalError
+from fimrs._core import NumericalError, info_gauss_newton
 
 if TYPE_CHECKING:  # pragma: no cover
     from fimrs.nmpc import NMPC
@@ -83,6 +83,7 @@ class SQPState:
     qp_iterations: int = 0
     last_chi: float = math.inf
     qp_data: tuple | None = None
+    lift: np.ndarray | None = None
     crossed: bool = False
     timing: dict[str, float] = field(
         default_factory=lambda: {
@@ -157,7 +158,11 @@ class SQP:
         t0 = time.perf_counter()
         try:
             s.roll = m.rollout(self.x, s.it.U, self.theta, p.dt, p.substeps)
-            if self.gamma > 0:
+            s.lift = None
+            if self.gamma > 0 and self.planner.lift_rank:
+                g, s.lift = self.gauss_newton(s.it.U)
+                s.g_info = self.gamma * g
+            elif self.gamma > 0:
                 _, g = p.information(self.x, s.it.U, self.theta, self.prior, gradient=True)
                 s.g_info = self.gamma * g
             else:
@@ -169,11 +174,33 @@ class SQP:
         s.fresh = True
         return True
 
+    def gauss_newton(self, U: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """Gradient of ``Σ crit`` and a rank-``r`` factor ``L`` of ``γ``'s GN Hessian.
+
+        ``Σ tr(F̃_i⁻¹) = |r|²`` with ``r`` the stacked ``vech(L_i⁻¹)`` residuals
+        (:func:`fimrs.info_gauss_newton`); the Gauss-Newton Hessian of ``γ |r|²`` is
+        ``2γ JᵀJ``, truncated to its ``r`` leading directions by a randomized range
+        finder (``J`` is low-rank: a few directions carry 99% of its trace on the paper's
+        problems). Returns ``(gradient (N, nu), L (N, nu, r))`` with ``L Lᵀ ≈ 2γ JᵀJ``.
+        """
+        p, r = self.problem, self.planner.lift_rank
+        _, grad, _, J = info_gauss_newton(
+            p.model, self.x, U, self.theta, p.dt, p.Sigma, self.prior, p.accumulate,
+            p.substeps, weights=p.weight, scale=p.scale_for(self.theta), mask=p.info_mask,
+        )  # fmt: skip
+        rng = np.random.default_rng(0)
+        Y = J @ rng.standard_normal((J.shape[1], r + 5))
+        Qy, _ = np.linalg.qr(J.T @ (J @ (J.T @ Y)))  # one power iteration, (N·nu, r+5)
+        _, sv, Vt = np.linalg.svd(J @ Qy, full_matrices=False)
+        V = Qy @ Vt.T[:, :r]
+        L = V * (np.sqrt(2.0 * self.gamma) * sv[:r])
+        return grad, L.reshape(U.shape[0], U.shape[1], r)
+
     def propose(self, s: SQPState) -> Proposal | None:
         """Solve the QP at the current linearization; ``None`` if the QP failed."""
         pl = self.planner
         t1 = time.perf_counter()
-        data = s.qp_data = pl._qp_data(s.roll, s.it.U, s.g_info, s.rho, s.trust)
+        data = s.qp_data = pl._qp_data(s.roll, s.it.U, s.g_info, s.rho, s.trust, s.lift)
         t2 = time.perf_counter()
         s.timing["qp_assembly"] += t2 - t1
         dU, value, its, ok = pl._solve_qps(data, s.it.U)
@@ -213,7 +240,8 @@ class SQP:
             # the smallest amplitude that lowers J: escape the stationary point without
             # jumping into a far basin
             for a in PROBE_STEPS:
-                trial = self.evaluate(p.clip(s.it.U + p.probe(idle, a * pl.excitation)))
+                Ut = p.rate_feasible(s.it.U + p.probe(idle, a * pl.excitation), pl._u_prev)
+                trial = self.evaluate(Ut)
                 if (
                     trial is not None
                     and trial.viol <= max(viol, self.viol_tol)

@@ -96,7 +96,7 @@ def linearization(nmpc: fimrs.NMPC, x0, theta, seed: int):
 def qp_data(py: fimrs.NMPC, x0, theta, seed: int, rho: float = 1.0, trust: float = 1.0):
     """The QP arrays assembled in Python at a random input guess: ``(U, data)``."""
     roll, U, g = linearization(py, x0, theta, seed)
-    return U, py._qp_data(roll, U, g, rho, trust)
+    return U, py._qp_data(roll, U, g, rho, trust)[:10]  # the arrays the stage takes
 
 
 def subproblem(case: str, seed: int = 0):
@@ -139,7 +139,7 @@ def test_rust_assembly_matches_python(case):
     )
     for seed, (rho, trust) in enumerate([(1.0, 1.0), (0.3, 0.5), (3.0, 0.2)]):
         roll, U, g = linearization(py, x0, theta, seed)
-        data = py._qp_data(roll, U, g, rho, trust)
+        data = py._qp_data(roll, U, g, rho, trust)[:10]
         rust._stage.assemble(roll.x, roll.A, roll.B, U, g, rho, trust)
         for name, got, want in zip(NAMES, rust._stage.assembled, data, strict=True):
             if want is None:
