@@ -252,7 +252,7 @@ class NMPC:
         ``vech(L_i⁻¹)`` (``F̃_i = L_i L_iᵀ``, :func:`fimrs.info_gauss_newton`), truncated to
         rank 10 and lifted into the QP (one coupled QP, numpy backend).
     du_max : array_like or float, optional
-        Input-rate limits ``|u_k − u_{k−1}| <= du_max`` per interval (hard; the initial
+        Input-rate limits ``|u_k − u_{k−1}| <= du_max`` per interval (hard, to the QP tolerance; the initial
         guess is made to satisfy them, so every QP is feasible), with ``u_{−1}`` the
         input applied before the solve (see :meth:`solve`).
     x_max : array_like, shape (nx,), optional

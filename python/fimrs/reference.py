@@ -104,8 +104,9 @@ class CasadiNMPC:
     warm_duals : bool, optional
         Warm-start IPOPT's multipliers too (shifted like the inputs), with
         ``warm_start_init_point`` and ``mu_init = 1e-4``; otherwise only the primal guess.
-    attitude_error, globalize :
-        As in :class:`fimrs.NMPC` (the same error map and initialization strategy).
+    attitude_error, du_max, x_max, soft_weight, globalize :
+        As in :class:`fimrs.NMPC` (the same error map, rate limits, soft state bounds
+        with slacks, and initialization strategy).
     **_ignored :
         The SQP's algorithm options (``qp_tol``, ``rho``, ``excitation``, ...) are
         accepted and ignored, so that one set of keyword arguments builds either planner.
@@ -139,6 +140,9 @@ class CasadiNMPC:
         ipopt_options: dict[str, Any] | None = None,
         warm_duals: bool = True,
         attitude_error: str = "rotvec",
+        du_max=None,
+        x_max=None,
+        soft_weight: float = 1e3,
         globalize: bool = True,
         **_ignored: Any,
     ) -> None:
@@ -164,6 +168,9 @@ class CasadiNMPC:
             info_scale=info_scale,
             info_mask=info_mask,
             attitude_error=attitude_error,
+            du_max=du_max,
+            x_max=x_max,
+            soft_weight=soft_weight,
         )
         if criterion == "E":
             raise fail("criterion", "'A' or 'D' for the casadi reference", "'E'")
@@ -176,6 +183,7 @@ class CasadiNMPC:
         self.time_limit = time_limit
         self.ipopt_options = dict(ipopt_options or {})
         self.warm_duals = bool(warm_duals)
+        self._u_prev: np.ndarray | None = None
         self.globalize = bool(globalize)
         self._warm: tuple[float, np.ndarray] | None = None
         self._build()
@@ -299,30 +307,44 @@ class CasadiNMPC:
         F0 = ca.SX.sym("F0", nf)
         gam = ca.SX.sym("gamma")
         D = ca.SX.sym("D", nth)
-        par = ca.vertcat(x0, th, F0, gam, D)
-        # variables, stage-interleaved: [u_k, x_{k+1}, φ_{k+1}, F_{k+1}]
-        nb = nu + nx + nphi + nf
+        u_prev = ca.SX.sym("u_prev", nu)
+        par = ca.vertcat(x0, th, F0, gam, D, u_prev)
+        # variables, stage-interleaved: [u_k, x_{k+1}, φ_{k+1}, F_{k+1}, s_{k+1}] with s
+        # the slacks of the soft state bounds
+        soft = p.soft
+        nsb = 0 if soft is None else soft.index.size
+        nrate = 0 if p.du_max is None else nu
+        nb = nu + nx + nphi + nf + nsb
         w = ca.SX.sym("w", N * nb)
         Q, R = ca.DM(p.Q), ca.DM(p.R)
         QN = None if p.Q_terminal is None else ca.DM(p.Q_terminal)
         J_track = 0
         J_info = 0
         g = []
-        x_prev, phi_prev, F_prev = x0, ca.SX.zeros(nphi), F0
+        x_prev, phi_prev, F_prev, u_last = x0, ca.SX.zeros(nphi), F0, u_prev
         for k in range(N):
             o = k * nb
             u = w[o : o + nu]
             x = w[o + nu : o + nu + nx]
             ph = w[o + nu + nx : o + nu + nx + nphi]
-            F = w[o + nu + nx + nphi : o + nb]
+            F = w[o + nu + nx + nphi : o + nb - nsb]
+            sl = w[o + nb - nsb : o + nb]
             g.append(x - self._f_step(x_prev, u, th))
             g.append(ph - self._f_phi(x_prev, u, th, phi_prev))
             g.append(F - F_prev - self._f_inc(ph))
             for ko in p.keep_out:
                 d = x[p.pos] - ca.DM(ko.center)
                 g.append(ca.dot(d, d) - ko.radius**2)
+            if nrate:
+                g.append(u - u_last)
+            if nsb:  # |x_i| <= bound + s_i, s >= 0 (exact L1 penalty)
+                xi = x[[int(i) for i in soft.index]]
+                g.append(xi - sl)
+                g.append(xi + sl)
+                J_track += soft.weight * ca.sum1(sl)
             e = self._f_err(x)
             J_track += ca.bilin(Q, e, e) + ca.bilin(R, u, u)
+            u_last = u
             if p.accumulate == "sum" or k == N - 1:
                 J_info += self._f_crit(F, D)
             x_prev, phi_prev, F_prev = x, ph, F
@@ -332,16 +354,25 @@ class CasadiNMPC:
         J = J_track + gam * J_info
         g = ca.vertcat(*g)
         n_ko = len(p.keep_out)
-        ng_stage = nx + nphi + nf + n_ko
+        ng_stage = nx + nphi + nf + n_ko + nrate + 2 * nsb
         lbg = np.zeros((N, ng_stage))
         ubg = np.zeros((N, ng_stage))
-        if n_ko:
-            ubg[:, nx + nphi + nf :] = np.inf
+        o = nx + nphi + nf
+        ubg[:, o : o + n_ko] = np.inf
+        o += n_ko
+        if nrate:
+            lbg[:, o : o + nu], ubg[:, o : o + nu] = -p.du_max, p.du_max
+            o += nu
+        if nsb:
+            lbg[:, o : o + nsb], ubg[:, o : o + nsb] = -np.inf, soft.bound
+            lbg[:, o + nsb : o + 2 * nsb], ubg[:, o + nsb : o + 2 * nsb] = -soft.bound, np.inf
+        self._rate_rows = nx + nphi + nf + n_ko  # first rate row of a stage
         self._lbg, self._ubg = lbg.ravel(), ubg.ravel()
         lbx = np.full((N, nb), -np.inf)
         ubx = np.full((N, nb), np.inf)
         lbx[:, :nu] = p.u_min
         ubx[:, :nu] = p.u_max
+        lbx[:, nb - nsb :] = 0.0
         self._lbx, self._ubx = lbx.ravel(), ubx.ravel()
         self._nb = nb
         opts: dict[str, Any] = {
@@ -390,12 +421,20 @@ class CasadiNMPC:
         return out.ravel()
 
     # ------------------------------------------------------------------ helpers
-    def _params(self, x, theta, prior, gamma) -> np.ndarray:
+    def _soft_slacks(self, X: np.ndarray) -> np.ndarray:
+        """The optimal slacks ``max(0, |x_i| − bound_i)`` of the nodes ``X (N, nx)``."""
+        sb = self.problem.soft
+        if sb is None:
+            return np.zeros((X.shape[0], 0))
+        return np.maximum(np.abs(X[:, sb.index]) - sb.bound, 0.0)
+
+    def _params(self, x, theta, prior, gamma, u_prev=None) -> np.ndarray:
         nth = self.problem.model.ntheta
         iu = np.triu_indices(nth)
         D = self.problem.scale_for(theta)
         D = np.ones(nth) if D is None else np.asarray(D, dtype=float)
-        return np.concatenate([x, theta, prior[iu] / self._f_s, [gamma], D])
+        up = np.zeros(self.problem.model.nu) if u_prev is None else u_prev
+        return np.concatenate([x, theta, prior[iu] / self._f_s, [gamma], D, up])
 
     def _lift(self, x, U, theta, prior) -> np.ndarray:
         """The variable vector of inputs ``U`` and their Rust rollout (consistent start)."""
@@ -405,7 +444,8 @@ class CasadiNMPC:
         F = fisher_information(roll, p.Sigma, prior, weights=p.weight)
         iu = np.triu_indices(m.ntheta)
         Fv = F[:, iu[0], iu[1]] / self._f_s
-        w = np.concatenate([U, roll.x[1:], roll.phi[1:][:, self._phi_mask], Fv], axis=1)
+        S = self._soft_slacks(roll.x[1:])
+        w = np.concatenate([U, roll.x[1:], roll.phi[1:][:, self._phi_mask], Fv, S], axis=1)
         return w.ravel()
 
     def reset(self) -> None:
@@ -413,7 +453,7 @@ class CasadiNMPC:
         self._warm = None
 
     # ------------------------------------------------------------------ API
-    def solve(self, x, theta, P_theta, t: float, *, u_guess=None) -> Plan:
+    def solve(self, x, theta, P_theta, t: float, *, u_guess=None, u_prev=None) -> Plan:
         """Solve the NLP with IPOPT; the same signature and result as :meth:`fimrs.NMPC.solve`.
 
         The same initialization strategy as :class:`fimrs.NMPC`: on a cold start with
@@ -433,6 +473,12 @@ class CasadiNMPC:
         else:
             U0 = p.initial_guess(t, None if self._warm is None else self._warm[:2])
         k = None if self._warm is None else p.elapsed_intervals(t, self._warm[0])
+        if u_prev is not None:
+            u_prev = p.clip(np.asarray(u_prev, dtype=float).reshape(p.model.nu))
+        elif k == 1:
+            u_prev = self._warm[1][0].copy()
+        self._u_prev = u_prev
+        U0 = p.rate_feasible(U0, u_prev)
         shift = (
             k if (u_guess is None and self.warm_duals and k is not None and 0 <= k <= p.N) else None
         )
@@ -475,9 +521,14 @@ class CasadiNMPC:
         Returns ``(U, status, iterations)``; ``U`` is ``U0`` if IPOPT's iterate is unusable.
         """
         p = self.problem
-        par = self._params(x, theta, prior, gamma)
+        par = self._params(x, theta, prior, gamma, self._u_prev)
         w0 = self._lift(x, U0, theta, prior)
-        args = dict(x0=w0, p=par, lbx=self._lbx, ubx=self._ubx, lbg=self._lbg, ubg=self._ubg)
+        lbg, ubg = self._lbg, self._ubg
+        if p.du_max is not None and self._u_prev is None:  # no limit on u_0
+            lbg, ubg = lbg.copy(), ubg.copy()
+            r = self._rate_rows
+            lbg[r : r + p.model.nu], ubg[r : r + p.model.nu] = -np.inf, np.inf
+        args = dict(x0=w0, p=par, lbx=self._lbx, ubx=self._ubx, lbg=lbg, ubg=ubg)
         solver = self._solver
         if shift is not None:
             # shift the multipliers with the primal guess (stage-ordered vectors)
@@ -520,7 +571,7 @@ class CasadiNMPC:
             xn = np.asarray(self._f_step(xk, U[k], theta)).ravel()
             phn = np.asarray(self._f_phi(xk, U[k], theta, phk)).ravel()
             Fn = Fk + np.asarray(self._f_inc(phn)).ravel()
-            w[k] = np.concatenate([U[k], xn, phn, Fn])
+            w[k] = np.concatenate([U[k], xn, phn, Fn, self._soft_slacks(xn[None, :])[0]])
             xk, phk, Fk = xn, phn, Fn
         track, info = self._f_parts(w.ravel(), self._params(x, theta, prior, gamma))
         track, info = float(track), float(info)

@@ -248,3 +248,57 @@ def test_crossing_the_attitude_cut_is_detected():
         Xt[2, 3:7] *= -1.0
     Xt[2, 3:7] *= np.sign(Xt[2, 5] * X[2, 5])  # continuous path: keep q_z's sign
     assert sqp.crosses_cut(X, Xt)
+
+
+# ---------------------------------------------------------------------------- constraints
+SOFT_RB6 = np.r_[np.full(7, np.inf), np.full(6, 0.05)]  # |v_i|, |ω_i| <= 0.05
+
+
+@pytest.mark.parametrize(
+    "extra", [{"du_max": 0.1}, {"x_max": SOFT_RB6}], ids=["rate-limits", "soft-bounds"]
+)
+def test_rate_limits_and_soft_bounds_reach_ipopt(extra):
+    model = fimrs.RigidBody6()
+    kw = rb6_setup(fimrs.gamma.paper(20.0), horizon=25, **extra)
+    plan = fimrs.NMPC(model, **kw).solve(rb6_start(), THETA0_6, 9 * np.eye(4), t=0.0)
+    ref_planner = CasadiNMPC(model, **kw)
+    ref = ref_planner.solve(rb6_start(), THETA0_6, 9 * np.eye(4), t=0.0)
+    assert plan.cost <= 1.01 * ref.cost
+    # casadi's evaluation of fimrs's plan (slacks, penalty) agrees with fimrs's cost
+    J = ref_planner.evaluate(rb6_start(), THETA0_6, 9 * np.eye(4), plan.u, t=0.0)[0]
+    assert J == pytest.approx(plan.cost, rel=1e-9)
+    if "du_max" in extra:
+        assert np.abs(np.diff(plan.u, axis=0)).max() <= 0.1 + 1e-6
+    else:  # the bounds hold exactly here (the penalty is exact)
+        assert np.abs(plan.x[1:, 7:]).max() <= 0.05 + 1e-6
+
+
+def test_rate_limit_applies_from_the_previous_input():
+    model = fimrs.RigidBody6()
+    nmpc = fimrs.NMPC(model, **rb6_setup(0.0, horizon=15, du_max=0.05))
+    first = nmpc.solve(rb6_start(), THETA0_6, np.eye(4), t=0.0)
+    x1 = model.step(rb6_start(), first.u0, THETA0_6, 1.0)
+    nxt = nmpc.solve(x1, THETA0_6, np.eye(4), t=1.0)  # u_prev defaults to first.u0
+    assert np.abs(nxt.u[0] - first.u0).max() <= 0.05 + 1e-6  # to the QP tolerance
+    other = nmpc.solve(x1, THETA0_6, np.eye(4), t=2.0, u_prev=np.zeros(6))
+    assert np.abs(other.u[0]).max() <= 0.05 + 1e-6
+    with pytest.raises(ValueError, match="du_max"):
+        fimrs.NMPC(model, **rb6_setup(0.0, horizon=5, du_max=-1.0))
+    with pytest.raises(ValueError, match="x_max"):
+        fimrs.NMPC(model, **rb6_setup(0.0, horizon=5, x_max=np.ones(5)))
+    with pytest.raises(ValueError, match="quaternion"):
+        fimrs.NMPC(model, **rb6_setup(0.0, horizon=5, x_max=np.r_[np.inf, 1, 1, 1, np.ones(9)]))
+
+
+def test_gauss_newton_curvature_reaches_the_same_optimum():
+    model = fimrs.Planar3()
+    kw = planar_setup(fimrs.gamma.constant(1.0), horizon=20)
+    x = np.array([1.0, -0.5, 0.3, 0.0, 0.0, 0.0])
+    a = fimrs.NMPC(model, **kw).solve(x, np.array([12.0, 13.0]), np.eye(2), t=0.0)
+    b = fimrs.NMPC(model, hessian="gauss-newton", **kw).solve(
+        x, np.array([12.0, 13.0]), np.eye(2), t=0.0
+    )
+    assert b.status == Status.CONVERGED
+    assert b.cost == pytest.approx(a.cost, rel=1e-2)
+    with pytest.raises(ValueError, match="hessian"):
+        fimrs.NMPC(model, hessian="gauss-newton", **planar_setup(1.0, criterion="D"))
