@@ -252,9 +252,9 @@ class NMPC:
         ``vech(L_i⁻¹)`` (``F̃_i = L_i L_iᵀ``, :func:`fimrs.info_gauss_newton`), truncated to
         rank 10 and lifted into the QP (one coupled QP, numpy backend).
     du_max : array_like or float, optional
-        Input-rate limits ``|u_k − u_{k−1}| <= du_max`` per interval (hard, to the QP tolerance; the initial
-        guess is made to satisfy them, so every QP is feasible), with ``u_{−1}`` the
-        input applied before the solve (see :meth:`solve`).
+        Input-rate limits ``|u_k − u_{k−1}| <= du_max`` per interval (hard, to the QP
+        tolerance; the initial guess is made to satisfy them, so every QP is feasible),
+        with ``u_{−1}`` the input applied before the solve (see :meth:`solve`).
     x_max : array_like, shape (nx,), optional
         Soft bounds ``|x_{k,i}| <= x_max[i]`` on the nodes (``inf``: none; not on the
         quaternion), e.g. speed and rate limits, with the exact L1 penalty
