@@ -133,6 +133,8 @@ class _Warm:
     J: float
     rho: float
     trust: float
+    X: np.ndarray | None = None  # predicted states of the plan
+    qp: tuple | None = None  # (H, Hu, At, Bt) of its last linearization
 
 
 #: Models of the information term's curvature in the QP.
@@ -141,6 +143,26 @@ HESSIANS = ("proximal", "gauss-newton")
 GN_RANK = 10
 #: Input trust region of a cold start, as a fraction of the input range.
 COLD_TRUST = 0.1
+
+
+def lqr_gains(H: np.ndarray, Hu: np.ndarray, At: np.ndarray, Bt: np.ndarray) -> np.ndarray:
+    """Feedback gains ``K_k`` (``δu_k = K_k δx_k``) of the QP's unconstrained model.
+
+    Backward Riccati recursion on ``Σ ½ δx_kᵀ H_k δx_k + ½ δu_kᵀ H_u δu_k`` subject to
+    ``δx_{k+1} = Ã_k δx_k + B̃_k δu_k`` (``H[k]`` weighs ``δx_{k+1}``); shape ``(N, nu, ne)``.
+    """
+    N = len(At)
+    S = H[-1].copy()
+    K = np.empty((N, Bt.shape[2], At.shape[1]))
+    for k in range(N - 1, -1, -1):
+        SB = S @ Bt[k]
+        Quu = Hu + Bt[k].T @ SB
+        Qux = SB.T @ At[k]
+        K[k] = -np.linalg.solve(Quu, Qux)
+        if k:
+            S = H[k - 1] + At[k].T @ S @ At[k] + Qux.T @ K[k]
+            S = 0.5 * (S + S.T)
+    return K
 
 
 def _components(n: int, edges: Sequence[tuple[int, int]]) -> list[np.ndarray]:
@@ -293,7 +315,10 @@ class NMPC:
     the first Gauss-Newton step cannot spin the body into a far basin. Together with the
     geodesic attitude error, a plan from a large attitude error does not go round the
     long way. In ``"rti"`` mode the cold (first) call is a full globalized solve; every
-    later call is one QP step, unless the problem changed. The test is on the cost the
+    later call is one QP step, unless the problem changed, and never a step that
+    carries a node across the attitude cut (with a wrong model, a single step from the
+    shifted plan otherwise left a full turn in the plan that the following steps kept and
+    eventually flew: excursions of 50-100° every 40 s at the goal). The test is on the cost the
     warm-started SQP reaches, not on the cost of the shifted guess: with a poor
     estimate, the shifted open-loop plan from the true state costs tens of times its
     prediction on every step of the paper's loop, yet it is usually a good start.
@@ -591,14 +616,19 @@ class NMPC:
             U0 = self._inputs_tracking(x, theta, prior, x_guess, U0, deadline)
             rho, trust = self.rho0, 1.0
         U0 = p.rate_feasible(U0, self._u_prev)
-        main = SQP(self, x, theta, prior, gamma, deadline)
-        state = main.start(U0, rho, trust)
-        if state is None:  # the guess itself overflows the dynamics or the FIM
-            return self._failed_plan(x, theta, U0, gamma, t, t_start)
         cold = (self._warm is None and u_guess is None) or x_guess is not None
         poor = self._changed and self._warm is not None
         full = self.mode == "sqp" or cold or poor
         self._changed = False
+        # a real-time step never carries a node across the 180° attitude cut: the next
+        # single steps could not remove the turn it would leave in the plan
+        main = SQP(self, x, theta, prior, gamma, deadline, cut_guard=not full)
+        state = main.start(U0, rho, trust)
+        if state is not None and not full and self._drifted(state.it.X, t):
+            U0 = self._feedback_shift(x, theta, t)
+            state = main.start(U0, rho, trust)
+        if state is None:  # the guess itself overflows the dynamics or the FIM
+            return self._failed_plan(x, theta, U0, gamma, t, t_start)
         best = main.run(state, self.max_iter if full else 1)
         if self.mode == "rti" and not full and best.status == "max_iter":
             best.status = Status.RTI.value
@@ -610,8 +640,52 @@ class NMPC:
         )
         if self.globalize and gamma > 0 and (cold or poor):
             best = self._better(best, self._homotopy(x, theta, prior, gamma, U0, deadline))
-        self._warm = _Warm(float(t), best.it.U.copy(), best.it.J, best.rho, best.trust)
+        qp = None if best.qp_data is None else tuple(best.qp_data[i] for i in (0, 2, 4, 5))
+        self._warm = _Warm(
+            float(t), best.it.U.copy(), best.it.J, best.rho, best.trust, best.it.X, qp
+        )
         return self._plan(best, gamma, t_start)
+
+    def _drifted(self, X: np.ndarray, t: float) -> bool:
+        """The shifted warm start's rollout crosses the attitude cut where its plan did not.
+
+        With a wrong model the open-loop tail of the shifted plan drifts from the state
+        the robot actually reached, and it can go round through 180° of attitude error.
+        """
+        w, p = self._warm, self.problem
+        k = p.elapsed_intervals(t, w.t)
+        if w.X is None or w.qp is None or p.attitude_cut_side(X[1:]) is None:
+            return False
+        if not 0 < k < p.N:
+            return False
+        g, n = p.node_targets(), p.N - k
+
+        def side(Xn, targets):
+            return es.error_quaternion_scalar(Xn, targets)
+
+        before, after = side(w.X[k + 1 :], g[:n]), side(X[1 : n + 1], g[:n])
+        return bool(np.any(before * after < 0) or np.any(side(X[n + 1 :], g[n:]) < 0))
+
+    def _feedback_shift(self, x, theta, t: float) -> np.ndarray:
+        """The shifted plan flown closed loop about its predicted states.
+
+        ``u_j = clip(u_j + K_j (x_j ⊖ x̂_j))``, with ``K`` the LQR gains of the plan's
+        last QP (its Gauss-Newton tracking Hessians and linear dynamics, shifted like the
+        inputs) and ``x̂`` the plan's predicted states: the warm start then stays near the
+        plan instead of drifting open loop.
+        """
+        p, m, w = self.problem, self.problem.model, self._warm
+        k = p.elapsed_intervals(t, w.t)
+        U = p.shifted(w.U, k)
+        H, Hu, At, Bt = (np.concatenate([a[k:], np.repeat(a[-1:], k, axis=0)]) for a in w.qp)
+        K = lqr_gains(H, Hu, At, Bt)
+        Xref = np.concatenate([w.X[k:], np.repeat(w.X[-1:], k, axis=0)])
+        xj = np.asarray(x, dtype=float)
+        for j in range(p.N):
+            d = es.tangent_difference(m, xj[None, :], Xref[j][None, :])[0]
+            U[j] = np.clip(U[j] + K[j] @ d, p.u_min, p.u_max)
+            xj = np.asarray(m.step(xj, U[j], theta, p.dt, p.substeps, renormalize=True))
+        return p.rate_feasible(U, self._u_prev)
 
     def _previous_input(self, t: float, u_prev) -> np.ndarray | None:
         p = self.problem

@@ -302,3 +302,12 @@ def test_gauss_newton_curvature_reaches_the_same_optimum():
     assert b.cost == pytest.approx(a.cost, rel=1e-2)
     with pytest.raises(ValueError, match="hessian"):
         fimrs.NMPC(model, hessian="gauss-newton", **planar_setup(1.0, criterion="D"))
+
+
+def test_rti_with_a_wrong_model_stays_at_the_goal():
+    """Frozen wrong model, γ = 0: the shifted open-loop plan drifts through 180° of attitude
+    error; RTI must not keep (and later fly) that turn. The robot settles and stays."""
+    sc = fimrs.load_scenario("paper-6dof").updated({"t_final": 60.0})
+    r = fimrs.simulate(sc, info=False, update=False, seed=0)
+    att = r.errors["attitude_deg"]
+    assert att[r.t >= 20.0].max() < 1.0
