@@ -319,6 +319,15 @@ class QpStage:
         Clarabel's gap, feasibility and KKT-ratio tolerance.
     max_iter : int, optional
         Clarabel's iteration cap.
+    lift_rank : int, optional
+        Rank ``r`` of a low-rank input Hessian ``L Lᵀ`` lifted as ``w = Lᵀ δU`` (``r``
+        variables after the stage variables, ``r`` equality rows after the dynamics).
+    rate_limits : bool, optional
+        Rows ``rate_lo_k <= δu_k − δu_{k−1} <= rate_hi_k`` after the keep-out rows.
+    soft : array_like of int, optional
+        Soft-bounded error-state indices: slacks ``s >= 0`` with the linear cost
+        ``soft_weight`` and rows ``δx − s <= soft_hi``, ``−δx − s <= −soft_lo``,
+        ``−s <= 0`` after the rate rows (the layout of :class:`fimrs.qp.HorizonQP`).
     """
 
     def __new__(
@@ -334,6 +343,9 @@ class QpStage:
         *,
         tol: float = 1e-06,
         max_iter: int = 100,
+        lift_rank: int = 0,
+        rate_limits: bool = False,
+        soft: ArrayLike | None = None,
     ) -> Self: ...
     def solve(
         self,
@@ -347,6 +359,12 @@ class QpStage:
         hi: ArrayLike,
         ko_normals: ArrayLike | None = None,
         ko_rhs: ArrayLike | None = None,
+        lift: ArrayLike | None = None,
+        rate_lo: ArrayLike | None = None,
+        rate_hi: ArrayLike | None = None,
+        soft_lo: ArrayLike | None = None,
+        soft_hi: ArrayLike | None = None,
+        soft_weight: ArrayLike | None = None,
     ) -> tuple[NDArray[np.float64], float, int, bool, str]:
         """Solve every group: ``(dU (N, nu), objective, IPM iterations, ok, status)``.
 
@@ -368,6 +386,14 @@ class QpStage:
             Keep-out normals (required when ``n_keep_out > 0``).
         ko_rhs : ndarray, shape (S, N), optional
             Keep-out offsets.
+        lift : ndarray, shape (N, nu, r), optional
+            Factor ``L`` of the lifted input Hessian (absent: zero).
+        rate_lo, rate_hi : ndarray, shape (N, nu), optional
+            Bounds of ``δu_k − δu_{k−1}`` (required with ``rate_limits``).
+        soft_lo, soft_hi : ndarray, shape (N, ne), optional
+            Soft bounds of ``δx_k`` (required with ``soft``).
+        soft_weight : ndarray, shape (ne,), optional
+            Penalty per soft-bounded error state (required with ``soft``).
 
         Returns
         -------
@@ -457,6 +483,12 @@ class QpStage:
     def nu(self) -> int: ...
     @property
     def n_keep_out(self) -> int: ...
+    @property
+    def lift_rank(self) -> int: ...
+    @property
+    def rate_limits(self) -> bool: ...
+    @property
+    def soft(self) -> NDArray[np.int64]: ...
     @property
     def sizes(self) -> list[tuple[int, int]]:
         """``(variables, constraint rows)`` of every group's QP."""

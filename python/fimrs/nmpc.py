@@ -414,9 +414,7 @@ class NMPC:
         # the Gauss-Newton model couples every input: one QP, lifted, numpy backend
         self.lift_rank = GN_RANK if hessian == "gauss-newton" else 0
         if self.lift_rank:
-            self.decouple, qp_backend = False, "python"
-        if self.problem.du_max is not None or self.problem.soft is not None:
-            qp_backend = "python"  # the Rust stage has no rate or soft-bound rows yet
+            self.decouple = False
         self.qp_backend = qp_backend
         self._u_prev: np.ndarray | None = None
         self._groups = self._build_groups()
@@ -461,7 +459,15 @@ class NMPC:
         pats = (H_pat, R_pat, A_pat, B_pat, p.pos, len(p.keep_out))
         self._stage = None
         if self.qp_backend == "rust":
-            self._stage = QpStage(p.N, defs, *pats, tol=self.qp_tol)
+            self._stage = QpStage(
+                p.N,
+                defs,
+                *pats,
+                tol=self.qp_tol,
+                lift_rank=self.lift_rank,
+                rate_limits=p.du_max is not None,
+                soft=None if p.soft is None else p.soft.tangent,
+            )  # fmt: skip
             return [_Group(sx, su) for sx, su in defs]
         return [
             HorizonQP(
@@ -785,7 +791,7 @@ class NMPC:
     def _solve_qps(self, qp_data, U: np.ndarray):
         """Solve every group's QP: ``(δU, model value, IPM iterations, ok)``."""
         if self._stage is not None:
-            dU, value, its, ok, _ = self._stage.solve(*qp_data[:10])  # no extra rows
+            dU, value, its, ok, _ = self._stage.solve(*qp_data)
             return dU, value, its, ok
         dU = np.zeros_like(U)
         value = 0.0

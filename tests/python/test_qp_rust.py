@@ -271,3 +271,159 @@ def test_construction_errors():
             1.0,
             1.0,
         )
+
+
+# ------------------------------------------------------------------ optional QP blocks
+X_MAX = {
+    "paper-6dof": np.r_[np.full(7, np.inf), np.full(6, 0.05)],
+    "rb6-body-keep-out": np.r_[np.full(7, np.inf), np.full(6, 0.05)],
+    "planar3-keep-out": np.r_[np.inf, np.inf, np.inf, 0.05, 0.05, 0.05],
+}
+BLOCKS = {
+    "lift": dict(hessian="gauss-newton"),
+    "rate": dict(du_max=0.1),
+    "soft": dict(x_max=None),  # filled per case
+    "all": dict(hessian="gauss-newton", du_max=0.1, x_max=None),
+}
+
+
+def block_options(case: str, block: str) -> dict:
+    extra = dict(BLOCKS[block])
+    if "x_max" in extra:
+        extra["x_max"] = X_MAX[case]
+    return extra
+
+
+def block_data(py: fimrs.NMPC, x0, theta, seed: int, rho: float, trust: float):
+    """The 16 QP arrays at a random guess, with a random lift when the NMPC lifts."""
+    roll, U, g = linearization(py, x0, theta, seed)
+    lift = None
+    if py.lift_rank:
+        rng = np.random.default_rng(100 + seed)
+        lift = 0.3 * rng.standard_normal((*U.shape, py.lift_rank))
+    return U, py._qp_data(roll, U, g, rho, trust, lift)
+
+
+@pytest.mark.parametrize("block", sorted(BLOCKS))
+@pytest.mark.parametrize("case", sorted(CASES))
+def test_rust_stage_matches_python_groups_with_blocks(case, block):
+    rust, py, x0, theta = planners(case, **block_options(case, block))
+    assert rust.qp_backend == "rust" and py.qp_backend == "python"
+    assert [(a.tolist(), b.tolist()) for a, b in rust.groups] == [
+        (a.tolist(), b.tolist()) for a, b in py.groups
+    ]
+    assert rust._stage.sizes == [(g.qp.n, g.qp.n_eq + g.qp.n_in) for g in py._groups]
+    for seed, (rho, trust) in enumerate([(1.0, 1.0), (0.3, 0.5), (3.0, 0.5)]):
+        U, data = block_data(py, x0, theta, seed, rho, trust)
+        assert len(data) == 16
+        if block in ("rate", "all"):
+            assert data[11] is not None
+        if block in ("soft", "all"):
+            assert data[13] is not None
+        dU, value, its, ok, status = rust._stage.solve(*data)
+        dU_py, value_py, its_py, ok_py = py._solve_qps(data, U)
+        assert ok and ok_py and status == "Solved"
+        assert np.max(np.abs(dU)) > 1e-3
+        np.testing.assert_allclose(dU, dU_py, rtol=0, atol=1e-7)
+        assert value == pytest.approx(value_py, rel=1e-7, abs=1e-9)
+        assert its == its_py
+
+
+def test_blocks_are_active():
+    # the rate and soft rows bind at these guesses: the blocks change the step
+    base, _, x0, theta = planners("paper-6dof")
+    rust, py, _, _ = planners("paper-6dof", **block_options("paper-6dof", "all"))
+    U, data = block_data(py, x0, theta, 0, 1.0, 1.0)
+    dU = rust._stage.solve(*data)[0]
+    dU_base = base._stage.solve(*data[:10])[0]
+    assert np.max(np.abs(dU - dU_base)) > 1e-2
+    # the rate limits hold for the rates after the step (u_0 is free without u_prev)
+    rate = np.diff(U + dU, axis=0)
+    assert np.all(np.abs(rate) <= 0.1 + 1e-6)
+
+
+@pytest.mark.parametrize("case", ["paper-6dof", "planar3-keep-out"])
+def test_nmpc_plans_with_blocks_agree_between_backends(case):
+    make_model, make_setup = CASES[case]
+    model = make_model()
+    kw, x0, theta = make_setup()
+    P = np.diag(np.full(theta.size, 9.0))
+    plans = {}
+    for backend in ("rust", "python"):
+        nmpc = fimrs.NMPC(
+            model, mode="rti", qp_backend=backend, du_max=0.1, x_max=X_MAX[case], **kw
+        )
+        assert nmpc.qp_backend == backend
+        plans[backend] = [nmpc.solve(x0, theta, P, t=float(t)) for t in range(3)]
+    for a, b in zip(plans["rust"], plans["python"], strict=True):
+        assert a.status == b.status
+        assert a.qp_iterations == b.qp_iterations
+        np.testing.assert_allclose(a.u, b.u, rtol=0, atol=1e-7)
+
+
+def test_gauss_newton_plans_agree_between_backends():
+    model = fimrs.RigidBody6("inertial")
+    kw, x0, theta = rb6("inertial")
+    P = np.diag(np.full(4, 9.0))
+    plans = {}
+    for backend in ("rust", "python"):
+        nmpc = fimrs.NMPC(model, mode="rti", qp_backend=backend, hessian="gauss-newton", **kw)
+        assert nmpc.qp_backend == backend and not nmpc.decouple
+        plans[backend] = [nmpc.solve(x0, theta, P, t=float(t)) for t in range(2)]
+    for a, b in zip(plans["rust"], plans["python"], strict=True):
+        assert a.status == b.status
+        assert a.qp_iterations == b.qp_iterations
+        np.testing.assert_allclose(a.u, b.u, rtol=0, atol=1e-7)
+
+
+def test_block_shape_errors():
+    rust, py, x0, theta = planners("paper-6dof", **block_options("paper-6dof", "all"))
+    _, data = block_data(py, x0, theta, 0, 1.0, 1.0)
+    base, lift, rate_lo, rate_hi, soft_lo, soft_hi, soft_w = data[:10], *data[10:]
+    stage = rust._stage
+    assert (stage.lift_rank, stage.rate_limits) == (rust.lift_rank, True)
+    assert stage.soft.tolist() == list(range(6, 12))
+    with pytest.raises(ValueError, match=r"lift: expected shape \(40, 6, 10\), got \(40, 6, 3\)"):
+        stage.solve(*base, lift[..., :3], rate_lo, rate_hi, soft_lo, soft_hi, soft_w)
+    with pytest.raises(ValueError, match="rate_lo: required with rate_limits"):
+        stage.solve(*base, lift, None, rate_hi, soft_lo, soft_hi, soft_w)
+    with pytest.raises(ValueError, match=r"rate_hi: expected shape \(40, 6\), got \(39, 6\)"):
+        stage.solve(*base, lift, rate_lo, rate_hi[1:], soft_lo, soft_hi, soft_w)
+    with pytest.raises(ValueError, match="soft_weight: required with soft indices"):
+        stage.solve(*base, lift, rate_lo, rate_hi, soft_lo, soft_hi)
+    with pytest.raises(ValueError, match=r"soft_lo: expected shape \(40, 12\), got \(40, 6\)"):
+        stage.solve(*base, lift, rate_lo, rate_hi, soft_lo[:, 6:], soft_hi, soft_w)
+    with pytest.raises(ValueError, match=r"soft_weight: expected shape \(12,\), got \(6,\)"):
+        stage.solve(*base, lift, rate_lo, rate_hi, soft_lo, soft_hi, soft_w[6:])
+    # keywords work as positionals; the lift may be left out (then L = 0)
+    ref = stage.solve(*data)
+    kw = stage.solve(
+        *base,
+        lift=lift,
+        rate_lo=rate_lo,
+        rate_hi=rate_hi,
+        soft_lo=soft_lo,
+        soft_hi=soft_hi,
+        soft_weight=soft_w,
+    )
+    np.testing.assert_allclose(kw[0], ref[0], rtol=0, atol=1e-12)
+    assert stage.solve(*base, None, *data[11:])[3]
+    # the data of blocks a stage does not have is ignored
+    plain, _, _, _ = planners("paper-6dof")
+    np.testing.assert_allclose(
+        plain._stage.solve(*base, lift, rate_lo, rate_hi, soft_lo, soft_hi, soft_w)[0],
+        plain._stage.solve(*base)[0],
+        rtol=0,
+        atol=0,
+    )
+    with pytest.raises(ValueError, match="soft"):
+        QpStage(5, [([0], [0])], *np.eye(1, dtype=bool)[None].repeat(3, 0), [[True]], [0], soft=[3])
+
+
+def test_stage_with_blocks_does_not_assemble():
+    rust, _, _, _ = planners("paper-6dof", du_max=0.1)
+    p = rust.problem
+    with pytest.raises(ValueError, match="no lift, rate or soft blocks"):
+        rust._stage.set_objective(p.model, p.goal, p.Q, p.R, p.u_min, p.u_max)
+    with pytest.raises(ValueError, match="no lift, rate or soft blocks"):
+        rust._stage.solve_assembled()

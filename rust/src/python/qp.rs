@@ -4,8 +4,8 @@
 use super::convert::{array, read, scalar_or_vector, square, vector, FimrsError, IntoPyResult};
 use super::models::AnyModel;
 use crate::qp::{
-    ErrorKind, Linearization, Objective, Patterns, QpData, QpSettings, QpStage, StageDims,
-    StageOutcome,
+    BlockData, Blocks, ErrorKind, Linearization, Objective, Patterns, QpData, QpSettings, QpStage,
+    StageDims, StageOutcome,
 };
 use numpy::ndarray::Array2;
 use numpy::{AllowTypeChange, IntoPyArray, PyArray1, PyArray2, PyArrayLikeDyn};
@@ -96,6 +96,29 @@ fn indices(obj: &Bound<'_, PyAny>, what: &str) -> PyResult<Vec<usize>> {
     })
 }
 
+/// An optional array argument: checked against `shape` when `needed`
+/// (then it must be given), ignored otherwise.
+fn optional<'py>(
+    obj: Option<&Bound<'py, PyAny>>,
+    what: &str,
+    shape: &[usize],
+    needed: bool,
+    why: &str,
+) -> PyResult<Option<Input<'py>>> {
+    if !needed {
+        return Ok(None);
+    }
+    match given(obj) {
+        Some(o) => Input::new(o, what, shape).map(Some),
+        None => Err(FimrsError::new_err(format!("{what}: required {why}"))),
+    }
+}
+
+/// The slice of an optional input (empty when absent).
+fn opt_slice<'a>(i: &'a Option<Input<'_>>) -> &'a [f64] {
+    i.as_ref().map_or(&[], |i| i.slice())
+}
+
 /// The Python result tuple of a stage outcome.
 fn result(py: Python<'_>, n: usize, nu: usize, out: StageOutcome) -> SolveResult<'_> {
     let du = Array2::from_shape_vec((n, nu), out.du)
@@ -151,6 +174,19 @@ fn result(py: Python<'_>, n: usize, nu: usize, out: StageOutcome) -> SolveResult
 ///     Clarabel's gap, feasibility and KKT-ratio tolerance.
 /// max_iter : int, optional
 ///     Clarabel's iteration cap.
+/// lift_rank : int, optional
+///     Rank ``r`` of a low-rank input Hessian ``L Lᵀ`` lifted as ``w = Lᵀ δU``
+///     with cost ``½ |w|²``: ``r`` variables after the stage variables and
+///     ``r`` equality rows ``w_j − Σ_{k,i} L[k, i, j] δu_{k,i} = 0`` after the
+///     dynamics rows (``L`` restricted to the group's inputs).
+/// rate_limits : bool, optional
+///     Rows ``rate_lo_k <= δu_k − δu_{k−1} <= rate_hi_k`` (``δu_{−1} = 0``)
+///     after the keep-out rows.
+/// soft : array_like of int, optional
+///     Error-state indices with soft bounds: a slack ``s >= 0`` per stage
+///     and soft state of a group (after ``w``), with the linear cost
+///     ``soft_weight``, and the rows ``δx − s <= soft_hi``,
+///     ``−δx − s <= −soft_lo``, ``−s <= 0`` after the rate rows.
 ///
 /// Notes
 /// -----
@@ -166,9 +202,9 @@ pub struct PyQpStage {
 #[pymethods]
 impl PyQpStage {
     #[new]
-    #[pyo3(signature = (horizon, groups, Hx_pat, Hu_pat, A_pat, B_pat, pos, n_keep_out=0, *, tol=1e-6, max_iter=100))]
+    #[pyo3(signature = (horizon, groups, Hx_pat, Hu_pat, A_pat, B_pat, pos, n_keep_out=0, *, tol=1e-6, max_iter=100, lift_rank=0, rate_limits=false, soft=None))]
     #[pyo3(
-        text_signature = "(horizon, groups, Hx_pat, Hu_pat, A_pat, B_pat, pos, n_keep_out=0, *, tol=1e-06, max_iter=100)"
+        text_signature = "(horizon, groups, Hx_pat, Hu_pat, A_pat, B_pat, pos, n_keep_out=0, *, tol=1e-06, max_iter=100, lift_rank=0, rate_limits=False, soft=None)"
     )]
     #[allow(non_snake_case, clippy::too_many_arguments)]
     fn py_new(
@@ -182,6 +218,9 @@ impl PyQpStage {
         n_keep_out: usize,
         tol: f64,
         max_iter: u32,
+        lift_rank: usize,
+        rate_limits: bool,
+        soft: Option<&Bound<'_, PyAny>>,
     ) -> PyResult<Self> {
         if horizon == 0 {
             return Err(FimrsError::new_err(
@@ -239,8 +278,16 @@ impl PyQpStage {
             n_keep_out,
         };
         let settings = QpSettings { tol, max_iter };
+        let blocks = Blocks {
+            lift_rank,
+            rate_limits,
+            soft: match given(soft) {
+                Some(s) => indices(s, "soft")?,
+                None => Vec::new(),
+            },
+        };
         Ok(Self {
-            inner: QpStage::new(dims, &pat, &defs, settings).py()?,
+            inner: QpStage::with_blocks(dims, &pat, &defs, settings, blocks).py()?,
         })
     }
 
@@ -267,6 +314,17 @@ impl PyQpStage {
     ///     used); required when ``n_keep_out > 0``, ignored otherwise.
     /// ko_rhs : ndarray, shape (S, N), optional
     ///     Keep-out offsets ``d_{s,k}``; as ``ko_normals``.
+    /// lift : ndarray, shape (N, nu, r), optional
+    ///     Factor ``L`` of the lifted input Hessian (with ``lift_rank = r``;
+    ///     absent: zero); ignored without a lift.
+    /// rate_lo, rate_hi : ndarray, shape (N, nu), optional
+    ///     Bounds of ``δu_k − δu_{k−1}``; required with ``rate_limits``,
+    ///     ignored otherwise.
+    /// soft_lo, soft_hi : ndarray, shape (N, ne), optional
+    ///     Soft bounds of ``δx_k`` (only the ``soft`` entries are used);
+    ///     required with ``soft`` indices, ignored otherwise.
+    /// soft_weight : ndarray, shape (ne,), optional
+    ///     Penalty per soft-bounded error state; as ``soft_lo``.
     ///
     /// Returns
     /// -------
@@ -286,7 +344,7 @@ impl PyQpStage {
     /// ------
     /// FimrsError
     ///     An array of the wrong shape or with non-finite entries.
-    #[pyo3(signature = (H, h, Hu, g, At, Bt, lo, hi, ko_normals=None, ko_rhs=None))]
+    #[pyo3(signature = (H, h, Hu, g, At, Bt, lo, hi, ko_normals=None, ko_rhs=None, lift=None, rate_lo=None, rate_hi=None, soft_lo=None, soft_hi=None, soft_weight=None))]
     #[allow(non_snake_case, clippy::too_many_arguments)]
     fn solve<'py>(
         &mut self,
@@ -301,6 +359,12 @@ impl PyQpStage {
         hi: &Bound<'py, PyAny>,
         ko_normals: Option<&Bound<'py, PyAny>>,
         ko_rhs: Option<&Bound<'py, PyAny>>,
+        lift: Option<&Bound<'py, PyAny>>,
+        rate_lo: Option<&Bound<'py, PyAny>>,
+        rate_hi: Option<&Bound<'py, PyAny>>,
+        soft_lo: Option<&Bound<'py, PyAny>>,
+        soft_hi: Option<&Bound<'py, PyAny>>,
+        soft_weight: Option<&Bound<'py, PyAny>>,
     ) -> PyResult<SolveResult<'py>> {
         let StageDims {
             horizon: n,
@@ -332,6 +396,21 @@ impl PyQpStage {
         } else {
             None
         };
+        let blocks = self.inner.blocks();
+        let r = blocks.lift_rank;
+        let lift = match given(lift) {
+            Some(l) if r > 0 => Some(Input::new(l, "lift", &[n, nu, r])?),
+            _ => None,
+        };
+        let rate = blocks.rate_limits;
+        let why = "with rate_limits";
+        let rate_lo = optional(rate_lo, "rate_lo", &[n, nu], rate, why)?;
+        let rate_hi = optional(rate_hi, "rate_hi", &[n, nu], rate, why)?;
+        let soft = !blocks.soft.is_empty();
+        let why = "with soft indices";
+        let soft_lo = optional(soft_lo, "soft_lo", &[n, ne], soft, why)?;
+        let soft_hi = optional(soft_hi, "soft_hi", &[n, ne], soft, why)?;
+        let soft_weight = optional(soft_weight, "soft_weight", &[ne], soft, why)?;
         let data = QpData {
             hx: hx.slice(),
             h: hl.slice(),
@@ -343,6 +422,14 @@ impl PyQpStage {
             hi: hi.slice(),
             ko_normals: ko.as_ref().map_or(&[], |k| k.0.slice()),
             ko_rhs: ko.as_ref().map_or(&[], |k| k.1.slice()),
+            blocks: BlockData {
+                lift: opt_slice(&lift),
+                rate_lo: opt_slice(&rate_lo),
+                rate_hi: opt_slice(&rate_hi),
+                soft_lo: opt_slice(&soft_lo),
+                soft_hi: opt_slice(&soft_hi),
+                soft_weight: opt_slice(&soft_weight),
+            },
         };
         let stage = &mut self.inner;
         let out = py.detach(|| stage.solve(&data)).py()?;
@@ -547,6 +634,28 @@ impl PyQpStage {
         self.inner.dims().n_keep_out
     }
 
+    /// Rank ``r`` of the lifted input Hessian (0: none).
+    #[getter]
+    fn lift_rank(&self) -> usize {
+        self.inner.blocks().lift_rank
+    }
+
+    /// Whether the groups have input-rate rows.
+    #[getter]
+    fn rate_limits(&self) -> bool {
+        self.inner.blocks().rate_limits
+    }
+
+    /// The soft-bounded error-state indices.
+    #[getter]
+    fn soft<'py>(&self, py: Python<'py>) -> Bound<'py, PyArray1<i64>> {
+        let s = &self.inner.blocks().soft;
+        s.iter()
+            .map(|&i| i as i64)
+            .collect::<Vec<_>>()
+            .to_pyarray(py)
+    }
+
     /// ``(variables, constraint rows)`` of every group's QP.
     #[getter]
     fn sizes(&self) -> Vec<(usize, usize)> {
@@ -559,13 +668,17 @@ impl PyQpStage {
 
     fn __repr__(&self) -> String {
         let d = self.inner.dims();
+        let b = self.inner.blocks();
         format!(
-            "QpStage(horizon={}, ne={}, nu={}, groups={}, n_keep_out={})",
+            "QpStage(horizon={}, ne={}, nu={}, groups={}, n_keep_out={}, lift_rank={}, rate_limits={}, soft={:?})",
             d.horizon,
             d.ne,
             d.nu,
             self.inner.groups().len(),
-            d.n_keep_out
+            d.n_keep_out,
+            b.lift_rank,
+            if b.rate_limits { "True" } else { "False" },
+            b.soft
         )
     }
 }

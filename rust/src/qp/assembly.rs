@@ -9,7 +9,7 @@
 //! the scalar part non-negative. Planar3 is its own error state, with the
 //! heading error wrapped to `(−π, π]`.
 
-use super::data::{QpData, StageDims};
+use super::data::{BlockData, QpData, StageDims};
 use crate::error::{FimError, Result};
 
 /// The error-state maths of a model.
@@ -161,6 +161,7 @@ impl QpArrays {
             hi: &self.hi,
             ko_normals: &self.ko_normals,
             ko_rhs: &self.ko_rhs,
+            blocks: BlockData::default(),
         }
     }
 }

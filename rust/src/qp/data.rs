@@ -55,6 +55,42 @@ impl Patterns {
     }
 }
 
+/// The optional blocks appended after the base variables and rows of every
+/// group (the base layout is unchanged when they are off):
+///
+/// * `lift_rank = r`: variables `w` (after the stage variables) with `P = I`
+///   and equality rows `w_j − Σ_{k,i} L[k, i, j] δu_{k,i} = 0` after the
+///   dynamics rows;
+/// * `rate_limits`: rows `±(δu_k − δu_{k−1}) <= ±bound` after the keep-out
+///   rows (no `δu_{−1}` term at `k = 0`);
+/// * `soft`: error-state indices with soft bounds: slacks `s >= 0` (after
+///   `w`) with a linear cost and rows `δx − s <= hi`, `−δx − s <= −lo`,
+///   `−s <= 0` after the rate rows.
+#[derive(Debug, Clone, Default, PartialEq, Eq)]
+pub struct Blocks {
+    /// Rank `r` of the lifted input Hessian `L Lᵀ` (0: none).
+    pub lift_rank: usize,
+    /// Rows bounding the input rates.
+    pub rate_limits: bool,
+    /// Soft-bounded error-state indices (empty: none).
+    pub soft: Vec<usize>,
+}
+
+impl Blocks {
+    /// No optional block.
+    pub fn is_empty(&self) -> bool {
+        self.lift_rank == 0 && !self.rate_limits && self.soft.is_empty()
+    }
+
+    /// Check the soft indices against `dims`.
+    ///
+    /// # Errors
+    /// A soft index outside `0..ne` or repeated.
+    pub fn check(&self, dims: &StageDims) -> Result<()> {
+        check_indices("soft", &self.soft, dims.ne)
+    }
+}
+
 /// Check that `idx` holds distinct indices below `n`.
 pub fn check_indices(what: &str, idx: &[usize], n: usize) -> Result<()> {
     for (k, &i) in idx.iter().enumerate() {
@@ -93,6 +129,62 @@ pub struct QpData<'a> {
     pub ko_normals: &'a [f64],
     /// Keep-out offsets `d_{s,k}`, `(S, N)` (empty when `S = 0`).
     pub ko_rhs: &'a [f64],
+    /// Data of the optional [`Blocks`].
+    pub blocks: BlockData<'a>,
+}
+
+/// The data of the optional [`Blocks`] (row-major; empty when unused).
+#[derive(Debug, Clone, Copy, Default)]
+pub struct BlockData<'a> {
+    /// Factor `L` of the lifted input Hessian, `(N, nu, r)` (empty: zeros).
+    pub lift: &'a [f64],
+    /// Lower bounds of `δu_k − δu_{k−1}`, `(N, nu)`.
+    pub rate_lo: &'a [f64],
+    /// Upper bounds of `δu_k − δu_{k−1}`, `(N, nu)`.
+    pub rate_hi: &'a [f64],
+    /// Soft lower bounds of `δx_k`, `(N, ne)`.
+    pub soft_lo: &'a [f64],
+    /// Soft upper bounds of `δx_k`, `(N, ne)`.
+    pub soft_hi: &'a [f64],
+    /// Penalty per soft-bounded error state, `(ne,)`.
+    pub soft_weight: &'a [f64],
+}
+
+impl BlockData<'_> {
+    /// Check every length against `dims` and `blocks` (the lift may be
+    /// empty; data of blocks that are off is ignored).
+    ///
+    /// # Errors
+    /// An array of the wrong length.
+    pub fn check(&self, dims: &StageDims, blocks: &Blocks) -> Result<()> {
+        let StageDims {
+            horizon: n, ne, nu, ..
+        } = *dims;
+        let r = blocks.lift_rank;
+        let mut want = Vec::new();
+        if r > 0 && !self.lift.is_empty() {
+            want.push(("lift", self.lift.len(), n * nu * r));
+        }
+        if blocks.rate_limits {
+            want.push(("rate_lo", self.rate_lo.len(), n * nu));
+            want.push(("rate_hi", self.rate_hi.len(), n * nu));
+        }
+        if !blocks.soft.is_empty() {
+            want.push(("soft_lo", self.soft_lo.len(), n * ne));
+            want.push(("soft_hi", self.soft_hi.len(), n * ne));
+            want.push(("soft_weight", self.soft_weight.len(), ne));
+        }
+        for (what, len, want) in want {
+            if len != want {
+                return Err(FimError::shape(
+                    what,
+                    format!("{want} entries"),
+                    format!("{len} entries"),
+                ));
+            }
+        }
+        Ok(())
+    }
 }
 
 impl QpData<'_> {

@@ -11,10 +11,13 @@
 //!            −n_{s,k}ᵀ δr_k <= d_{s,k}        (linearized keep-out s, k = 1..N)
 //! ```
 //!
+//! with the optional [`Blocks`] (lifted low-rank input Hessian, rate limits,
+//! soft state bounds) appended after these variables and rows.
+//!
 //! The triplets of `P` and `A` are generated once, in a fixed order; every
 //! solve writes the values in the same order straight into the CSC arrays.
 
-use super::data::{check_indices, Patterns, QpData, StageDims};
+use super::data::{check_indices, Blocks, Patterns, QpData, StageDims};
 use super::pattern::{CscPattern, Scatter};
 use super::solver::{FixedQp, QpOutcome, QpSettings};
 use crate::error::Result;
@@ -59,6 +62,12 @@ pub struct HorizonQp {
     /// Full error-state indices of the group's position states.
     pos: Vec<usize>,
     n_keep_out: usize,
+    /// Rank of the lifted input Hessian (0: none).
+    lift_rank: usize,
+    rate_limits: bool,
+    /// Full error-state indices of the group's soft-bounded states (in `sx`
+    /// order).
+    soft: Vec<usize>,
     qp: FixedQp,
 }
 
@@ -75,7 +84,24 @@ impl HorizonQp {
         su: &[usize],
         settings: QpSettings,
     ) -> Result<Self> {
+        Self::with_blocks(dims, pat, sx, su, settings, &Blocks::default())
+    }
+
+    /// As [`HorizonQp::new`], with the optional `blocks`; the soft rows are
+    /// those of the soft indices in `sx`.
+    ///
+    /// # Errors
+    /// Bad patterns or indices (out of range, repeated).
+    pub fn with_blocks(
+        dims: StageDims,
+        pat: &Patterns,
+        sx: &[usize],
+        su: &[usize],
+        settings: QpSettings,
+        blocks: &Blocks,
+    ) -> Result<Self> {
         pat.check(&dims)?;
+        blocks.check(&dims)?;
         check_indices("sx", sx, dims.ne)?;
         check_indices("su", su, dims.nu)?;
         let (ne, nu) = (dims.ne, dims.nu);
@@ -91,9 +117,21 @@ impl HorizonQp {
         } else {
             dims.n_keep_out
         };
-        let layout = Layout::new(dims.horizon, sx.len(), su.len(), n_keep_out);
+        let soft_local: Vec<usize> = (0..sx.len())
+            .filter(|&i| blocks.soft.contains(&sx[i]))
+            .collect();
+        let layout = Layout {
+            n: dims.horizon,
+            ns: sx.len(),
+            ni: su.len(),
+            n_keep_out,
+            r: blocks.lift_rank,
+            rate: blocks.rate_limits,
+            soft_local: soft_local.clone(),
+        };
         let p_pat = layout.p_pattern(&hx, &hu)?;
         let a_pat = layout.a_pattern(&a, &b, &pos_local)?;
+        debug_assert_eq!(a_pat.n, layout.nv());
         let qp = FixedQp::new(p_pat, a_pat, layout.n_eq(), layout.n_in(), settings)?;
         let flat = |v: &[(usize, usize, usize)]| v.iter().map(|e| e.2).collect();
         Ok(Self {
@@ -106,6 +144,9 @@ impl HorizonQp {
             b: flat(&b),
             pos: pos_local.iter().map(|&i| sx[i]).collect(),
             n_keep_out,
+            lift_rank: blocks.lift_rank,
+            rate_limits: blocks.rate_limits,
+            soft: soft_local.iter().map(|&i| sx[i]).collect(),
             qp,
         })
     }
@@ -162,8 +203,13 @@ impl HorizonQp {
         Ok(out)
     }
 
+    /// Number of soft-bounded error states of the group.
+    pub fn n_soft(&self) -> usize {
+        self.soft.len()
+    }
+
     fn n_eq(&self) -> usize {
-        self.dims.horizon * self.sx.len()
+        self.dims.horizon * self.sx.len() + self.lift_rank
     }
 
     /// Write `P`, `q`, `A`, `b` in the triplet order of [`Layout`].
@@ -180,7 +226,11 @@ impl HorizonQp {
         for _ in 0..n {
             push_all(&mut w, d.hu, &self.hu, 1.0);
         }
+        let r = self.lift_rank;
+        (0..r).for_each(|_| w.push(1.0));
         debug_assert_eq!(w.written(), pp.nnz());
+        let nsb = self.soft.len();
+        let bd = &d.blocks;
         for k in 0..n {
             let qk = &mut v.q[k * (ni + ns)..(k + 1) * (ni + ns)];
             for (j, &c) in self.su.iter().enumerate() {
@@ -188,6 +238,13 @@ impl HorizonQp {
             }
             for (i, &r) in self.sx.iter().enumerate() {
                 qk[ni + i] = d.h[k * ne + r];
+            }
+        }
+        let (q_w, q_s) = v.q[n * (ni + ns)..].split_at_mut(r);
+        q_w.fill(0.0);
+        for k in 0..n {
+            for (j, &c) in self.soft.iter().enumerate() {
+                q_s[k * nsb + j] = bd.soft_weight[c];
             }
         }
         let mut w = pa.scatter(&mut v.a);
@@ -198,6 +255,18 @@ impl HorizonQp {
         for k in 0..n {
             push_all(&mut w, &d.bt[k * ne * nu..], &self.b, -1.0);
         }
+        if r > 0 {
+            (0..r).for_each(|_| w.push(1.0));
+            for j in 0..r {
+                for k in 0..n {
+                    for &c in &self.su {
+                        // an absent lift is zero (as −0.0, the negated zero)
+                        let l = bd.lift.get((k * nu + c) * r + j).copied().unwrap_or(0.0);
+                        w.push(-l);
+                    }
+                }
+            }
+        }
         (0..n * ni).for_each(|_| w.push(1.0));
         (0..n * ni).for_each(|_| w.push(-1.0));
         for s in 0..self.n_keep_out {
@@ -206,18 +275,55 @@ impl HorizonQp {
                 self.pos.iter().for_each(|&p| w.push(-nrm[p]));
             }
         }
-        debug_assert_eq!(w.written(), pa.nnz());
-        let (b_eq, rest) = v.b.split_at_mut(n * ns);
-        b_eq.fill(0.0);
-        let (b_hi, rest) = rest.split_at_mut(n * ni);
-        let (b_lo, b_ko) = rest.split_at_mut(n * ni);
-        for k in 0..n {
-            for (j, &c) in self.su.iter().enumerate() {
-                b_hi[k * ni + j] = d.hi[k * nu + c];
-                b_lo[k * ni + j] = -d.lo[k * nu + c];
+        if self.rate_limits {
+            for sign in [1.0, -1.0] {
+                (0..n * ni).for_each(|_| w.push(sign));
+                (0..(n - 1) * ni).for_each(|_| w.push(-sign));
             }
         }
+        if nsb > 0 {
+            (0..n * nsb).for_each(|_| w.push(1.0));
+            (0..4 * n * nsb).for_each(|_| w.push(-1.0));
+        }
+        debug_assert_eq!(w.written(), pa.nnz());
+        let (b_eq, rest) = v.b.split_at_mut(n * ns + r);
+        b_eq.fill(0.0);
+        let (b_hi, rest) = rest.split_at_mut(n * ni);
+        let (b_lo, rest) = rest.split_at_mut(n * ni);
+        let (b_ko, rest) = rest.split_at_mut(self.n_keep_out * n);
+        let su = &self.su;
+        let by_input = |dst: &mut [f64], src: &[f64], sign: f64| {
+            for k in 0..n {
+                for (j, &c) in su.iter().enumerate() {
+                    dst[k * ni + j] = sign * src[k * nu + c];
+                }
+            }
+        };
+        by_input(b_hi, d.hi, 1.0);
+        by_input(b_lo, d.lo, -1.0);
         b_ko.copy_from_slice(&d.ko_rhs[..self.n_keep_out * n]);
+        let rest = if self.rate_limits {
+            let (r_hi, rest) = rest.split_at_mut(n * ni);
+            let (r_lo, rest) = rest.split_at_mut(n * ni);
+            by_input(r_hi, bd.rate_hi, 1.0);
+            by_input(r_lo, bd.rate_lo, -1.0);
+            rest
+        } else {
+            rest
+        };
+        if nsb > 0 {
+            let (s_hi, rest) = rest.split_at_mut(n * nsb);
+            let (s_lo, s_zero) = rest.split_at_mut(n * nsb);
+            for k in 0..n {
+                for (j, &c) in self.soft.iter().enumerate() {
+                    s_hi[k * nsb + j] = bd.soft_hi[k * ne + c];
+                    s_lo[k * nsb + j] = -bd.soft_lo[k * ne + c];
+                }
+            }
+            s_zero.fill(0.0);
+        } else {
+            debug_assert!(rest.is_empty());
+        }
     }
 }
 
@@ -228,24 +334,35 @@ fn push_all(w: &mut Scatter<'_>, m: &[f64], entries: &[usize], sign: f64) {
 }
 
 /// Variable and row numbering of a group: stage `k` holds `δu_k` at
-/// `k nb .. k nb + ni` and `δx_{k+1}` after it; rows are the dynamics
-/// (`ns` per stage), the upper and lower input bounds, then the keep-out
-/// rows (`N` per sphere).
+/// `k nb .. k nb + ni` and `δx_{k+1}` after it, then come the `r` lifted
+/// variables `w` and the `N nsb` slacks (stage-major); rows are the dynamics
+/// (`ns` per stage), the `r` lifted rows, the upper and lower input bounds,
+/// the keep-out rows (`N` per sphere), the upper and lower rate rows, then
+/// the three soft blocks (upper, lower, slack sign).
 struct Layout {
     n: usize,
     ns: usize,
     ni: usize,
     n_keep_out: usize,
+    r: usize,
+    rate: bool,
+    /// Local indices (in `sx`) of the soft-bounded states.
+    soft_local: Vec<usize>,
 }
 
 impl Layout {
-    fn new(n: usize, ns: usize, ni: usize, n_keep_out: usize) -> Self {
-        Self {
-            n,
-            ns,
-            ni,
-            n_keep_out,
-        }
+    fn nsb(&self) -> usize {
+        self.soft_local.len()
+    }
+    /// Number of variables.
+    fn nv(&self) -> usize {
+        self.n * self.nb() + self.r + self.n * self.nsb()
+    }
+    fn wcol(&self, j: usize) -> usize {
+        self.n * self.nb() + j
+    }
+    fn scol(&self, k: usize, j: usize) -> usize {
+        self.n * self.nb() + self.r + k * self.nsb() + j
     }
 
     fn nb(&self) -> usize {
@@ -258,10 +375,21 @@ impl Layout {
         k * self.nb() + self.ni
     }
     fn n_eq(&self) -> usize {
-        self.n * self.ns
+        self.n * self.ns + self.r
+    }
+    /// Inequality rows before the rate rows.
+    fn n_in_base(&self) -> usize {
+        2 * self.n * self.ni + self.n_keep_out * self.n
+    }
+    fn n_rate(&self) -> usize {
+        if self.rate {
+            2 * self.n * self.ni
+        } else {
+            0
+        }
     }
     fn n_in(&self) -> usize {
-        2 * self.n * self.ni + self.n_keep_out * self.n
+        self.n_in_base() + self.n_rate() + 3 * self.n * self.nsb()
     }
 
     /// `H_k` on `δx_{k+1}` for every stage, then `H_u` on every `δu_k`.
@@ -283,12 +411,18 @@ impl Layout {
                 cols.push(self.uoff(k) + c);
             }
         }
-        let nv = self.n * self.nb();
+        for j in 0..self.r {
+            rows.push(self.wcol(j));
+            cols.push(self.wcol(j));
+        }
+        let nv = self.nv();
         CscPattern::from_triplets(nv, nv, &rows, &cols)
     }
 
-    /// Identity of `δx_{k+1}`, `−Ã_k` (k >= 1), `−B̃_k`, the two bound
-    /// blocks, then the keep-out normals on the position states.
+    /// Identity of `δx_{k+1}`, `−Ã_k` (k >= 1), `−B̃_k`, the lifted rows
+    /// (`w`, then `−L` row by row), the two bound blocks, the keep-out
+    /// normals on the position states, the two rate blocks (`δu_k`, then
+    /// `δu_{k−1}`) and the three soft blocks (`δx`, then `s`).
     fn a_pattern(
         &self,
         a: &[(usize, usize, usize)],
@@ -312,6 +446,12 @@ impl Layout {
             b.iter()
                 .for_each(|&(r, c, _)| add(k * ns + r, self.uoff(k) + c));
         }
+        (0..self.r).for_each(|j| add(n * ns + j, self.wcol(j)));
+        for j in 0..self.r {
+            for k in 0..n {
+                (0..ni).for_each(|i| add(n * ns + j, self.uoff(k) + i));
+            }
+        }
         for block in 0..2 {
             let r0 = self.n_eq() + block * n * ni;
             for k in 0..n {
@@ -326,6 +466,32 @@ impl Layout {
                     .for_each(|&p| add(ko0 + s * n + k, self.xoff(k) + p));
             }
         }
-        CscPattern::from_triplets(self.n_eq() + self.n_in(), n * self.nb(), &rows, &cols)
+        if self.rate {
+            for sign in 0..2 {
+                let r0 = self.n_eq() + self.n_in_base() + sign * n * ni;
+                for k in 0..n {
+                    (0..ni).for_each(|i| add(r0 + k * ni + i, self.uoff(k) + i));
+                }
+                for k in 1..n {
+                    (0..ni).for_each(|i| add(r0 + k * ni + i, self.uoff(k - 1) + i));
+                }
+            }
+        }
+        let nsb = self.nsb();
+        let s0 = self.n_eq() + self.n_in_base() + self.n_rate();
+        for block in 0..3 {
+            let r0 = s0 + block * n * nsb;
+            if block < 2 {
+                for k in 0..n {
+                    for (j, &p) in self.soft_local.iter().enumerate() {
+                        add(r0 + k * nsb + j, self.xoff(k) + p);
+                    }
+                }
+            }
+            for k in 0..n {
+                (0..nsb).for_each(|j| add(r0 + k * nsb + j, self.scol(k, j)));
+            }
+        }
+        CscPattern::from_triplets(self.n_eq() + self.n_in(), self.nv(), &rows, &cols)
     }
 }

@@ -16,7 +16,7 @@ pub mod solver;
 pub mod stage;
 
 pub use assembly::{ErrorKind, Linearization, Objective, QpArrays};
-pub use data::{Patterns, QpData, StageDims};
+pub use data::{BlockData, Blocks, Patterns, QpData, StageDims};
 pub use horizon::HorizonQp;
 pub use pattern::CscPattern;
 pub use solver::{FixedQp, QpOutcome, QpSettings, QpValues};

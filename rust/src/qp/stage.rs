@@ -1,7 +1,7 @@
 //! All the groups of one NMPC's SQP subproblem, solved in one call.
 
 use super::assembly::{assemble, Linearization, Objective, QpArrays};
-use super::data::{Patterns, QpData, StageDims};
+use super::data::{Blocks, Patterns, QpData, StageDims};
 use super::horizon::HorizonQp;
 use super::solver::{QpOutcome, QpSettings};
 use crate::error::{FimError, Result};
@@ -27,6 +27,8 @@ pub struct StageOutcome {
 pub struct QpStage {
     dims: StageDims,
     groups: Vec<HorizonQp>,
+    /// The optional blocks of every group.
+    blocks: Blocks,
     /// The objective the stage assembles its data from, if set.
     objective: Option<Objective>,
     arrays: QpArrays,
@@ -43,6 +45,21 @@ impl QpStage {
         groups: &[(Vec<usize>, Vec<usize>)],
         settings: QpSettings,
     ) -> Result<Self> {
+        Self::with_blocks(dims, pat, groups, settings, Blocks::default())
+    }
+
+    /// As [`QpStage::new`], with the optional `blocks` in every group.
+    ///
+    /// # Errors
+    /// As [`QpStage::new`], or a bad soft index.
+    pub fn with_blocks(
+        dims: StageDims,
+        pat: &Patterns,
+        groups: &[(Vec<usize>, Vec<usize>)],
+        settings: QpSettings,
+        blocks: Blocks,
+    ) -> Result<Self> {
+        blocks.check(&dims)?;
         let mut seen = vec![false; dims.nu];
         for (_, su) in groups {
             for &j in su {
@@ -57,11 +74,12 @@ impl QpStage {
         }
         let groups = groups
             .iter()
-            .map(|(sx, su)| HorizonQp::new(dims, pat, sx, su, settings))
+            .map(|(sx, su)| HorizonQp::with_blocks(dims, pat, sx, su, settings, &blocks))
             .collect::<Result<_>>()?;
         Ok(Self {
             dims,
             groups,
+            blocks,
             objective: None,
             arrays: QpArrays::default(),
         })
@@ -77,11 +95,30 @@ impl QpStage {
         &self.groups
     }
 
+    /// The optional blocks of every group.
+    pub fn blocks(&self) -> &Blocks {
+        &self.blocks
+    }
+
+    /// The stage assembles its own data only without optional blocks.
+    fn check_assembly(&self) -> Result<()> {
+        if self.blocks.is_empty() {
+            Ok(())
+        } else {
+            Err(FimError::value(
+                "QpStage",
+                "no lift, rate or soft blocks (the assembly does not build them)",
+                format!("{:?}", self.blocks),
+            ))
+        }
+    }
+
     /// Set the objective that [`QpStage::assemble`] uses.
     ///
     /// # Errors
     /// Sizes that do not match the stage.
     pub fn set_objective(&mut self, obj: Objective) -> Result<()> {
+        self.check_assembly()?;
         obj.check(&self.dims)?;
         self.objective = Some(obj);
         self.arrays = QpArrays::new(&self.dims);
@@ -98,6 +135,7 @@ impl QpStage {
     /// # Errors
     /// No objective set, or arrays of the wrong length.
     pub fn assemble(&mut self, lin: &Linearization<'_>) -> Result<()> {
+        self.check_assembly()?;
         let Some(obj) = &self.objective else {
             return Err(FimError::value(
                 "QpStage",
@@ -118,6 +156,7 @@ impl QpStage {
     /// # Errors
     /// As [`QpStage::solve`].
     pub fn solve_assembled(&mut self) -> Result<StageOutcome> {
+        self.check_assembly()?;
         if self.objective.is_none() {
             return Err(FimError::value(
                 "QpStage",
@@ -139,6 +178,7 @@ impl QpStage {
     /// failure.
     pub fn solve(&mut self, d: &QpData<'_>) -> Result<StageOutcome> {
         d.check(&self.dims)?;
+        d.blocks.check(&self.dims, &self.blocks)?;
         let mut du = vec![0.0; self.dims.horizon * self.dims.nu];
         let mut total = StageOutcome {
             du: Vec::new(),
@@ -172,10 +212,15 @@ impl QpStage {
 #[cfg(test)]
 mod tests {
     use super::*;
+    use crate::qp::BlockData;
 
     /// Two decoupled scalar integrators `δx_{k+1} = δx_k + δu_k` over N = 2,
     /// cost `Σ ½·2 δx² − 2 δx + ½·2 δu²` on the first, zero data on the second.
     fn stage() -> QpStage {
+        stage_with(Blocks::default())
+    }
+
+    fn stage_with(blocks: Blocks) -> QpStage {
         let dims = StageDims {
             horizon: 2,
             ne: 2,
@@ -195,7 +240,7 @@ mod tests {
             tol: 1e-10,
             max_iter: 100,
         };
-        QpStage::new(dims, &pat, &groups, settings).unwrap()
+        QpStage::with_blocks(dims, &pat, &groups, settings, blocks).unwrap()
     }
 
     #[test]
@@ -215,6 +260,7 @@ mod tests {
             hi: &[1.0; 4],
             ko_normals: &[],
             ko_rhs: &[],
+            blocks: BlockData::default(),
         };
         // x1 = u0, x2 = u0 + u1: J = x1² − 2 x1 + x2² − 2 x2 + u0² + u1² is stationary
         // where 6 u0 + 2 u1 = 4 and 2 u0 + 4 u1 = 2 (inside the bounds)
@@ -233,5 +279,94 @@ mod tests {
             ..data
         };
         assert!(s.solve(&short).is_err());
+    }
+
+    /// The data of [`decoupled_integrators_have_their_known_steps`].
+    fn data<'a>(stack: &'a [f64], eyes: &'a [f64], diag: &'a [f64]) -> QpData<'a> {
+        QpData {
+            hx: stack,
+            h: &[-2.0, 0.0, -2.0, 0.0],
+            hu: diag,
+            g: &[0.0; 4],
+            at: eyes,
+            bt: eyes,
+            lo: &[-1.0; 4],
+            hi: &[1.0; 4],
+            ko_normals: &[],
+            ko_rhs: &[],
+            blocks: BlockData::default(),
+        }
+    }
+
+    #[test]
+    fn blocks_give_their_known_steps() {
+        let diag = [2.0, 0.0, 0.0, 2.0];
+        let stack = [diag, diag].concat();
+        let eye2 = [1.0, 0.0, 0.0, 1.0];
+        let eyes = [eye2, eye2].concat();
+        let base = data(&stack, &eyes, &diag);
+        let close = |a: f64, b: f64| (a - b).abs() < 1e-7;
+        // |δu_0| <= 0.5 binds: then 4 u1 = 1 (the rate u1 − u0 = −0.25 is inside)
+        let rate = Blocks {
+            rate_limits: true,
+            ..Blocks::default()
+        };
+        let mut s = stage_with(rate);
+        let d = QpData {
+            blocks: BlockData {
+                rate_lo: &[-0.5; 4],
+                rate_hi: &[0.5; 4],
+                ..BlockData::default()
+            },
+            ..base
+        };
+        let out = s.solve(&d).unwrap();
+        assert!(out.ok && close(out.du[0], 0.5) && close(out.du[2], 0.25));
+        assert!(s.solve(&base).is_err(), "rate bounds are required");
+        // δx <= 0.3 with an exact penalty: both stages bind, u = (0.3, 0)
+        let soft = Blocks {
+            soft: vec![0],
+            ..Blocks::default()
+        };
+        let mut s = stage_with(soft);
+        assert_eq!(s.groups()[0].n_soft(), 1);
+        assert_eq!(s.groups()[1].n_soft(), 0);
+        let d = QpData {
+            blocks: BlockData {
+                soft_lo: &[-9.0; 4],
+                soft_hi: &[0.3; 4],
+                soft_weight: &[10.0, 0.0],
+                ..BlockData::default()
+            },
+            ..base
+        };
+        let out = s.solve(&d).unwrap();
+        assert!(out.ok && close(out.du[0], 0.3) && close(out.du[2], 0.0));
+        // a rank-1 lift of δu_0 + δu_1 (L = 1 on input 0) adds ½ (u0 + u1)²:
+        // 7 u0 + 3 u1 = 4 and 3 u0 + 5 u1 = 2
+        let lift = Blocks {
+            lift_rank: 1,
+            ..Blocks::default()
+        };
+        let mut s = stage_with(lift);
+        let d = QpData {
+            blocks: BlockData {
+                lift: &[1.0, 0.0, 1.0, 0.0],
+                ..BlockData::default()
+            },
+            ..base
+        };
+        let out = s.solve(&d).unwrap();
+        let (u0, u1) = (14.0 / 26.0, 2.0 / 26.0);
+        assert!(
+            out.ok && close(out.du[0], u0) && close(out.du[2], u1),
+            "{:?}",
+            out.du
+        );
+        // without the lift's data L = 0: the base steps
+        let out = s.solve(&base).unwrap();
+        assert!(out.ok && close(out.du[0], 0.6) && close(out.du[2], 0.2));
+        // a stage with blocks does not assemble
+        assert!(s.solve_assembled().is_err());
     }
 }
