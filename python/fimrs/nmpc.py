@@ -272,7 +272,7 @@ class NMPC:
         proximal ``ρ‖δu‖²`` (default), or in addition the Gauss-Newton model of the
         A-criterion, ``2γ JᵀJ`` with ``J`` the exact Jacobian of the residuals
         ``vech(L_i⁻¹)`` (``F̃_i = L_i L_iᵀ``, :func:`fimrs.info_gauss_newton`), truncated to
-        rank 10 and lifted into the QP (one coupled QP, numpy backend).
+        rank 10 and lifted into the QP (one coupled QP).
     du_max : array_like or float, optional
         Input-rate limits ``|u_k − u_{k−1}| <= du_max`` per interval (hard, to the QP
         tolerance; the initial guess is made to satisfy them, so every QP is feasible),
@@ -436,7 +436,7 @@ class NMPC:
         if hessian == "gauss-newton" and criterion != "A":
             raise fail("hessian", "'proximal' with criterion 'D' or 'E'", repr(hessian))
         self.hessian = hessian
-        # the Gauss-Newton model couples every input: one QP, lifted, numpy backend
+        # the Gauss-Newton model couples every input: one QP, lifted
         self.lift_rank = GN_RANK if hessian == "gauss-newton" else 0
         if self.lift_rank:
             self.decouple = False
