@@ -483,30 +483,15 @@ class NMPC:
         defs = [(c[c < ne], c[c >= ne] - ne) for c in comps if np.any(c >= ne)]
         pats = (H_pat, R_pat, A_pat, B_pat, p.pos, len(p.keep_out))
         self._stage = None
+        blocks = {
+            "lift_rank": self.lift_rank,
+            "rate_limits": p.du_max is not None,
+            "soft": None if p.soft is None else p.soft.tangent,
+        }
         if self.qp_backend == "rust":
-            self._stage = QpStage(
-                p.N,
-                defs,
-                *pats,
-                tol=self.qp_tol,
-                lift_rank=self.lift_rank,
-                rate_limits=p.du_max is not None,
-                soft=None if p.soft is None else p.soft.tangent,
-            )  # fmt: skip
+            self._stage = QpStage(p.N, defs, *pats, tol=self.qp_tol, **blocks)
             return [_Group(sx, su) for sx, su in defs]
-        return [
-            HorizonQP(
-                p.N,
-                sx,
-                su,
-                *pats,
-                tol=self.qp_tol,
-                lift_rank=self.lift_rank,
-                rate_limits=p.du_max is not None,
-                soft=None if p.soft is None else p.soft.tangent,
-            )  # fmt: skip
-            for sx, su in defs
-        ]
+        return [HorizonQP(p.N, sx, su, *pats, tol=self.qp_tol, **blocks) for sx, su in defs]
 
     @property
     def groups(self) -> list[tuple[np.ndarray, np.ndarray]]:
