@@ -22,6 +22,7 @@ import statistics
 import time
 
 import numpy as np
+from bench_nmpc import problem
 from scipy.spatial.transform import Rotation
 
 import fimrs
@@ -54,18 +55,8 @@ def random_problem(rng: np.random.Generator):
 
 
 def paper_kwargs() -> dict:
-    return dict(
-        horizon=40,
-        dt=1.0,
-        Q=np.ones(12),
-        R=np.full(6, 0.01),
-        u_min=-1.0,
-        u_max=1.0,
-        Sigma=np.diag(np.full(6, 0.005**2)),
-        gamma=fimrs.gamma.paper(20.0),
-        measurements_per_step=10.0,
-        info_scale="nominal",
-    )
+    """The paper's 6DoF planner settings (the same as ``bench_nmpc.py``)."""
+    return problem()
 
 
 def compare(name: str, sqp, ipopt, x, theta, P) -> dict:

@@ -650,10 +650,7 @@ class NMPC:
         if not 0 < k < p.N:
             return False
         g, n = p.node_targets(), p.N - k
-
-        def side(Xn, targets):
-            return es.error_quaternion_scalar(Xn, targets)
-
+        side = p.attitude_cut_side
         before, after = side(w.X[k + 1 :], g[:n]), side(X[1 : n + 1], g[:n])
         return bool(np.any(before * after < 0) or np.any(side(X[n + 1 :], g[n:]) < 0))
 

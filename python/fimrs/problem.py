@@ -297,14 +297,15 @@ class Problem:
         """``∂e/∂δx`` at the nodes ``Xn = X[1:]``, shape ``(N, ne, ne)``."""
         return es.error_jacobian(self.model, Xn, self.node_targets(), self.attitude_error)
 
-    def attitude_cut_side(self, Xn: np.ndarray) -> np.ndarray | None:
+    def attitude_cut_side(self, Xn: np.ndarray, targets=None) -> np.ndarray | None:
         """Scalar part of ``q_target* ⊗ q`` at the nodes (its sign flips at 180° error).
 
-        ``None`` for models without a quaternion.
+        ``targets`` defaults to :meth:`node_targets`; ``None`` for models without a
+        quaternion.
         """
         if not isinstance(self.model, RigidBody6):
             return None
-        return es.error_quaternion_scalar(Xn, self.node_targets())
+        return es.error_quaternion_scalar(Xn, self.node_targets() if targets is None else targets)
 
     def input_error(self, U: np.ndarray) -> np.ndarray:
         """``u − u_ref`` (``u`` when there is no input reference)."""

@@ -81,7 +81,6 @@ class SQPState:
     probed: bool = False
     iterations: int = 0
     qp_iterations: int = 0
-    last_chi: float = math.inf
     qp_data: tuple | None = None
     lift: np.ndarray | None = None
     crossed: bool = False
@@ -210,7 +209,7 @@ class SQP:
             return None
         # predicted decrease of J (the proximal term is not part of J's model)
         pred = -(value - s.rho * float(np.sum(dU * dU)))
-        s.last_chi = chi = self.stationarity(s.it.U, data)
+        chi = self.stationarity(s.it.U, data)
         return Proposal(dU, pred, chi)
 
     def stationarity(self, U: np.ndarray, qp_data) -> float:
