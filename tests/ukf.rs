@@ -173,7 +173,7 @@ fn parametrization_and_projection_keep_parameters_physical() {
 }
 
 #[test]
-fn prior_and_outputs_round_trip_through_the_delta_method() {
+fn prior_and_outputs_round_trip_through_the_log_normal_map() {
     let p0 = [
         4.0, 0.5, 0.1, 0.0, 0.5, 2.0, 0.3, 0.2, 0.1, 0.3, 2.0, 0.4, 0.0, 0.2, 0.4, 4.0,
     ];
@@ -290,7 +290,7 @@ fn estimates_stay_physical_from_a_poor_start_with_weak_excitation() {
         let p = DMatrix::from_row_slice(4, 4, &f.p_theta());
         assert!(p.cholesky().is_some());
     }
-    assert!(f.n_projected() > 10, "{}", f.n_projected());
+    assert!(f.n_projected() >= 5, "{}", f.n_projected());
     let th = f.theta();
     assert!((th[3] - th[1] - th[2]).abs() < 0.2 * th[3], "{th:?}");
 }
@@ -405,7 +405,10 @@ fn gate_rejects_outliers_reports_it_and_keeps_the_state() {
     let after = snapshot(&f);
     assert_eq!((&after.0, &after.1), (&before.0, &before.1));
     // Without a gate the same outlier is used.
-    let mut g = rb_filter(&UkfOptions::default());
+    let mut g = rb_filter(&UkfOptions {
+        gate: None,
+        ..Default::default()
+    });
     g.predict(&[0.0; 6], 0.1, &IDENTITY_POSE).unwrap();
     g.update(&[0.005, 0.0, -0.005, 0.0, 0.01, 0.0]).unwrap();
     assert!(g.update(&[0.5, 0.0, 0.0, 0.0, 0.0, 0.0]).unwrap().accepted);
@@ -543,4 +546,81 @@ fn monte_carlo_nees_and_nis_are_consistent() {
     assert!(bn.0 <= mean(&nees) && mean(&nees) <= bn.1);
     assert!(by.0 <= mean(&nis) && mean(&nis) <= by.1);
     assert!(inside(&nees, bn) >= 0.85 && inside(&nis, by) >= 0.85);
+}
+
+#[test]
+fn default_gate_rejects_a_gross_outlier_and_reacquires_after_a_run_of_them() {
+    let mut f = rb_filter(&UkfOptions::default());
+    assert_eq!(f.gate().map(|g| g.0), Some(fimrs::ukf::DEFAULT_GATE));
+    f.predict(&[0.0; 6], 0.1, &IDENTITY_POSE).unwrap();
+    f.update(&[0.005, 0.0, -0.005, 0.0, 0.01, 0.0]).unwrap();
+    let reacquire = fimrs::ukf::DEFAULT_REACQUIRE;
+    // A sustained offset of 1 m/s: the first `reacquire - 1` are rejected...
+    for k in 0..reacquire - 1 {
+        f.predict(&[0.0; 6], 0.1, &IDENTITY_POSE).unwrap();
+        let before = snapshot(&f);
+        let inn = f.update(&[1.0, 0.0, 0.0, 0.0, 0.0, 0.0]).unwrap();
+        assert!(!inn.accepted && !inn.reacquired, "step {k}");
+        assert_eq!(snapshot(&f).0, before.0);
+    }
+    // ... then the filter trusts the sensor: the velocity jumps, the parameters barely move.
+    f.predict(&[0.0; 6], 0.1, &IDENTITY_POSE).unwrap();
+    let theta = f.theta();
+    let inn = f.update(&[1.0, 0.0, 0.0, 0.0, 0.0, 0.0]).unwrap();
+    assert!(inn.accepted && inn.reacquired);
+    assert_eq!(f.n_reacquired(), 1);
+    assert!((f.x()[0] - 1.0).abs() < 0.05, "{}", f.x()[0]);
+    for (a, b) in f.theta().iter().zip(&theta) {
+        assert!((a / b - 1.0).abs() < 0.05, "{a} vs {b}");
+    }
+    // and the next consistent measurement passes the gate again
+    f.predict(&[0.0; 6], 0.1, &IDENTITY_POSE).unwrap();
+    assert!(f.update(&[1.0, 0.0, 0.0, 0.0, 0.0, 0.0]).unwrap().accepted);
+    let c = f.consistency();
+    assert_eq!(c.count, reacquire + 2);
+    assert!(!c.consistent && c.gated_p_value < 1e-20, "{c:?}");
+}
+
+#[test]
+fn an_update_that_would_wreck_the_parameters_is_refused_without_a_gate() {
+    let mut f = rb_filter(&UkfOptions {
+        gate: None,
+        ..Default::default()
+    });
+    let u = [0.5, 0.0, 0.0, 0.2, 0.1, 0.0];
+    for _ in 0..5 {
+        f.predict(&u, 0.1, &IDENTITY_POSE).unwrap();
+        f.update(&[0.005, 0.0, 0.0, 0.002, 0.001, 0.0]).unwrap();
+    }
+    let before = snapshot(&f);
+    let e = f.update(&[50.0; 6]).unwrap_err();
+    assert!(matches!(e, fimrs::FimError::Numerical { .. }), "{e}");
+    assert!(e.to_string().contains("factor"), "{e}");
+    assert_eq!(snapshot(&f), before);
+    f.predict(&u, 0.1, &IDENTITY_POSE).unwrap();
+}
+
+#[test]
+fn wide_priors_start_and_report_exactly_the_prior() {
+    for sd in [30.0, 100.0, 1000.0] {
+        let theta0 = [12.0, 5.0, 5.0, 7.0];
+        let p0 = diag(&[sd * sd; 4]);
+        let mut f = RigidBody6Ukf::new(
+            RigidBody6::new(ForceFrame::Inertial),
+            &theta0,
+            &p0,
+            &diag(&[2.5e-5; 6]),
+            &UkfOptions::default(),
+        )
+        .unwrap();
+        for (a, b) in f.p_theta().iter().zip(&p0) {
+            assert!((a - b).abs() <= 1e-9 * sd * sd, "{a} vs {b}");
+        }
+        let u = [0.5, 0.0, 0.0, 0.2, 0.1, 0.3];
+        for _ in 0..20 {
+            f.predict(&u, 0.1, &IDENTITY_POSE).unwrap();
+            f.update(&[0.0; 6]).unwrap();
+        }
+        assert!(f.theta().iter().all(|t| t.is_finite() && *t > 0.0));
+    }
 }

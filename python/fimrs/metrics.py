@@ -23,6 +23,8 @@ __all__ = [
     "summarize",
     "table_rows",
     "metrics_table",
+    "estimator_health",
+    "health_warnings",
 ]
 
 
@@ -173,6 +175,77 @@ def summarize(
         "planner_status": dict(Counter(status)),
         "nis_mean": _none_if_nan(float(np.nanmean(nis))) if np.any(np.isfinite(nis)) else None,
     }
+    return out
+
+
+def estimator_health(
+    *,
+    nis: np.ndarray,
+    gated: np.ndarray,
+    dropped: np.ndarray,
+    consistent: np.ndarray,
+    ny: int,
+) -> dict[str, Any]:
+    """How the estimator coped with its measurements over a run.
+
+    Returns
+    -------
+    dict
+        ``measurements`` (count), ``dropped`` (not finite, skipped), ``gated`` (failed the
+        innovation gate), ``gated_fraction`` (of the measurements that arrived),
+        ``nis_mean_accepted`` (mean NIS of the measurements that passed the gate; ``ny``
+        for a consistent filter) with ``nis_expected = ny``, and
+        ``inconsistent_fraction`` (share of the plans before which the estimator's windowed
+        consistency test failed).
+    """
+    nis, gated = np.asarray(nis, dtype=float), np.asarray(gated, dtype=bool)
+    dropped, consistent = np.asarray(dropped, dtype=bool), np.asarray(consistent, dtype=bool)
+    arrived = ~dropped
+    passed = arrived & ~gated & np.isfinite(nis)
+    n_arrived = int(arrived.sum())
+    return {
+        "measurements": int(nis.size),
+        "dropped": int(dropped.sum()),
+        "gated": int((gated & arrived).sum()),
+        "gated_fraction": float((gated & arrived).sum() / n_arrived) if n_arrived else 0.0,
+        "nis_mean_accepted": float(nis[passed].mean()) if passed.any() else None,
+        "nis_expected": float(ny),
+        "inconsistent_fraction": float(1.0 - consistent.mean()) if consistent.size else 0.0,
+    }
+
+
+def health_warnings(health: dict[str, Any]) -> list[str]:
+    """Plain-language warnings about an estimator's run (empty when all is well).
+
+    The thresholds: more than 1% of the measurements gated (a consistent filter gates 0.01%
+    at the default gate), a mean NIS of the accepted measurements outside ``[0.5, 2]`` times
+    its expected value, the consistency test failing before more than 20% of the plans, or
+    any dropped measurement.
+    """
+    out: list[str] = []
+    ny = health["nis_expected"]
+    if health["gated_fraction"] > 0.01:
+        out.append(
+            f"estimator: {100 * health['gated_fraction']:.1f}% of the measurements failed the "
+            "innovation gate and were not used: outliers, a measurement noise larger than the "
+            "filter's R, or a model or parameter change"
+        )
+    nis = health["nis_mean_accepted"]
+    if nis is not None and not 0.5 * ny <= nis <= 2.0 * ny:
+        side = "larger" if nis > ny else "smaller"
+        out.append(
+            f"estimator: mean NIS {nis:.3g} against {ny:.0f} for a consistent filter: the "
+            f"measurement noise looks {side} than the filter's R (scale about {nis / ny:.2g})"
+        )
+    if health["inconsistent_fraction"] > 0.2:
+        out.append(
+            "estimator: its windowed consistency test failed before "
+            f"{100 * health['inconsistent_fraction']:.0f}% of the plans"
+        )
+    if health["dropped"]:
+        out.append(
+            f"estimator: {health['dropped']} measurement(s) were not finite and were skipped"
+        )
     return out
 
 

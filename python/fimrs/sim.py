@@ -17,7 +17,7 @@ Three rates nest (all fixed by the :class:`~fimrs.scenario.Scenario`):
         u_k  = NmpcStep(x_k, θ̂_k, P_k)               # γ from the schedule (0 if info=False)
         for j in 1..n_meas:                          # measurement intervals
             x      = truth RK4 step(x, u_k, θ_true)
-            θ̂, P  = ParamEst(θ̂, P, y = C x + w_y, u_k)
+            θ̂, P  = ParamEst(θ̂, P, y = C x + w_y, u_k)  # y not finite: predict only
         stop if x ∈ X_g (and the scenario says so)
 """
 
@@ -27,13 +27,15 @@ import json
 import os
 import platform
 import time
+from collections.abc import Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any, Protocol
 
 import numpy as np
 
-from fimrs.metrics import goal_errors, in_goal_region, summarize
+from fimrs.faults import Fault, FaultSet
+from fimrs.metrics import estimator_health, goal_errors, health_warnings, in_goal_region, summarize
 from fimrs.scenario import Scenario
 
 __all__ = ["SimResult", "simulate", "run_loop", "build_planner", "build_estimator", "Estimator"]
@@ -155,6 +157,12 @@ class SimResult:
     Planning-rate series (``K`` planning steps): ``t_plan``, ``u_plan (K, nu)``, ``gamma``,
     ``cost``, ``tracking_cost``, ``info_cost``, ``solve_time`` (s), ``iterations``, ``status``
     (strings), ``theta_planner (K, nθ)`` (the θ the planner used).
+
+    Estimator health: ``gated (T,)`` (the measurement failed the estimator's innovation
+    gate), ``dropped (T,)`` (the measurement was not finite and was skipped),
+    ``consistent (K,)`` (the estimator's windowed consistency test passed before each plan;
+    all True for an estimator without one). ``u`` is the commanded input; with an actuator
+    fault the truth received ``u_applied``.
     """
 
     scenario: Scenario
@@ -177,6 +185,10 @@ class SimResult:
     status: list[str]
     theta_planner: np.ndarray
     metrics: dict[str, Any] = field(default_factory=dict)
+    gated: np.ndarray = field(default_factory=lambda: np.zeros(0, dtype=bool))
+    dropped: np.ndarray = field(default_factory=lambda: np.zeros(0, dtype=bool))
+    consistent: np.ndarray = field(default_factory=lambda: np.zeros(0, dtype=bool))
+    u_applied: np.ndarray = field(default_factory=lambda: np.zeros((0, 0)))
 
     _ARRAYS = (
         "t",
@@ -196,6 +208,8 @@ class SimResult:
         "iterations",
         "theta_planner",
     )
+    #: Arrays saved when present; results written before they existed load without them.
+    _OPTIONAL_ARRAYS = ("gated", "dropped", "consistent", "u_applied")
 
     @property
     def errors(self) -> dict[str, np.ndarray]:
@@ -215,7 +229,8 @@ class SimResult:
             base = base.with_suffix("")
         base.parent.mkdir(parents=True, exist_ok=True)
         npz, js = base.with_suffix(".npz"), base.with_suffix(".json")
-        np.savez_compressed(npz, **{k: getattr(self, k) for k in self._ARRAYS})
+        names = self._ARRAYS + self._OPTIONAL_ARRAYS
+        np.savez_compressed(npz, **{k: getattr(self, k) for k in names})
         meta = {
             "scenario": self.scenario.to_dict(),
             "options": self.options,
@@ -234,6 +249,7 @@ class SimResult:
         meta = json.loads(base.with_suffix(".json").read_text(encoding="utf-8"))
         with np.load(base.with_suffix(".npz")) as data:
             arrays = {k: data[k] for k in cls._ARRAYS}
+            arrays |= {k: data[k] for k in cls._OPTIONAL_ARRAYS if k in data}
         return cls(
             scenario=Scenario.from_dict(meta["scenario"]),
             options=meta["options"],
@@ -254,6 +270,37 @@ def machine() -> str:
     return f"{cpu}, {os.cpu_count()} cores, {platform.system()} {platform.release()}"
 
 
+@dataclass
+class _Series:
+    """The measurement-rate series of a run while it is being recorded."""
+
+    t: list[float]
+    x: list[np.ndarray]
+    u: list[np.ndarray] = field(default_factory=list)
+    u_applied: list[np.ndarray] = field(default_factory=list)
+    y: list[np.ndarray] = field(default_factory=list)
+    theta: list[np.ndarray] = field(default_factory=list)
+    std: list[np.ndarray] = field(default_factory=list)
+    nis: list[float] = field(default_factory=list)
+    gated: list[bool] = field(default_factory=list)
+    dropped: list[bool] = field(default_factory=list)
+
+
+def _estimate(estimator: Estimator, u: np.ndarray, dt: float, pose: np.ndarray, y: np.ndarray):
+    """One estimator step, following the documented pattern for faulty sensors: a
+    measurement that is not finite is skipped (predict only). Returns ``(gated, dropped)``."""
+    estimator.predict(u, dt, pose)
+    if not np.all(np.isfinite(y)):
+        return False, True
+    return estimator.update(y) is False, False
+
+
+def _consistent(estimator: Estimator) -> bool:
+    """The estimator's windowed consistency verdict (True if it has no monitor)."""
+    check = getattr(estimator, "consistency", None)
+    return bool(check()["consistent"]) if callable(check) else True
+
+
 def run_loop(
     scenario: Scenario,
     planner: Any,
@@ -263,6 +310,7 @@ def run_loop(
     seed: int = 0,
     progress: bool = False,
     options: dict[str, Any] | None = None,
+    faults: Sequence[Fault] = (),
 ) -> SimResult:
     """Run Param-Plan with the given planner and estimator objects.
 
@@ -284,39 +332,27 @@ def run_loop(
         Show a tqdm progress bar over planning steps.
     options : dict, optional
         Recorded in the result.
+    faults : sequence of fimrs.faults.Fault, optional
+        Sensor, actuator and noise faults to inject (see :mod:`fimrs.faults`). A measurement
+        that is not finite (a dropout) is skipped: the estimator predicts without updating.
     """
     sc = scenario
     model = sc.build_model()
     measured = np.asarray(model.measured)
     pose_idx = np.asarray(model.pose_indices)
     theta_true = np.asarray(sc.truth.theta)
-    theta0 = np.asarray(sc.estimator.theta0)
-    P0 = sc.P_theta0
     dt_meas = sc.dt_meas
-    n_meas = sc.measurements_per_step
     n_truth = int(round(dt_meas / sc.truth.dt))
     n_plan = int(round(sc.t_final / sc.planner.dt))
+    injected = FaultSet(faults, seed, model.nu)
     sigma_y = np.sqrt(np.diag(sc.Sigma))
+    noise = injected.noise_factor * sigma_y
     rng = np.random.default_rng(seed)
     x = sc.x0.copy()
-
-    t_s, x_s, u_s, y_s = [0.0], [x.copy()], [], []
-    th_s, sd_s, nis_s = [np.array(estimator.theta)], [np.array(estimator.theta_std)], []
-    rec: dict[str, list[Any]] = {
-        k: []
-        for k in (
-            "t_plan",
-            "u_plan",
-            "gamma",
-            "cost",
-            "tracking_cost",
-            "info_cost",
-            "solve_time",
-            "iterations",
-            "status",
-            "theta_planner",
-        )
-    }
+    ser = _Series(t=[0.0], x=[x.copy()])
+    ser.theta.append(np.array(estimator.theta))
+    ser.std.append(np.array(estimator.theta_std))
+    rec: dict[str, list[Any]] = {k: [] for k in _PLAN_SERIES}
     region = sc.goal_region
 
     from tqdm.auto import tqdm
@@ -328,35 +364,18 @@ def run_loop(
             if update:
                 theta_p, P_p = np.array(estimator.theta), np.array(estimator.P_theta)
             else:
-                theta_p, P_p = theta0, P0
-            t0 = time.perf_counter()
-            plan = planner.solve(x, theta_p, P_p, t=t)
-            wall = time.perf_counter() - t0
-            u = np.asarray(plan.u0, dtype=float).copy()
-            rec["t_plan"].append(t)
-            rec["u_plan"].append(u)
-            rec["gamma"].append(float(plan.gamma))
-            rec["cost"].append(float(plan.cost))
-            rec["tracking_cost"].append(float(plan.tracking_cost))
-            rec["info_cost"].append(float(plan.info_cost))
-            rec["solve_time"].append(float(getattr(plan, "solve_time", wall)))
-            rec["iterations"].append(int(plan.iterations))
-            rec["status"].append(str(plan.status))
-            rec["theta_planner"].append(theta_p.copy())
-
-            for j in range(n_meas):
+                theta_p, P_p = np.asarray(sc.estimator.theta0), sc.P_theta0
+            rec["consistent"].append(_consistent(estimator))
+            u = _plan(planner, x, theta_p, P_p, t, rec)
+            for j in range(sc.measurements_per_step):
+                tj = t + j * dt_meas
                 pose = x[pose_idx].copy()
-                x = np.asarray(model.step(x, u, theta_true, dt_meas, substeps=n_truth))
-                y = x[measured] + sigma_y * rng.standard_normal(measured.size)
-                estimator.predict(u, dt_meas, pose)
-                estimator.update(y)
-                t_s.append(t + (j + 1) * dt_meas)
-                x_s.append(x.copy())
-                u_s.append(u)
-                y_s.append(y)
-                th_s.append(np.array(estimator.theta))
-                sd_s.append(np.array(estimator.theta_std))
-                nis_s.append(float(estimator.nis))
+                u_true = injected.actuator(tj, u)
+                x = np.asarray(model.step(x, u_true, theta_true, dt_meas, substeps=n_truth))
+                y = x[measured] + noise * rng.standard_normal(measured.size)
+                y = injected.measurement(tj + dt_meas, dt_meas, y, sigma_y)
+                gated, dropped = _estimate(estimator, u, dt_meas, pose, y)
+                _record(ser, estimator, tj + dt_meas, x, u, u_true, y, gated, dropped)
             bar.update(1)
             if region.stop:
                 err = goal_errors(sc.model.kind, x[None, :], sc.x_goal)
@@ -364,18 +383,88 @@ def run_loop(
                     break
     finally:
         bar.close()
+    return _result(sc, model, ser, rec, options={**(options or {}), "update": update, "seed": seed})
 
+
+_PLAN_SERIES = (
+    "t_plan",
+    "u_plan",
+    "gamma",
+    "cost",
+    "tracking_cost",
+    "info_cost",
+    "solve_time",
+    "iterations",
+    "status",
+    "theta_planner",
+    "consistent",
+)
+
+
+def _plan(
+    planner: Any, x: np.ndarray, theta: np.ndarray, P: np.ndarray, t: float, rec: dict
+) -> np.ndarray:
+    """Solve one plan, record it, and return the input to apply."""
+    t0 = time.perf_counter()
+    plan = planner.solve(x, theta, P, t=t)
+    wall = time.perf_counter() - t0
+    u = np.asarray(plan.u0, dtype=float).copy()
+    rec["t_plan"].append(t)
+    rec["u_plan"].append(u)
+    rec["gamma"].append(float(plan.gamma))
+    rec["cost"].append(float(plan.cost))
+    rec["tracking_cost"].append(float(plan.tracking_cost))
+    rec["info_cost"].append(float(plan.info_cost))
+    rec["solve_time"].append(float(getattr(plan, "solve_time", wall)))
+    rec["iterations"].append(int(plan.iterations))
+    rec["status"].append(str(plan.status))
+    rec["theta_planner"].append(np.array(theta, dtype=float))
+    return u
+
+
+def _record(
+    ser: _Series,
+    estimator: Estimator,
+    t: float,
+    x: np.ndarray,
+    u: np.ndarray,
+    u_true: np.ndarray,
+    y: np.ndarray,
+    gated: bool,
+    dropped: bool,
+) -> None:
+    """Append one measurement step to the series."""
+    ser.t.append(t)
+    ser.x.append(x.copy())
+    ser.u.append(u)
+    ser.u_applied.append(np.asarray(u_true, dtype=float))
+    ser.y.append(y)
+    ser.theta.append(np.array(estimator.theta))
+    ser.std.append(np.array(estimator.theta_std))
+    ser.nis.append(float(estimator.nis))
+    ser.gated.append(gated)
+    ser.dropped.append(dropped)
+
+
+def _result(
+    sc: Scenario, model: Any, ser: _Series, rec: dict[str, list[Any]], options: dict[str, Any]
+) -> SimResult:
+    """Assemble the SimResult and its metrics."""
+    nu, nm = model.nu, len(model.measured)
     arrays = {k: np.asarray(v) for k, v in rec.items() if k != "status"}
     result = SimResult(
         scenario=sc,
-        options={**(options or {}), "update": update, "seed": seed, "machine": machine()},
-        t=np.asarray(t_s),
-        x=np.asarray(x_s),
-        u=np.asarray(u_s).reshape(-1, model.nu),
-        y=np.asarray(y_s).reshape(-1, measured.size),
-        theta_hat=np.asarray(th_s),
-        theta_std=np.asarray(sd_s),
-        nis=np.asarray(nis_s),
+        options={**options, "machine": machine()},
+        t=np.asarray(ser.t),
+        x=np.asarray(ser.x),
+        u=np.asarray(ser.u).reshape(-1, nu),
+        u_applied=np.asarray(ser.u_applied).reshape(-1, nu),
+        y=np.asarray(ser.y).reshape(-1, nm),
+        theta_hat=np.asarray(ser.theta),
+        theta_std=np.asarray(ser.std),
+        nis=np.asarray(ser.nis),
+        gated=np.asarray(ser.gated, dtype=bool),
+        dropped=np.asarray(ser.dropped, dtype=bool),
         status=rec["status"],
         **arrays,
     )
@@ -383,10 +472,10 @@ def run_loop(
         kind=sc.model.kind,
         t=result.t,
         x=result.x,
-        u=result.u,
+        u=result.u_applied,
         x_goal=sc.x_goal,
-        region=region,
-        theta_true=theta_true,
+        region=sc.goal_region,
+        theta_true=np.asarray(sc.truth.theta),
         theta_hat=result.theta_hat,
         theta_std=result.theta_std,
         param_names=list(model.param_names),
@@ -396,6 +485,14 @@ def run_loop(
         iterations=result.iterations,
         status=result.status,
     )
+    result.metrics["estimator"] = estimator_health(
+        nis=result.nis,
+        gated=result.gated,
+        dropped=result.dropped,
+        consistent=result.consistent,
+        ny=nm,
+    )
+    result.metrics["warnings"] = health_warnings(result.metrics["estimator"])
     return result
 
 
@@ -407,6 +504,7 @@ def simulate(
     seed: int = 0,
     planner: str = "rti",
     progress: bool = False,
+    faults: Sequence[Fault] = (),
 ) -> SimResult:
     """Simulate the scenario's closed loop (the paper's Param-Plan).
 
@@ -425,6 +523,8 @@ def simulate(
         ``fimrs.NMPC`` mode, or the casadi/IPOPT reference planner.
     progress : bool
         Show a progress bar.
+    faults : sequence of fimrs.faults.Fault, optional
+        Sensor, actuator and noise faults to inject (see :mod:`fimrs.faults`).
 
     Returns
     -------
@@ -450,5 +550,6 @@ def simulate(
         update=update,
         seed=seed,
         progress=progress,
-        options={"info": info, "planner": planner},
+        options={"info": info, "planner": planner, "faults": [repr(f) for f in faults]},
+        faults=faults,
     )

@@ -41,6 +41,9 @@ pub enum FimError {
     /// A numerical failure of a computation whose inputs were valid.
     #[error("numerical failure in {what}: {reason}")]
     Numerical { what: String, reason: String },
+    /// The host asked a long computation to stop (Ctrl-C); nothing was committed.
+    #[error("interrupted")]
+    Interrupted,
 }
 
 /// Result alias used across the crate.

@@ -17,6 +17,7 @@
 
 use crate::error::{FimError, Result};
 use crate::integrate::{rk4, rk4_vjp, Stages};
+use crate::interrupt::Poll;
 use crate::jet::Jet;
 use crate::lanes::Lanes;
 use crate::model::{Model, MAXN};
@@ -265,7 +266,9 @@ impl InfoSpec {
             d.copy_from_slice(sc);
         }
         let ft = SMatrix::<f64, P, P>::from_fn(|i, j| d[i] * f[(i, j)] * d[j]);
-        let chol = ft.cholesky().ok_or_else(not_positive_definite)?;
+        let chol = ft
+            .cholesky()
+            .ok_or_else(|| self.not_positive_definite(ft.as_slice()))?;
         let sigma = chol.inverse();
         let e = SVector::<f64, P>::from_fn(|i, _| match &self.mask {
             Some(mk) if !mk[i] => 0.0,
@@ -302,11 +305,55 @@ impl InfoSpec {
     }
 }
 
+impl InfoSpec {
+    /// Why the (scaled) Fisher information `f` has no Cholesky factor.
+    fn not_positive_definite(&self, f: &[f64]) -> FimError {
+        if f.iter().any(|v| !v.is_finite()) {
+            return FimError::numerical(
+                "Fisher information",
+                "F is not finite: the sensitivities or the noise weighting overflowed",
+            );
+        }
+        if self.prior.iter().all(|&v| v == 0.0) {
+            return not_positive_definite();
+        }
+        let ev = self.prior.clone().symmetric_eigenvalues();
+        FimError::numerical(
+            "Fisher information",
+            format!(
+                "F is not positive definite although prior information was given (its \
+                 eigenvalues span {:.3e} to {:.3e}): the prior is singular or too small against \
+                 the data's information to survive rounding",
+                ev.min(),
+                ev.max()
+            ),
+        )
+    }
+}
+
+/// The sensitivities of a propagation that overflowed: a numerical error that
+/// names the first node, rather than a Fisher information that "is not positive
+/// definite" for no visible reason.
+pub(crate) fn check_propagation(phi: &[f64], per_node: usize) -> Result<()> {
+    match phi.iter().position(|v| !v.is_finite()) {
+        None => Ok(()),
+        Some(i) => Err(FimError::numerical(
+            "Fisher information",
+            format!(
+                "the parameter sensitivities became non-finite at node {}: the propagation \
+                 overflowed (inputs or rates far beyond the model's scale?)",
+                i / per_node
+            ),
+        )),
+    }
+}
+
 /// The error of a Fisher information that is not positive definite.
 pub(crate) fn not_positive_definite() -> FimError {
     FimError::numerical(
         "Fisher information",
-        "F is not positive definite (no prior information and too little excitation?)",
+        "F is not positive definite (no or too little prior information, and too little \
+         excitation?)",
     )
 }
 
@@ -388,7 +435,9 @@ fn info_cost_impl<M: Model, const P: usize>(
     let mut stages: Stages<D<P>> = Vec::with_capacity(cap);
     let mut phi = vec![0.0; (n + 1) * nx * P];
     let mut y = [zero; MAXN];
+    let mut poll = Poll::new();
     for k in 0..n {
+        poll.tick()?;
         for j in 0..nu {
             ud[j] = D::<P>::constant(u[k * nu + j]);
         }
@@ -413,6 +462,7 @@ fn info_cost_impl<M: Model, const P: usize>(
         }
         xd[..nx].copy_from_slice(&y[..nx]);
     }
+    check_propagation(&phi, nx * P)?;
     // F_i and ∂J/∂F_i
     let mut f = SMatrix::<f64, P, P>::from_fn(|i, j| spec.prior[(i, j)]);
     let mut dfs = vec![SMatrix::<f64, P, P>::zeros(); n];
@@ -492,6 +542,19 @@ fn info_cost_impl<M: Model, const P: usize>(
         for l in 0..nu {
             grad[k * nu + l] += gu[l].eps.iter().sum::<f64>();
         }
+    }
+    if let Some(i) = grad.iter().position(|g| !g.is_finite()) {
+        return Err(FimError::numerical(
+            "information cost gradient",
+            format!(
+                "dJ/dU[{}, {}] is {} although J = {value:e} is finite: the information matrix \
+                 is too ill-conditioned for the derivative of its inverse to be representable \
+                 (tiny prior information and too little excitation?)",
+                i / nu,
+                i % nu,
+                grad[i]
+            ),
+        ));
     }
     Ok((value, Some(grad)))
 }

@@ -4,6 +4,7 @@
 //! The input is held constant over the interval (zero-order hold).
 
 use crate::error::Result;
+use crate::interrupt::Poll;
 use crate::model::{Model, Scalar, MAXN};
 
 /// Stage inputs of one interval, `4 M` states (recorded for the reverse sweep).
@@ -22,16 +23,40 @@ pub fn rk4<M: Model, T: Scalar>(
     dt: f64,
     substeps: usize,
     out: &mut [T],
+    stages: Option<&mut Stages<T>>,
+) {
+    rk4_steps(
+        model,
+        x,
+        u,
+        theta,
+        dt / substeps as f64,
+        substeps,
+        out,
+        stages,
+    );
+}
+
+/// `count` RK4 steps of length `h` (the loop of [`rk4`]).
+#[allow(clippy::too_many_arguments)]
+#[inline(always)]
+fn rk4_steps<M: Model, T: Scalar>(
+    model: &M,
+    x: &[T],
+    u: &[T],
+    theta: &[T],
+    h: f64,
+    count: usize,
+    out: &mut [T],
     mut stages: Option<&mut Stages<T>>,
 ) {
     let n = M::NX;
-    let h = dt / substeps as f64;
     let mut xs = [T::zero(); MAXN];
     xs[..n].copy_from_slice(&x[..n]);
     let mut k = [[T::zero(); MAXN]; 4];
     let mut stage = [T::zero(); MAXN];
     let coef = [0.5 * h, 0.5 * h, h];
-    for _ in 0..substeps {
+    for _ in 0..count {
         stage[..n].copy_from_slice(&xs[..n]);
         for s in 0..4 {
             if s > 0 {
@@ -49,6 +74,43 @@ pub fn rk4<M: Model, T: Scalar>(
         }
     }
     out[..n].copy_from_slice(&xs[..n]);
+}
+
+/// Substeps per interrupt poll of [`rk4_interruptible`].
+const SUBSTEP_CHUNK: usize = 64;
+
+/// [`rk4`] on plain floats that polls for an interrupt every few substeps, so
+/// that an interval with millions of substeps can be stopped. Bit-identical to
+/// [`rk4`]: the chunks share its step length.
+#[allow(clippy::too_many_arguments)]
+pub fn rk4_interruptible<M: Model>(
+    model: &M,
+    x: &[f64],
+    u: &[f64],
+    theta: &[f64],
+    dt: f64,
+    substeps: usize,
+    out: &mut [f64],
+    poll: &mut Poll,
+) -> Result<()> {
+    if substeps <= SUBSTEP_CHUNK {
+        rk4(model, x, u, theta, dt, substeps, out, None);
+        return poll.tick();
+    }
+    let n = M::NX;
+    let h = dt / substeps as f64;
+    let mut xs = [0.0; MAXN];
+    xs[..n].copy_from_slice(&x[..n]);
+    let mut left = substeps;
+    while left > 0 {
+        let count = left.min(SUBSTEP_CHUNK);
+        let start = xs;
+        rk4_steps(model, &start[..n], u, theta, h, count, &mut xs[..n], None);
+        left -= count;
+        poll.tick()?;
+    }
+    out[..n].copy_from_slice(&xs[..n]);
+    Ok(())
 }
 
 /// Reverse sweep of [`rk4`] over one interval: on entry `lambda` is the adjoint
@@ -117,7 +179,16 @@ pub fn step<M: Model>(
         M::normalize(&mut x0);
     }
     let mut out = vec![0.0; M::NX];
-    rk4(model, &x0, u, theta, dt, substeps, &mut out, None);
+    rk4_interruptible(
+        model,
+        &x0,
+        u,
+        theta,
+        dt,
+        substeps,
+        &mut out,
+        &mut Poll::new(),
+    )?;
     check_trajectory(&out, M::NX)?;
     if renormalize {
         M::normalize(&mut out);

@@ -25,6 +25,7 @@ pub mod fisher;
 pub mod gauss_newton;
 pub mod hyper;
 pub mod integrate;
+pub mod interrupt;
 pub mod jet;
 pub mod lanes;
 pub mod model;

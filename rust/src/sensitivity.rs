@@ -11,7 +11,8 @@
 //! derivatives are those of exactly the map that produced `x`.
 
 use crate::error::{FimError, Result};
-use crate::integrate::{check_dt, rk4};
+use crate::integrate::{check_dt, rk4, rk4_interruptible};
+use crate::interrupt::Poll;
 use crate::jet::Jet;
 use crate::model::{Model, MAXN};
 
@@ -70,9 +71,10 @@ pub fn propagate<M: Model>(
     let nx = M::NX;
     let mut x = vec![0.0; (n + 1) * nx];
     x[..nx].copy_from_slice(x0);
+    let mut poll = Poll::new();
     for k in 0..n {
         let (head, tail) = x.split_at_mut((k + 1) * nx);
-        rk4(
+        rk4_interruptible(
             model,
             &head[k * nx..],
             &u[k * M::NU..(k + 1) * M::NU],
@@ -80,8 +82,8 @@ pub fn propagate<M: Model>(
             dt,
             substeps,
             &mut tail[..nx],
-            None,
-        );
+            &mut poll,
+        )?;
     }
     crate::integrate::check_trajectory(&x, nx)?;
     Ok(x)
@@ -313,7 +315,9 @@ fn rollout_impl<M: Model, const D: usize, const C: usize>(
     let mut xd = [Jet::<C>::constant(0.0); MAXN];
     let mut ud = [Jet::<C>::constant(0.0); MAXN];
     let mut yd = [Jet::<C>::constant(0.0); MAXN];
+    let mut poll = Poll::new();
     for k in 0..n {
+        poll.tick()?;
         for i in 0..nx {
             let re = out.x[k * nx + i];
             xd[i] = cols.state[i].map_or(Jet::<C>::constant(re), |c| seed(re, c));

@@ -57,15 +57,18 @@
 //! unchanged.
 
 mod chi2;
+mod consistency;
 mod physical;
 mod sigma;
 
 pub use chi2::{chi2_cdf, chi2_quantile};
+pub use consistency::{binomial_tail, Consistency, Monitor, ALARM, DEFAULT_WINDOW};
 pub use physical::{to_eta, to_theta, PhysicalParameters};
 pub use sigma::{MerweWeights, DEFAULT_ALPHA, DEFAULT_BETA, DEFAULT_KAPPA};
 
 use crate::error::{check_finite, check_len, check_psd, check_spd, FimError, Result};
-use crate::integrate::{check_dt, rk4};
+use crate::integrate::{check_dt, rk4_interruptible};
+use crate::interrupt::Poll;
 use crate::model::{quaternion, Planar3, RigidBody6, MAXN, QUATERNION_TOLERANCE};
 use nalgebra::{DMatrix, SMatrix, SVector};
 
@@ -86,6 +89,19 @@ pub const DEFAULT_Q_VELOCITY: f64 = 1e-2;
 /// Default parameter random walk: standard deviation per predict call
 /// relative to `θ₀` (a 0.001 % step: about 0.03 % after 1,000 steps).
 pub const DEFAULT_Q_THETA_RELATIVE: f64 = 1e-5;
+/// Default innovation gate: the χ² probability of the acceptance region. A
+/// consistent filter rejects one measurement in 10,000 (NIS above 27.9 for six
+/// channels, 21.1 for three); a gross outlier (a glitch of tens of σ on one
+/// channel) is rejected and leaves the filter as it was.
+pub const DEFAULT_GATE: f64 = 0.9999;
+/// Default number of consecutive gated measurements after which the filter
+/// trusts the sensor over its own prediction (see [`UkfOptions::reacquire`]).
+pub const DEFAULT_REACQUIRE: usize = 10;
+/// No single accepted update may change a parameter by more than this factor
+/// (`|Δ log θ_i| ≤ ln 1e8`). Only an update far outside the gate can (a
+/// 10⁴-σ glitch with the gate disabled); it fails with a numerical error and
+/// leaves the filter unchanged rather than leaving `θ ≈ 1e-258` behind.
+pub const MAX_PARAMETER_FACTOR: f64 = 1e8;
 
 const MAX_SIGMA: usize = 2 * MAXN + 1;
 
@@ -106,8 +122,18 @@ pub struct UkfOptions {
     /// RK4 substeps per predict interval.
     pub substeps: usize,
     /// Innovation gate: the chi-square probability of the acceptance region
-    /// (e.g. 0.999); `None` accepts every measurement.
+    /// (default [`DEFAULT_GATE`]); `None` accepts every measurement.
     pub gate: Option<f64>,
+    /// Re-acquisition: after this many consecutive gated measurements the
+    /// next one that fails the gate is taken as evidence that the prediction,
+    /// not the sensor, is wrong (a wrong initial velocity, an unmodelled
+    /// push): the velocity rows and columns of the covariance are scaled by
+    /// `√(NIS/ny)` so that the measurement is consistent, and it is used. The
+    /// parameters then move no more than a typical measurement moves them.
+    /// `None` never re-acquires. Default [`DEFAULT_REACQUIRE`].
+    pub reacquire: Option<usize>,
+    /// Length of the consistency monitor's window (measurements, ≥ 1).
+    pub nis_window: usize,
 }
 
 impl Default for UkfOptions {
@@ -120,7 +146,9 @@ impl Default for UkfOptions {
             beta: DEFAULT_BETA,
             kappa: DEFAULT_KAPPA,
             substeps: 1,
-            gate: None,
+            gate: Some(DEFAULT_GATE),
+            reacquire: Some(DEFAULT_REACQUIRE),
+            nis_window: DEFAULT_WINDOW,
         }
     }
 }
@@ -136,6 +164,9 @@ pub struct Innovation {
     pub accepted: bool,
     /// `true` if the updated mean was projected onto a triangle inequality.
     pub projected: bool,
+    /// `true` if the measurement failed the gate but was used to re-acquire
+    /// (see [`UkfOptions::reacquire`]).
+    pub reacquired: bool,
 }
 
 /// Estimates after each step of [`Ukf::batch`], flat row-major buffers.
@@ -170,6 +201,12 @@ pub struct Ukf<M: PhysicalParameters, const N: usize, const NY: usize> {
     last: Option<Innovation>,
     n_gated: usize,
     n_projected: usize,
+    n_updates: usize,
+    n_reacquired: usize,
+    /// Consecutive measurements rejected by the gate up to now.
+    run_gated: usize,
+    reacquire: Option<usize>,
+    monitor: Monitor,
     pose_idx: [usize; MAXN],
 }
 
@@ -213,6 +250,7 @@ fn at_step(e: FimError, k: usize) -> FimError {
             what: tag(what),
             reason,
         },
+        FimError::Interrupted => FimError::Interrupted,
     }
 }
 
@@ -245,6 +283,16 @@ impl<M: PhysicalParameters, const N: usize, const NY: usize> Ukf<M, N, NY> {
         let weights = MerweWeights::new(N, opts.alpha, opts.beta, opts.kappa)?;
         if opts.substeps == 0 {
             return Err(FimError::value("substeps", "at least 1", opts.substeps));
+        }
+        if opts.nis_window == 0 {
+            return Err(FimError::value("nis_window", "at least 1", opts.nis_window));
+        }
+        if opts.reacquire == Some(0) {
+            return Err(FimError::value(
+                "reacquire",
+                "at least 1 consecutive gated measurement, or None",
+                0,
+            ));
         }
         let v0 = match &opts.velocity0 {
             Some(v) => {
@@ -287,11 +335,10 @@ impl<M: PhysicalParameters, const N: usize, const NY: usize> Ukf<M, N, NY> {
             None => None,
         };
 
-        // Prior in filter coordinates: η₀ = g⁻¹(θ₀), P_η = J⁻¹ P_θ J⁻ᵀ.
+        // Prior in filter coordinates: η₀ = log θ₀, P_η the log-normal match.
         let mut eta = [0.0; MAXN];
         to_eta(theta0, &mut eta[..np]);
-        // d log θ = dθ / θ
-        let p_eta = DMatrix::from_fn(np, np, |i, k| p_theta[(i, k)] / (theta0[i] * theta0[k]));
+        let p_eta = log_normal_prior(theta0, &p_theta)?;
 
         let mut z = SVector::<f64, N>::zeros();
         let mut p = SMatrix::<f64, N, N>::zeros();
@@ -326,6 +373,11 @@ impl<M: PhysicalParameters, const N: usize, const NY: usize> Ukf<M, N, NY> {
             last: None,
             n_gated: 0,
             n_projected: 0,
+            n_updates: 0,
+            n_reacquired: 0,
+            run_gated: 0,
+            reacquire: opts.reacquire,
+            monitor: Monitor::new(opts.nis_window),
             pose_idx,
         })
     }
@@ -394,7 +446,8 @@ impl<M: PhysicalParameters, const N: usize, const NY: usize> Ukf<M, N, NY> {
         x0: &[f64; MAXN],
         u: &[f64],
         dt: f64,
-    ) -> SVector<f64, N> {
+        poll: &mut Poll,
+    ) -> Result<SVector<f64, N>> {
         let (nx, np) = (M::NX, Self::NP);
         let mut x = *x0;
         for (k, &i) in M::MEASURED.iter().enumerate() {
@@ -403,7 +456,7 @@ impl<M: PhysicalParameters, const N: usize, const NY: usize> Ukf<M, N, NY> {
         let mut theta = [0.0; MAXN];
         to_theta(&s.as_slice()[NY..], &mut theta[..np]);
         let mut out = [0.0; MAXN];
-        rk4(
+        rk4_interruptible(
             &self.model,
             &x[..nx],
             u,
@@ -411,13 +464,13 @@ impl<M: PhysicalParameters, const N: usize, const NY: usize> Ukf<M, N, NY> {
             dt,
             self.substeps,
             &mut out[..nx],
-            None,
-        );
+            poll,
+        )?;
         let mut next = *s;
         for (k, &i) in M::MEASURED.iter().enumerate() {
             next[k] = out[i];
         }
-        next
+        Ok(next)
     }
 
     /// Time update over `dt` with input `u` (held constant) and the pose at the
@@ -430,11 +483,12 @@ impl<M: PhysicalParameters, const N: usize, const NY: usize> Ukf<M, N, NY> {
         let w = self.weights;
         let c = w.scale().sqrt();
         let mut chi = [SVector::<f64, N>::zeros(); MAX_SIGMA];
-        chi[0] = self.process(&self.z, &x0, u, dt);
+        let mut poll = Poll::new();
+        chi[0] = self.process(&self.z, &x0, u, dt, &mut poll)?;
         for j in 0..N {
             let d = self.l.column(j) * c;
-            chi[1 + j] = self.process(&(self.z + d), &x0, u, dt);
-            chi[1 + N + j] = self.process(&(self.z - d), &x0, u, dt);
+            chi[1 + j] = self.process(&(self.z + d), &x0, u, dt, &mut poll)?;
+            chi[1 + N + j] = self.process(&(self.z - d), &x0, u, dt, &mut poll)?;
         }
         // The unscented transform in its centred form (see `MerweWeights`): with
         // dᵢ = χᵢ − χ₀ and e = Wᵢ Σ dᵢ, mean = χ₀ + e and P = Wᵢ Σ dᵢdᵢᵀ + (β − α²) eeᵀ.
@@ -467,7 +521,51 @@ impl<M: PhysicalParameters, const N: usize, const NY: usize> Ukf<M, N, NY> {
     pub fn update(&mut self, y: &[f64]) -> Result<Innovation> {
         check_len("y", y, NY)?;
         check_finite("y", y)?;
-        let s = self.p.fixed_view::<NY, NY>(0, 0) + self.r;
+        let nu = SVector::<f64, NY>::from_column_slice(y) - self.z.fixed_rows::<NY>(0);
+        let (nis, log_likelihood) = self.innovation_statistics(&self.p, &nu)?;
+        let exceeded = self.gate.is_some_and(|(_, t)| nis > t);
+        let reacquired = exceeded && self.reacquire.is_some_and(|r| self.run_gated + 1 >= r);
+        let mut innovation = Innovation {
+            nis,
+            log_likelihood,
+            accepted: !exceeded || reacquired,
+            projected: false,
+            reacquired,
+        };
+        if !innovation.accepted {
+            self.n_gated += 1;
+            self.run_gated += 1;
+        } else {
+            // Re-acquisition: scale the velocity rows and columns by √(NIS/ny).
+            let p = if reacquired {
+                let mut d = SVector::<f64, N>::repeat(1.0);
+                d.fixed_rows_mut::<NY>(0).fill((nis / NY as f64).sqrt());
+                self.p.component_mul(&(d * d.transpose()))
+            } else {
+                self.p
+            };
+            let (z, p, l, projected) = self.corrected(&p, &nu)?;
+            innovation.projected = projected;
+            self.z = z;
+            self.p = p;
+            self.l = l;
+            self.n_projected += projected as usize;
+            self.n_reacquired += reacquired as usize;
+            self.run_gated = 0;
+        }
+        self.n_updates += 1;
+        self.monitor.record(nis, exceeded);
+        self.last = Some(innovation);
+        Ok(innovation)
+    }
+
+    /// NIS and log-likelihood of innovation `nu` under covariance `p`.
+    fn innovation_statistics(
+        &self,
+        p: &SMatrix<f64, N, N>,
+        nu: &SVector<f64, NY>,
+    ) -> Result<(f64, f64)> {
+        let s = p.fixed_view::<NY, NY>(0, 0) + self.r;
         let chol = s.cholesky().ok_or_else(|| {
             FimError::numerical(
                 "UKF update",
@@ -475,36 +573,65 @@ impl<M: PhysicalParameters, const N: usize, const NY: usize> Ukf<M, N, NY> {
                  the filter state is unchanged",
             )
         })?;
-        let nu = SVector::<f64, NY>::from_column_slice(y) - self.z.fixed_rows::<NY>(0);
-        let nis = nu.dot(&chol.solve(&nu));
+        let nis = nu.dot(&chol.solve(nu));
         let log_likelihood =
             -0.5 * (nis + NY as f64 * (2.0 * std::f64::consts::PI).ln() + chol.ln_determinant());
-        let accepted = self.gate.is_none_or(|(_, t)| nis <= t);
-        let mut innovation = Innovation {
-            nis,
-            log_likelihood,
-            accepted,
-            projected: false,
-        };
-        if accepted {
-            let pxz: SMatrix<f64, N, NY> = self.p.fixed_columns::<NY>(0).into_owned();
-            let k = chol.solve(&pxz.transpose()).transpose();
-            let mut z = self.z + k * nu;
-            let mut a = SMatrix::<f64, N, N>::identity();
-            let mut a_v = a.fixed_columns_mut::<NY>(0);
-            a_v -= k;
-            let p = a * self.p * a.transpose() + k * self.r * k.transpose();
-            innovation.projected = Self::project(&mut z, &p);
-            let (z, p, l) = Self::finalize(z, p, "UKF update")?;
-            self.z = z;
-            self.p = p;
-            self.l = l;
-            self.n_projected += innovation.projected as usize;
-        } else {
-            self.n_gated += 1;
+        Ok((nis, log_likelihood))
+    }
+
+    /// The Kalman correction of `(z, p)` by innovation `nu` (Joseph form),
+    /// projected and checked; nothing is committed.
+    #[allow(clippy::type_complexity)]
+    fn corrected(
+        &self,
+        p: &SMatrix<f64, N, N>,
+        nu: &SVector<f64, NY>,
+    ) -> Result<(
+        SVector<f64, N>,
+        SMatrix<f64, N, N>,
+        SMatrix<f64, N, N>,
+        bool,
+    )> {
+        let s = p.fixed_view::<NY, NY>(0, 0) + self.r;
+        let chol = s.cholesky().ok_or_else(|| {
+            FimError::numerical(
+                "UKF update",
+                "the innovation covariance is not positive definite; the filter state is unchanged",
+            )
+        })?;
+        let pxz: SMatrix<f64, N, NY> = p.fixed_columns::<NY>(0).into_owned();
+        let k = chol.solve(&pxz.transpose()).transpose();
+        let mut z = self.z + k * nu;
+        let mut a = SMatrix::<f64, N, N>::identity();
+        let mut a_v = a.fixed_columns_mut::<NY>(0);
+        a_v -= k;
+        let p = a * p * a.transpose() + k * self.r * k.transpose();
+        self.check_parameter_step(&z)?;
+        let projected = Self::project(&mut z, &p);
+        let (z, p, l) = Self::finalize(z, p, "UKF update")?;
+        Ok((z, p, l, projected))
+    }
+
+    /// Refuse an update that would change a parameter by more than
+    /// [`MAX_PARAMETER_FACTOR`].
+    fn check_parameter_step(&self, z: &SVector<f64, N>) -> Result<()> {
+        let limit = MAX_PARAMETER_FACTOR.ln();
+        for i in 0..Self::NP {
+            let step = z[NY + i] - self.z[NY + i];
+            if step.is_nan() || step.abs() > limit {
+                return Err(FimError::numerical(
+                    "UKF update",
+                    format!(
+                        "the measurement would change {} by a factor of {:.3e} in one update \
+                         (an outlier far outside the noise model; enable the innovation gate); \
+                         the filter state is unchanged",
+                        M::PARAM_NAMES[i],
+                        step.exp()
+                    ),
+                ));
+            }
         }
-        self.last = Some(innovation);
-        Ok(innovation)
+        Ok(())
     }
 
     /// Project the parameter part of `z` onto a violated triangle inequality
@@ -571,7 +698,9 @@ impl<M: PhysicalParameters, const N: usize, const NY: usize> Ukf<M, N, NY> {
             accepted: Vec::with_capacity(steps),
         };
         let np = Self::NPOSE;
+        let mut poll = Poll::new();
         for k in 0..steps {
+            poll.tick()?;
             let dtk = if dt.len() == 1 { dt[0] } else { dt[k] };
             f.predict(
                 &u[k * M::NU..(k + 1) * M::NU],
@@ -606,10 +735,20 @@ impl<M: PhysicalParameters, const N: usize, const NY: usize> Ukf<M, N, NY> {
         x
     }
 
-    /// Joint covariance in physical coordinates, `T P Tᵀ` with `T = diag(I, θ)` (delta method).
+    /// Joint covariance in physical coordinates: `T P Tᵀ` with `T = diag(I, θ)`
+    /// (the delta method), except the parameter block, which is the log-normal
+    /// covariance `θ_i θ_j (exp P_η,ij − 1)` (the inverse of the prior's map, so
+    /// that a fresh filter reports exactly its prior; equal to the delta method
+    /// to first order, and positive semi-definite).
     pub fn p(&self) -> SMatrix<f64, N, N> {
         let d = self.to_physical();
-        self.p.component_mul(&(d * d.transpose()))
+        let mut p = self.p.component_mul(&(d * d.transpose()));
+        for i in NY..N {
+            for k in NY..N {
+                p[(i, k)] = d[i] * d[k] * self.p[(i, k)].exp_m1();
+            }
+        }
+        p
     }
 
     /// Parameter estimate `θ̂ = g(η̂)` (always physical).
@@ -688,4 +827,61 @@ impl<M: PhysicalParameters, const N: usize, const NY: usize> Ukf<M, N, NY> {
     pub fn n_projected(&self) -> usize {
         self.n_projected
     }
+    /// Number of measurement updates attempted (accepted or gated).
+    pub fn n_updates(&self) -> usize {
+        self.n_updates
+    }
+    /// Number of gated measurements used to re-acquire.
+    pub fn n_reacquired(&self) -> usize {
+        self.n_reacquired
+    }
+    /// Consecutive gated measurements before re-acquisition, if enabled.
+    pub fn reacquire(&self) -> Option<usize> {
+        self.reacquire
+    }
+    /// The consistency monitor's verdict on its window.
+    pub fn consistency(&self) -> Consistency {
+        self.monitor.verdict(NY, self.gate.map(|g| g.0))
+    }
+    /// The consistency monitor's window length.
+    pub fn nis_window(&self) -> usize {
+        self.monitor.window()
+    }
+}
+
+/// The covariance of `η = log θ` whose log-normal `θ` has covariance `P_θ`
+/// about the median `θ₀`: `P_η,ij = log(1 + P_θ,ij / (θ₀,i θ₀,j))`.
+///
+/// The delta method (`P_θ,ij / (θ₀,i θ₀,j)`) is its first-order term and
+/// agrees for narrow priors, but it maps a wide one (σ = 30 kg about 12 kg) to
+/// a log spread of 2.5, whose sigma points are bodies of 5 g and 33 t; the
+/// log-normal map gives 1.4 and keeps the first predict well posed even for
+/// σ = 1000 θ₀.
+fn log_normal_prior(theta0: &[f64], p_theta: &DMatrix<f64>) -> Result<DMatrix<f64>> {
+    let np = theta0.len();
+    let mut p_eta = DMatrix::zeros(np, np);
+    for i in 0..np {
+        for k in 0..np {
+            let c = p_theta[(i, k)] / (theta0[i] * theta0[k]);
+            if c <= -1.0 {
+                return Err(FimError::value(
+                    format!("P_theta0[{i}, {k}]"),
+                    format!(
+                        "a covariance above -theta0[{i}] * theta0[{k}] = {} (a log-normal prior)",
+                        -theta0[i] * theta0[k]
+                    ),
+                    p_theta[(i, k)],
+                ));
+            }
+            p_eta[(i, k)] = c.ln_1p();
+        }
+    }
+    if p_eta.clone().cholesky().is_none() {
+        return Err(FimError::not_pd(
+            "P_theta0 in log coordinates",
+            "a wide prior with strong negative correlations, whose log-normal covariance \
+             log(1 + P_ij / (theta_i theta_j)) is not positive definite",
+        ));
+    }
+    Ok(p_eta)
 }

@@ -32,7 +32,7 @@ def test_errors_are_value_errors():
         (lambda: M.rollout(X0, U, THETA6, np.nan), r"dt: expected a finite positive"),
         (
             lambda: M.rollout(X0, U, THETA6, 1.0, substeps=0),
-            r"substeps: expected at least 1, got 0",
+            r"substeps: expected an integer >= 1, got 0",
         ),
         (
             lambda: M.step(X0, np.full(6, np.nan), THETA6, 1.0),

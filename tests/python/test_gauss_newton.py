@@ -247,7 +247,7 @@ P = np.eye(4)
         ),
         (
             lambda: fimrs.info_gauss_newton(M, X0, U5, THETA6, 1.0, S, P, substeps=0),
-            r"substeps: expected at least 1, got 0",
+            r"substeps: expected an integer >= 1, got 0",
         ),
     ],
 )

@@ -29,6 +29,16 @@ def to_physical(ny, ntheta, z):
     return T
 
 
+def physical_covariance(ny, ntheta, z, P):
+    """The filter's report of a covariance of [v, eta] in [v, theta]: the delta method,
+    except the parameter block, the log-normal theta_i theta_j (exp(P_eta,ij) - 1)."""
+    T = to_physical(ny, ntheta, z)
+    Pp = T @ P @ T.T
+    th = eta_to_theta(ntheta, z[ny:])
+    Pp[ny:, ny:] = np.outer(th, th) * np.expm1(P[ny:, ny:])
+    return Pp
+
+
 def identity_state(model):
     x = np.zeros(model.nx)
     if model.nx == 13:
@@ -120,8 +130,7 @@ def test_matches_filterpy_step_for_step(case):
         s = np.sqrt(np.diag(kf.P))
         ex = np.max(np.abs(ukf.x_filter - kf.x) / np.maximum(np.abs(kf.x), s))
         eP = np.max(np.abs(ukf.P_filter - kf.P) / np.outer(s, s))
-        T = to_physical(ny, nth, kf.x)
-        Pp = T @ kf.P @ T.T
+        Pp = physical_covariance(ny, nth, kf.x, kf.P)
         sp = np.sqrt(np.diag(Pp))
         eth = np.max(
             np.abs(ukf.theta - eta_to_theta(nth, kf.x[ny:])) / eta_to_theta(nth, kf.x[ny:])
@@ -309,8 +318,11 @@ def test_gate_rejects_outliers_and_reports_it():
     assert ukf.nis > ukf.gate_threshold
     np.testing.assert_array_equal(ukf.x_filter, before[0])
     np.testing.assert_array_equal(ukf.P_filter, before[1])
-    ungated = fimrs.UKF(model, [6.0, 5.0, 5.0, 7.0], np.eye(4), R=np.eye(6) * 1e-4)
+    ungated = fimrs.UKF(model, [6.0, 5.0, 5.0, 7.0], np.eye(4), R=np.eye(6) * 1e-4, gate=None)
     assert ungated.gate is None and ungated.gate_threshold is None
+    default = fimrs.UKF(model, [6.0, 5.0, 5.0, 7.0], np.eye(4), R=np.eye(6) * 1e-4)
+    assert default.gate == 0.9999
+    assert default.gate_threshold == pytest.approx(chi2.ppf(0.9999, 6), rel=1e-12)
 
 
 # --- batch --------------------------------------------------------------------------------------
@@ -457,7 +469,7 @@ BAD_CONSTRUCTORS = {
         dict(kappa=-10.0),
         r"kappa: expected a finite value with n \+ kappa > 0 \(n = 10\), got -10",
     ),
-    "substeps": (dict(substeps=0), r"substeps: expected at least 1, got 0"),
+    "substeps": (dict(substeps=0), r"substeps: expected an integer >= 1, got 0"),
     "gate": (dict(gate=1.5), r"gate: expected a chi-square probability in \(0, 1\)"),
 }
 

@@ -3,27 +3,74 @@
 use crate::error::FimError;
 use numpy::ndarray::{ArrayD, IxDyn};
 use numpy::{AllowTypeChange, IntoPyArray, PyArrayDyn, PyArrayLikeDyn, PyUntypedArrayMethods};
-use pyo3::exceptions::PyValueError;
+use pyo3::exceptions::{PyKeyboardInterrupt, PyValueError};
 use pyo3::prelude::*;
 
+// The module path is the importable one, so that the exceptions pickle (a
+// failing run in a worker process must reach the parent with its real error).
 pyo3::create_exception!(
-    _core,
+    fimrs._core,
     FimrsError,
     PyValueError,
     "Invalid input to fimrs (wrong shape, non-finite or non-physical value)."
 );
 pyo3::create_exception!(
-    _core,
+    fimrs._core,
     NumericalError,
     FimrsError,
     "A numerical failure of a well-posed fimrs computation (e.g. a covariance lost positive definiteness)."
 );
 
+thread_local! {
+    /// The exception a signal handler raised while a core loop polled for it.
+    static PENDING: std::cell::RefCell<Option<PyErr>> = const { std::cell::RefCell::new(None) };
+}
+
+/// The core's interrupt hook: run Python's signal handlers (Ctrl-C raises
+/// `KeyboardInterrupt` there) and keep what they raised for [`to_py`].
+pub fn interrupt_hook() -> bool {
+    Python::attach(|py| match py.check_signals() {
+        Ok(()) => false,
+        Err(e) => {
+            PENDING.with(|p| *p.borrow_mut() = Some(e));
+            true
+        }
+    })
+}
+
 /// Map a core error to the matching Python exception.
 pub fn to_py(e: FimError) -> PyErr {
     match e {
         FimError::Numerical { .. } => NumericalError::new_err(e.to_string()),
+        FimError::Interrupted => PENDING
+            .with(|p| p.borrow_mut().take())
+            .unwrap_or_else(|| PyKeyboardInterrupt::new_err("interrupted")),
         _ => FimrsError::new_err(e.to_string()),
+    }
+}
+
+/// A substep count: an integer >= 1, rejected with a `FimrsError` naming
+/// `substeps` otherwise (a negative count would be a bare `OverflowError`).
+#[derive(Clone, Copy, Debug)]
+pub struct Substeps(pub usize);
+
+impl<'a, 'py> FromPyObject<'a, 'py> for Substeps {
+    type Error = PyErr;
+
+    fn extract(obj: Borrowed<'a, 'py, PyAny>) -> PyResult<Self> {
+        let bad = || {
+            let got = obj
+                .repr()
+                .map_or_else(|_| "?".to_string(), |r| r.to_string());
+            FimrsError::new_err(format!("substeps: expected an integer >= 1, got {got}"))
+        };
+        if obj.is_instance_of::<pyo3::types::PyBool>() {
+            return Err(bad());
+        }
+        match obj.extract::<i64>() {
+            Ok(v) if v >= 1 => Ok(Substeps(v as usize)),
+            _ => Err(bad()),
+        }
     }
 }
 

@@ -1,6 +1,6 @@
 //! Python entry points for the Fisher information and the information cost.
 
-use super::convert::{array, read, scalar_or_vector, square, FimrsError, IntoPyResult};
+use super::convert::{array, read, scalar_or_vector, square, FimrsError, IntoPyResult, Substeps};
 use super::models::{AnyModel, PyRollout};
 use crate::dispatch;
 use crate::fisher::{fim_stack, Accumulate, Criterion, InfoSpec};
@@ -212,7 +212,7 @@ pub fn fisher_information<'py>(
 ///     An ``F_i`` is not positive definite (no prior and too little excitation).
 #[pyfunction]
 #[pyo3(signature = (model, x0, U, theta, dt, Sigma, prior_information=None, criterion="A",
-    accumulate="sum", substeps=1, *, weights=None, scale=None, mask=None, gradient=true))]
+    accumulate="sum", substeps=Substeps(1), *, weights=None, scale=None, mask=None, gradient=true))]
 #[allow(non_snake_case, clippy::too_many_arguments)]
 pub fn info_cost<'py>(
     py: Python<'py>,
@@ -225,7 +225,7 @@ pub fn info_cost<'py>(
     prior_information: Option<&Bound<'py, PyAny>>,
     criterion: &str,
     accumulate: &str,
-    substeps: usize,
+    substeps: Substeps,
     weights: Option<&Bound<'py, PyAny>>,
     scale: Option<&Bound<'py, PyAny>>,
     mask: Option<&Bound<'py, PyAny>>,
@@ -256,7 +256,7 @@ pub fn info_cost<'py>(
     let (value, grad) = py
         .detach(|| {
             dispatch!(any, |m: M| m
-                .info_cost(&x0, &u, &th, dt, substeps, &spec, gradient))
+                .info_cost(&x0, &u, &th, dt, substeps.0, &spec, gradient))
         })
         .py()?;
     Ok((value, grad.map(|g| array(py, g, &[n, nu]))))
@@ -323,7 +323,7 @@ pub fn info_cost<'py>(
 ///     An ``F_i`` is not positive definite (no prior and too little excitation).
 #[pyfunction]
 #[pyo3(signature = (model, x0, U, theta, dt, Sigma, prior_information=None, accumulate="sum",
-    substeps=1, *, weights=None, scale=None, mask=None))]
+    substeps=Substeps(1), *, weights=None, scale=None, mask=None))]
 #[allow(non_snake_case, clippy::too_many_arguments, clippy::type_complexity)]
 pub fn info_gauss_newton<'py>(
     py: Python<'py>,
@@ -335,7 +335,7 @@ pub fn info_gauss_newton<'py>(
     Sigma: &Bound<'py, PyAny>,
     prior_information: Option<&Bound<'py, PyAny>>,
     accumulate: &str,
-    substeps: usize,
+    substeps: Substeps,
     weights: Option<&Bound<'py, PyAny>>,
     scale: Option<&Bound<'py, PyAny>>,
     mask: Option<&Bound<'py, PyAny>>,
@@ -369,7 +369,7 @@ pub fn info_gauss_newton<'py>(
     let gn = py
         .detach(|| {
             dispatch!(any, |m: M| m
-                .info_gauss_newton(&x0, &u, &theta, dt, substeps, &spec))
+                .info_gauss_newton(&x0, &u, &theta, dt, substeps.0, &spec))
         })
         .py()?;
     let nr = gn.residuals.len();

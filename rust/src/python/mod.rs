@@ -12,6 +12,7 @@ use pyo3::prelude::*;
 #[pymodule]
 fn _core(m: &Bound<'_, PyModule>) -> PyResult<()> {
     let py = m.py();
+    crate::interrupt::set_hook(convert::interrupt_hook);
     m.add("__version__", env!("CARGO_PKG_VERSION"))?;
     m.add("FimrsError", py.get_type::<convert::FimrsError>())?;
     m.add("NumericalError", py.get_type::<convert::NumericalError>())?;

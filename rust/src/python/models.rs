@@ -1,6 +1,6 @@
 //! Python classes for the models and their rollouts.
 
-use super::convert::{array, read, vector, FimrsError, IntoPyResult};
+use super::convert::{array, read, vector, FimrsError, IntoPyResult, Substeps};
 use crate::integrate;
 use crate::model::{ForceFrame, Model, Planar3, RigidBody6};
 use crate::sensitivity::{propagate, Rollout};
@@ -207,6 +207,17 @@ macro_rules! model_methods {
                 M::check_theta(&th).py()?;
                 let mut out = vec![0.0; M::NX];
                 self.0.f(&x, &u, &th, &mut out);
+                if let Some(i) = out.iter().position(|v| !v.is_finite()) {
+                    return Err(crate::error::FimError::numerical(
+                        "f",
+                        format!(
+                            "xdot[{i}] ({}) is {}: rates or inputs far beyond the model's scale",
+                            M::STATE_NAMES[i],
+                            out[i]
+                        ),
+                    ))
+                    .py();
+                }
                 Ok(array(py, out, &[M::NX]))
             }
 
@@ -227,7 +238,7 @@ macro_rules! model_methods {
             /// Returns
             /// -------
             /// ndarray, shape (nx,)
-            #[pyo3(signature = (x, u, theta, dt, substeps=1, renormalize=true))]
+            #[pyo3(signature = (x, u, theta, dt, substeps=Substeps(1), renormalize=true))]
             #[allow(clippy::too_many_arguments)]
             fn step<'py>(
                 &self,
@@ -236,19 +247,20 @@ macro_rules! model_methods {
                 u: &Bound<'py, PyAny>,
                 theta: &Bound<'py, PyAny>,
                 dt: f64,
-                substeps: usize,
+                substeps: Substeps,
                 renormalize: bool,
             ) -> PyResult<Bound<'py, PyArrayDyn<f64>>> {
                 type M = $variant;
                 let x = vector(x, "x", M::NX)?;
                 let u = vector(u, "u", M::NU)?;
                 let th = vector(theta, "theta", M::NP)?;
-                let out = integrate::step(&self.0, &x, &u, &th, dt, substeps, renormalize).py()?;
+                let out =
+                    integrate::step(&self.0, &x, &u, &th, dt, substeps.0, renormalize).py()?;
                 Ok(array(py, out, &[M::NX]))
             }
 
             /// Plain RK4 propagation over a horizon: states `(N+1, nx)`.
-            #[pyo3(signature = (x0, U, theta, dt, substeps=1))]
+            #[pyo3(signature = (x0, U, theta, dt, substeps=Substeps(1)))]
             #[allow(non_snake_case)]
             fn propagate<'py>(
                 &self,
@@ -257,7 +269,7 @@ macro_rules! model_methods {
                 U: &Bound<'py, PyAny>,
                 theta: &Bound<'py, PyAny>,
                 dt: f64,
-                substeps: usize,
+                substeps: Substeps,
             ) -> PyResult<Bound<'py, PyArrayDyn<f64>>> {
                 type M = $variant;
                 let x0 = vector(x0, "x0", M::NX)?;
@@ -265,7 +277,7 @@ macro_rules! model_methods {
                 let th = vector(theta, "theta", M::NP)?;
                 let m = self.0;
                 let x = py
-                    .detach(|| propagate(&m, &x0, &u, &th, dt, substeps))
+                    .detach(|| propagate(&m, &x0, &u, &th, dt, substeps.0))
                     .py()?;
                 Ok(array(py, x, &[shape[0] + 1, M::NX]))
             }
@@ -291,7 +303,7 @@ macro_rules! model_methods {
             ///     discrete form of the sensitivity equation ``phi' = f_x phi + f_theta``.
             ///     The quaternion is not re-normalized inside the horizon, so these are
             ///     the derivatives of exactly the map that produced ``x``.
-            #[pyo3(signature = (x0, U, theta, dt, substeps=1))]
+            #[pyo3(signature = (x0, U, theta, dt, substeps=Substeps(1)))]
             #[allow(non_snake_case)]
             fn rollout(
                 &self,
@@ -300,15 +312,15 @@ macro_rules! model_methods {
                 U: &Bound<'_, PyAny>,
                 theta: &Bound<'_, PyAny>,
                 dt: f64,
-                substeps: usize,
+                substeps: Substeps,
             ) -> PyResult<PyRollout> {
                 type M = $variant;
                 let x0 = vector(x0, "x0", M::NX)?;
                 let (u, _) = read(U, "U", &[None, Some(M::NU)])?;
                 let th = vector(theta, "theta", M::NP)?;
                 let m = self.0;
-                let r = py.detach(|| m.rollout(&x0, &u, &th, dt, substeps)).py()?;
-                Ok(PyRollout::new(py, r, AnyModel::$variant(m), dt, substeps))
+                let r = py.detach(|| m.rollout(&x0, &u, &th, dt, substeps.0)).py()?;
+                Ok(PyRollout::new(py, r, AnyModel::$variant(m), dt, substeps.0))
             }
         }
     };

@@ -1,12 +1,16 @@
 //! Python class `fimrs.UKF` over the core filter of each model.
 
-use super::convert::{array, read, square, vector, IntoPyResult};
+use super::convert::{array, read, square, vector, IntoPyResult, Substeps};
 use super::models::AnyModel;
 use crate::model::Model;
 use crate::model::MAXN;
-use crate::ukf::{History, Planar3Ukf, RigidBody6Ukf, UkfOptions, DEFAULT_ALPHA};
+use crate::ukf::{
+    Consistency, History, Planar3Ukf, RigidBody6Ukf, UkfOptions, ALARM, DEFAULT_ALPHA,
+    DEFAULT_GATE, DEFAULT_REACQUIRE, DEFAULT_WINDOW,
+};
 use numpy::{PyArray1, PyArrayDyn, PyArrayMethods};
 use pyo3::prelude::*;
+use pyo3::types::PyDict;
 
 /// The core filter behind a `fimrs.UKF`. Both variants stay inline: one is
 /// allocated per Python object and the hot path should not chase a pointer.
@@ -62,21 +66,46 @@ macro_rules! with_ukf {
 ///     weight (tiny alpha gives a centre weight near ``1 - 1/alpha**2``).
 /// substeps : int, optional
 ///     RK4 substeps per ``predict`` interval.
-/// gate : float, optional
+/// gate : float or None, optional
 ///     Innovation gate: a measurement whose NIS exceeds the chi-square
-///     quantile of this probability (``ny`` degrees of freedom) is rejected.
-///     None (default) accepts every measurement.
+///     quantile of this probability (``ny`` degrees of freedom) is rejected
+///     and leaves the filter unchanged. Default 0.9999: a consistent filter
+///     rejects one measurement in 10,000, and a gross outlier (a glitch of
+///     tens of sigma on one channel) is rejected. None accepts every
+///     measurement.
+/// reacquire : int or None, optional
+///     After this many consecutive gated measurements (default 10), the next
+///     one that fails the gate is taken as evidence that the prediction, not
+///     the sensor, is wrong (a wrong initial velocity, an unmodelled push):
+///     the velocity rows and columns of the covariance are scaled by
+///     ``sqrt(NIS / ny)`` and the measurement is used; the parameters move no
+///     more than an ordinary measurement moves them. None never re-acquires.
+/// nis_window : int, optional
+///     Window (measurements) of the consistency monitor, see ``consistency``.
 ///
 /// Notes
 /// -----
 /// Physical consistency: the filter runs on ``[v, eta]`` with
 /// ``eta = log(theta)``, so every sigma point and every estimate has positive
-/// mass and inertias. After an update whose mean violates a triangle
-/// inequality of the principal inertias, the mean is projected onto it in the
-/// metric of the filter's covariance (closed form; ``n_projected`` counts
-/// them). ``P_theta0`` and ``Q`` are mapped to these coordinates by the delta
-/// method, and ``P``, ``P_theta`` are mapped back the same way;
+/// mass and inertias. The prior is matched as a log-normal:
+/// ``P_eta = log(1 + P_theta0 / outer(theta0, theta0))`` (elementwise), and
+/// ``P_theta`` is reported through the inverse map, so that a fresh filter
+/// reports exactly ``theta0, P_theta0``; this keeps wide priors (a standard
+/// deviation many times the guess) well posed. No single update may change a
+/// parameter by more than a factor 1e8 (possible only far outside the gate):
+/// such an update raises ``NumericalError`` and changes nothing.
+///
+/// After an update whose mean violates a triangle inequality of the principal
+/// inertias, the mean is projected onto it in the metric of the filter's
+/// covariance (closed form; ``n_projected`` counts them). ``Q`` is mapped to
+/// the filter's coordinates by the delta method at the current mean;
 /// ``x_filter`` and ``P_filter`` expose the filter's own coordinates.
+///
+/// Faults: ``update`` raises ``FimrsError`` for a non-finite or wrongly
+/// shaped ``y`` and leaves the filter unchanged. A dropped or corrupted
+/// measurement is skipped by not calling ``update`` (``predict`` alone
+/// carries the estimate forward), e.g.
+/// ``if np.isfinite(y).all(): ukf.update(y)``.
 ///
 /// The measurement is linear, so the update is the exact closed form
 /// (``S = P_vv + R``, Joseph-form covariance), identical to filterpy's UKF,
@@ -137,6 +166,16 @@ fn read_into(obj: &Bound<'_, PyAny>, what: &str, out: &mut [f64]) -> PyResult<()
     Ok(())
 }
 
+/// A count option (>= 1) as `usize`, with an error naming it otherwise.
+fn count(v: i64, what: &str) -> PyResult<usize> {
+    if v < 1 {
+        return Err(super::convert::FimrsError::new_err(format!(
+            "{what}: expected an integer >= 1, got {v}"
+        )));
+    }
+    Ok(v as usize)
+}
+
 fn optional<'py>(
     obj: Option<&Bound<'py, PyAny>>,
     f: impl FnOnce(&Bound<'py, PyAny>) -> PyResult<Vec<f64>>,
@@ -151,9 +190,10 @@ fn optional<'py>(
 impl PyUkf {
     #[new]
     #[pyo3(signature = (model, theta0, P_theta0, *, velocity0=None, P_velocity0=None, Q=None,
-        R, alpha=DEFAULT_ALPHA, beta=2.0, kappa=0.0, substeps=1, gate=None))]
+        R, alpha=DEFAULT_ALPHA, beta=2.0, kappa=0.0, substeps=Substeps(1), gate=Some(DEFAULT_GATE),
+        reacquire=Some(DEFAULT_REACQUIRE as i64), nis_window=DEFAULT_WINDOW as i64))]
     #[pyo3(
-        text_signature = "(model, theta0, P_theta0, *, velocity0=None, P_velocity0=None, Q=None, R, alpha=1.0, beta=2.0, kappa=0.0, substeps=1, gate=None)"
+        text_signature = "(model, theta0, P_theta0, *, velocity0=None, P_velocity0=None, Q=None, R, alpha=1.0, beta=2.0, kappa=0.0, substeps=1, gate=0.9999, reacquire=10, nis_window=100)"
     )]
     #[allow(non_snake_case, clippy::too_many_arguments)]
     fn py_new(
@@ -167,8 +207,10 @@ impl PyUkf {
         alpha: f64,
         beta: f64,
         kappa: f64,
-        substeps: usize,
+        substeps: Substeps,
         gate: Option<f64>,
+        reacquire: Option<i64>,
+        nis_window: i64,
     ) -> PyResult<Self> {
         let any = AnyModel::from_py(model)?;
         let (_, _, ny, np) = dims(&any);
@@ -183,8 +225,10 @@ impl PyUkf {
             alpha,
             beta,
             kappa,
-            substeps,
+            substeps: substeps.0,
             gate,
+            reacquire: reacquire.map(|r| count(r, "reacquire")).transpose()?,
+            nis_window: count(nis_window, "nis_window")?,
         };
         let inner = match any {
             AnyModel::RigidBody6(m) => {
@@ -401,6 +445,74 @@ impl PyUkf {
     #[getter]
     fn n_projected(&self) -> usize {
         with_ukf!(&self.inner, |f| f.n_projected())
+    }
+
+    /// Number of measurement updates attempted (accepted or gated).
+    #[getter]
+    fn n_updates(&self) -> usize {
+        with_ukf!(&self.inner, |f| f.n_updates())
+    }
+
+    /// Number of gated measurements used to re-acquire (see ``reacquire``).
+    #[getter]
+    fn n_reacquired(&self) -> usize {
+        with_ukf!(&self.inner, |f| f.n_reacquired())
+    }
+
+    /// Whether the last measurement failed the gate and was used to re-acquire.
+    #[getter]
+    fn reacquired(&self) -> bool {
+        with_ukf!(&self.inner, |f| f.last()).is_some_and(|i| i.reacquired)
+    }
+
+    /// Consecutive gated measurements after which the filter re-acquires, or None.
+    #[getter]
+    fn reacquire(&self) -> Option<usize> {
+        with_ukf!(&self.inner, |f| f.reacquire())
+    }
+
+    /// Length of the consistency monitor's window (measurements).
+    #[getter]
+    fn nis_window(&self) -> usize {
+        with_ukf!(&self.inner, |f| f.nis_window())
+    }
+
+    /// Consistency of the filter's noise model over its last ``nis_window``
+    /// measurements.
+    ///
+    /// Returns
+    /// -------
+    /// dict
+    ///     ``count`` (measurements in the window), ``nis_mean`` (mean NIS of
+    ///     those that passed the gate; ``ny`` when consistent) and
+    ///     ``nis_expected`` (``ny``), ``nis_p_value`` (two-sided test of their
+    ///     NIS sum against chi-square with ``m * ny`` degrees of freedom),
+    ///     ``gated_fraction`` and ``gated_expected`` (``1 - gate``),
+    ///     ``gated_p_value`` (one-sided binomial test: too many gated),
+    ///     ``alarm`` (the p-value threshold, 1e-3) and ``consistent`` (both
+    ///     p-values at or above it). NaN entries mean no measurement passed.
+    ///
+    /// Notes
+    /// -----
+    /// A measurement noise larger than ``R`` shows as ``nis_mean > ny`` and a
+    /// high gated fraction; a smaller one as ``nis_mean < ny``. The monitor
+    /// reports; it does not change the filter.
+    #[pyo3(text_signature = "($self)")]
+    fn consistency<'py>(&self, py: Python<'py>) -> PyResult<Bound<'py, PyDict>> {
+        let (_, _, ny, _) = self.dims();
+        let c: Consistency = with_ukf!(&self.inner, |f| f.consistency());
+        let gate = with_ukf!(&self.inner, |f| f.gate()).map(|g| g.0);
+        let d = PyDict::new(py);
+        d.set_item("count", c.count)?;
+        d.set_item("nis_mean", c.nis_mean)?;
+        d.set_item("nis_expected", ny as f64)?;
+        d.set_item("nis_p_value", c.nis_p_value)?;
+        d.set_item("gated_fraction", c.gated_fraction)?;
+        d.set_item("gated_expected", gate.map_or(0.0, |g| 1.0 - g))?;
+        d.set_item("gated_p_value", c.gated_p_value)?;
+        d.set_item("alarm", ALARM)?;
+        d.set_item("consistent", c.consistent)?;
+        Ok(d)
     }
 
     /// Gate probability, or None.

@@ -8,7 +8,7 @@
 use crate::error::{FimError, Result};
 
 /// `ln Γ(a)` for `a > 0` (Lanczos, g = 7, 9 terms; relative error < 1e-15).
-fn ln_gamma(a: f64) -> f64 {
+pub(super) fn ln_gamma(a: f64) -> f64 {
     const G: [f64; 9] = [
         0.999_999_999_999_809_9,
         676.520_368_121_885_1,
