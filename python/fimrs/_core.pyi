@@ -1,7 +1,7 @@
 """Type stubs for the Rust extension ``fimrs._core``."""
 
 from collections.abc import Sequence
-from typing import Literal, Self, final
+from typing import Any, Literal, Self, final
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
@@ -225,7 +225,9 @@ class UKF:
         beta: float = 2.0,
         kappa: float = 0.0,
         substeps: int = 1,
-        gate: float | None = None,
+        gate: float | None = 0.9999,
+        reacquire: int | None = 10,
+        nis_window: int = 100,
     ) -> Self: ...
     def predict(self, u: ArrayLike, dt: float, pose: ArrayLike) -> None:
         """Time update over ``dt`` from the known pose at the start of the interval."""
@@ -265,6 +267,18 @@ class UKF:
     def n_gated(self) -> int: ...
     @property
     def n_projected(self) -> int: ...
+    @property
+    def n_updates(self) -> int: ...
+    @property
+    def n_reacquired(self) -> int: ...
+    @property
+    def reacquired(self) -> bool: ...
+    @property
+    def reacquire(self) -> int | None: ...
+    @property
+    def nis_window(self) -> int: ...
+    def consistency(self) -> dict[str, Any]:
+        """Windowed NIS and gate statistics of the last ``nis_window`` measurements."""
     @property
     def gate(self) -> float | None: ...
     @property

@@ -44,10 +44,10 @@ class Fault:
     noise_factor: float = 1.0
 
     def measurement(
-        self, t: float, dt: float, y: np.ndarray, sigma: np.ndarray, rng: np.random.Generator
+        self, t0: float, t: float, y: np.ndarray, sigma: np.ndarray, rng: np.random.Generator
     ) -> np.ndarray:
-        """The measurement the estimator receives at time ``t``, the end of the measurement
-        interval ``[t - dt, t)`` (``y`` is the sensor's, ``sigma`` its noise σ)."""
+        """The measurement the estimator receives at time ``t``; ``t0`` is the time of the
+        previous one (``y`` is the sensor's output, ``sigma`` its noise σ)."""
         return y
 
     def actuator(self, t: float, u: np.ndarray) -> np.ndarray:
@@ -74,8 +74,8 @@ class Outlier(Fault):
     def __post_init__(self) -> None:
         _nonnegative(self.t, "Outlier.t")
 
-    def measurement(self, t, dt, y, sigma, rng):  # noqa: D102
-        if not t - dt <= self.t < t:
+    def measurement(self, t0, t, y, sigma, rng):  # noqa: D102
+        if not t0 <= self.t < t:
             return y
         idx = np.arange(y.size) if self.channels is None else np.asarray(self.channels)
         out = y.copy()
@@ -95,7 +95,7 @@ class Outliers(Fault):
         if not 0.0 <= float(self.rate) <= 1.0:
             raise fail("Outliers.rate", "a probability in [0, 1]", self.rate)
 
-    def measurement(self, t, dt, y, sigma, rng):  # noqa: D102
+    def measurement(self, t0, t, y, sigma, rng):  # noqa: D102
         if rng.random() >= self.rate:
             return y
         i = int(rng.integers(y.size))
@@ -115,7 +115,7 @@ class Dropouts(Fault):
         if not 0.0 <= float(self.rate) <= 1.0:
             raise fail("Dropouts.rate", "a probability in [0, 1]", self.rate)
 
-    def measurement(self, t, dt, y, sigma, rng):  # noqa: D102
+    def measurement(self, t0, t, y, sigma, rng):  # noqa: D102
         return np.full_like(y, np.nan) if rng.random() < self.rate else y
 
 
@@ -128,8 +128,8 @@ class NaNMeasurement(Fault):
     duration: float = 0.0
     channels: Sequence[int] | None = None
 
-    def measurement(self, t, dt, y, sigma, rng):  # noqa: D102
-        if not (self.t < t and t - dt <= self.t + self.duration):
+    def measurement(self, t0, t, y, sigma, rng):  # noqa: D102
+        if not (self.t < t and t0 <= self.t + self.duration):
             return y
         out = y.copy()
         out[slice(None) if self.channels is None else list(self.channels)] = np.nan
@@ -190,10 +190,10 @@ class FaultSet:
         self.rngs = [np.random.default_rng([seed, 104729, i]) for i in range(len(self.faults))]
         self.noise_factor = float(np.prod([f.noise_factor for f in self.faults]))
 
-    def measurement(self, t: float, dt: float, y: np.ndarray, sigma: np.ndarray) -> np.ndarray:
-        """Apply every measurement fault to the measurement at ``t`` (interval ``dt``)."""
+    def measurement(self, t0: float, t: float, y: np.ndarray, sigma: np.ndarray) -> np.ndarray:
+        """Apply every measurement fault to the measurement at ``t`` (the previous at ``t0``)."""
         for f, rng in zip(self.faults, self.rngs, strict=True):
-            y = f.measurement(t, dt, y, sigma, rng)
+            y = f.measurement(t0, t, y, sigma, rng)
         return y
 
     def actuator(self, t: float, u: np.ndarray) -> np.ndarray:

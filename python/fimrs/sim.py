@@ -373,7 +373,7 @@ def run_loop(
                 u_true = injected.actuator(tj, u)
                 x = np.asarray(model.step(x, u_true, theta_true, dt_meas, substeps=n_truth))
                 y = x[measured] + noise * rng.standard_normal(measured.size)
-                y = injected.measurement(tj + dt_meas, dt_meas, y, sigma_y)
+                y = injected.measurement(ser.t[-1], tj + dt_meas, y, sigma_y)
                 gated, dropped = _estimate(estimator, u, dt_meas, pose, y)
                 _record(ser, estimator, tj + dt_meas, x, u, u_true, y, gated, dropped)
             bar.update(1)

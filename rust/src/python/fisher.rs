@@ -213,6 +213,9 @@ pub fn fisher_information<'py>(
 #[pyfunction]
 #[pyo3(signature = (model, x0, U, theta, dt, Sigma, prior_information=None, criterion="A",
     accumulate="sum", substeps=Substeps(1), *, weights=None, scale=None, mask=None, gradient=true))]
+#[pyo3(
+    text_signature = "(model, x0, U, theta, dt, Sigma, prior_information=None, criterion='A', accumulate='sum', substeps=1, *, weights=None, scale=None, mask=None, gradient=True)"
+)]
 #[allow(non_snake_case, clippy::too_many_arguments)]
 pub fn info_cost<'py>(
     py: Python<'py>,
@@ -324,6 +327,9 @@ pub fn info_cost<'py>(
 #[pyfunction]
 #[pyo3(signature = (model, x0, U, theta, dt, Sigma, prior_information=None, accumulate="sum",
     substeps=Substeps(1), *, weights=None, scale=None, mask=None))]
+#[pyo3(
+    text_signature = "(model, x0, U, theta, dt, Sigma, prior_information=None, accumulate='sum', substeps=1, *, weights=None, scale=None, mask=None)"
+)]
 #[allow(non_snake_case, clippy::too_many_arguments, clippy::type_complexity)]
 pub fn info_gauss_newton<'py>(
     py: Python<'py>,

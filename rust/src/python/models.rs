@@ -239,6 +239,7 @@ macro_rules! model_methods {
             /// -------
             /// ndarray, shape (nx,)
             #[pyo3(signature = (x, u, theta, dt, substeps=Substeps(1), renormalize=true))]
+            #[pyo3(text_signature = "($self, x, u, theta, dt, substeps=1, renormalize=True)")]
             #[allow(clippy::too_many_arguments)]
             fn step<'py>(
                 &self,
@@ -261,6 +262,7 @@ macro_rules! model_methods {
 
             /// Plain RK4 propagation over a horizon: states `(N+1, nx)`.
             #[pyo3(signature = (x0, U, theta, dt, substeps=Substeps(1)))]
+            #[pyo3(text_signature = "($self, x0, U, theta, dt, substeps=1)")]
             #[allow(non_snake_case)]
             fn propagate<'py>(
                 &self,
@@ -304,6 +306,7 @@ macro_rules! model_methods {
             ///     The quaternion is not re-normalized inside the horizon, so these are
             ///     the derivatives of exactly the map that produced ``x``.
             #[pyo3(signature = (x0, U, theta, dt, substeps=Substeps(1)))]
+            #[pyo3(text_signature = "($self, x0, U, theta, dt, substeps=1)")]
             #[allow(non_snake_case)]
             fn rollout(
                 &self,
