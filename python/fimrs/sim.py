@@ -23,7 +23,6 @@ Three rates nest (all fixed by the :class:`~fimrs.scenario.Scenario`):
 
 from __future__ import annotations
 
-import json
 import os
 import platform
 import time
@@ -209,33 +208,81 @@ class SimResult:
 
     def save(self, path: str | Path) -> tuple[Path, Path]:
         """Write ``<path>.npz`` (arrays) and ``<path>.json`` (scenario, options, statuses,
-        metrics). Returns both paths."""
-        base = Path(path)
-        if base.suffix in (".npz", ".json"):
-            base = base.with_suffix("")
-        base.parent.mkdir(parents=True, exist_ok=True)
-        npz, js = base.with_suffix(".npz"), base.with_suffix(".json")
-        np.savez_compressed(npz, **{k: getattr(self, k) for k in self._ARRAYS})
+        metrics) atomically.
+
+        Parameters
+        ----------
+        path : str or Path
+            The common name of the two files. Only a literal trailing ``.npz`` or ``.json``
+            is removed; any other dot is part of the name (``"d/seed.1"`` writes
+            ``d/seed.1.npz`` and ``d/seed.1.json``). Missing directories are created.
+
+        Returns
+        -------
+        tuple of Path
+            ``(npz, json)``.
+
+        Notes
+        -----
+        Both files are first written in full to temporary files in the same directory,
+        then renamed over the old pair, so an interrupted save leaves the previous pair
+        (if any) in place. The JSON records a format version, a random ``result_id``
+        (stored in the npz too) and the npz's SHA-256, which :meth:`load` checks.
+        """
+        from fimrs import _resultio
+
+        npz, js = _resultio.result_paths(path)
         meta = {
             "scenario": self.scenario.to_dict(),
             "options": self.options,
             "status": self.status,
             "metrics": self.metrics,
         }
-        js.write_text(json.dumps(meta, indent=2) + "\n", encoding="utf-8")
+        arrays = {k: np.asarray(getattr(self, k)) for k in self._ARRAYS}
+        _resultio.write_pair(npz, js, arrays, meta)
         return npz, js
 
     @classmethod
     def load(cls, path: str | Path) -> SimResult:
-        """Read a result written by :meth:`save` (give either file or the common stem)."""
-        base = Path(path)
-        if base.suffix in (".npz", ".json"):
-            base = base.with_suffix("")
-        meta = json.loads(base.with_suffix(".json").read_text(encoding="utf-8"))
-        with np.load(base.with_suffix(".npz")) as data:
-            arrays = {k: data[k] for k in cls._ARRAYS}
+        """Read a result written by :meth:`save`.
+
+        Parameters
+        ----------
+        path : str or Path
+            The common name or either file (same naming rule as :meth:`save`).
+
+        Returns
+        -------
+        SimResult
+
+        Raises
+        ------
+        fimrs.FimrsError
+            A file of the pair is missing or unreadable, an array is missing or has an
+            inconsistent shape, or the npz does not belong to the JSON (different result
+            ids or content hash: a mixed or half-written pair).
+
+        Warns
+        -----
+        UserWarning
+            The pair was saved by an older fimrs, without result id and hash: it is loaded
+            if it is complete, but its pairing cannot be checked.
+        """
+        from fimrs import _resultio
+
+        meta, arrays = _resultio.read_pair(path, cls._ARRAYS)
+        scenario = Scenario.from_dict(meta["scenario"])
+        model = scenario.build_model()
+        dims = {
+            "nx": model.nx,
+            "nu": model.nu,
+            "nm": len(model.measured),
+            "ntheta": model.ntheta,
+        }
+        where = str(_resultio.result_paths(path)[0].with_suffix(""))
+        _resultio.check_shapes(arrays, len(meta["status"]), dims, where)
         return cls(
-            scenario=Scenario.from_dict(meta["scenario"]),
+            scenario=scenario,
             options=meta["options"],
             status=list(meta["status"]),
             metrics=meta["metrics"],
