@@ -27,7 +27,14 @@ from typing import Any
 import numpy as np
 
 from fimrs.metrics import metrics_table
-from fimrs.scenario import Scenario, ScenarioError, list_scenarios, load_scenario, tomllib
+from fimrs.scenario import (
+    Scenario,
+    ScenarioError,
+    list_scenarios,
+    load_scenario,
+    nonphysical_theta,
+    tomllib,
+)
 
 __all__ = ["main", "parse_overrides", "compare", "montecarlo"]
 
@@ -278,10 +285,7 @@ def _draw_guess(sc: Scenario, seed: int) -> Scenario:
     th0, sd = np.asarray(sc.estimator.theta0), np.asarray(sc.estimator.theta_std0)
     for _ in range(1000):
         th = th0 + sd * rng.standard_normal(th0.size)
-        if np.all(th > 0.1 * th0) and (
-            th.size == 2
-            or all(th[1 + i] + th[1 + (i + 1) % 3] >= th[1 + (i + 2) % 3] for i in range(3))
-        ):
+        if np.all(th > 0.1 * th0) and nonphysical_theta(sc.model.kind, th) is None:
             return sc.updated({"estimator": {"theta0": th.tolist()}})
     raise ScenarioError("could not draw a physical initial guess from the prior")
 

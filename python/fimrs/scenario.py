@@ -45,6 +45,8 @@ __all__ = [
     "load_scenario",
     "list_scenarios",
     "scenario_path",
+    "nonphysical_theta",
+    "NOISE_STD_BOUNDS",
 ]
 
 MODEL_KINDS = ("RigidBody6", "Planar3")
@@ -180,6 +182,82 @@ def _vector(
     return out
 
 
+#: Bounds of a measurement noise standard deviation (m/s or rad/s): below 1e-12 the
+#: information ``1/σ²`` of one measurement exceeds 1e24 and the planner's and filter's
+#: matrices lose all precision; above 1e6 the sensor measures nothing.
+NOISE_STD_BOUNDS = (1e-12, 1e6)
+#: The planner's information criteria (``fimrs.info_cost`` accepts either case).
+CRITERIA = ("A", "D", "E")
+
+
+def nonphysical_theta(kind: str, theta: Sequence[float]) -> str | None:
+    """Why ``theta`` is not a physical parameter vector of ``kind``, or None if it is.
+
+    Every entry must be positive; a RigidBody6's principal inertias ``[Ixx, Iyy, Izz]``
+    (after the mass) must satisfy the triangle inequalities ``Ixx + Iyy >= Izz`` and
+    their cyclic permutations, which every rigid body does.
+    """
+    th = [float(v) for v in theta]
+    if not all(math.isfinite(v) and v > 0 for v in th):
+        return "positive numbers"
+    if kind == "RigidBody6":
+        names = ("Ixx", "Iyy", "Izz")
+        inertia = th[1:4]
+        for i in range(3):
+            a, b, c = inertia[i], inertia[(i + 1) % 3], inertia[(i + 2) % 3]
+            if a + b < c:
+                return (
+                    f"principal inertias of a rigid body ({names[i]} + {names[(i + 1) % 3]} "
+                    f">= {names[(i + 2) % 3]}: {a:g} + {b:g} < {c:g})"
+                )
+    return None
+
+
+def _theta(d: Mapping[str, Any], where: str, key: str, kind: str, n: int) -> tuple[float, ...]:
+    v = _vector(d, where, key, n, positive=True)
+    why = nonphysical_theta(kind, v)
+    if why is not None:
+        raise _err(where, key, f"expected {why}, got {list(v)}")
+    return v
+
+
+def _noise_std(d: Mapping[str, Any], where: str, key: str) -> float:
+    v = _number(d, where, key, positive=True)
+    lo, hi = NOISE_STD_BOUNDS
+    if not lo <= v <= hi:
+        raise _err(where, key, f"expected a standard deviation in [{lo:g}, {hi:g}], got {v!r}")
+    return v
+
+
+def _std_vector(d: Mapping[str, Any], where: str, key: str, n: int) -> tuple[float, ...]:
+    v = _vector(d, where, key, n, positive=True)
+    if not all(math.isfinite(x * x) and x * x >= sys.float_info.min for x in v):
+        raise _err(
+            where, key, f"expected standard deviations whose squares are finite, got {list(v)}"
+        )
+    return v
+
+
+def _criterion(d: Mapping[str, Any], where: str, key: str) -> str:
+    v = _string(d, where, key, "A")
+    if v.upper() not in CRITERIA:
+        raise _err(where, key, f"expected one of 'A', 'D', 'E' (either case), got {v!r}")
+    return v.upper()
+
+
+def _info_mask(d: Mapping[str, Any], where: str, key: str, n: int) -> tuple[bool, ...] | None:
+    mask = d.get(key)
+    if mask is None:
+        return None
+    if not isinstance(mask, list) or len(mask) != n or not all(isinstance(b, bool) for b in mask):
+        raise _err(where, key, f"expected {n} booleans, got {mask!r}")
+    if not any(mask):
+        raise _err(
+            where, key, f"expected at least one true entry (a parameter to learn), got {mask!r}"
+        )
+    return tuple(mask)
+
+
 def _listify(obj: Any) -> Any:
     if isinstance(obj, dict):
         return {k: _listify(v) for k, v in obj.items() if v is not None}
@@ -249,7 +327,9 @@ class TruthSpec:
     Attributes
     ----------
     theta : tuple of float
-        True parameters in the model's order (``[m, Ixx, Iyy, Izz]`` or ``[m, Izz]``).
+        True parameters in the model's order (``[m, Ixx, Iyy, Izz]`` or ``[m, Izz]``):
+        positive, and for RigidBody6 principal inertias of a rigid body
+        (``Ixx + Iyy >= Izz`` and its cyclic permutations).
     dt : float
         Fine RK4 step of the truth simulation (s); must divide the measurement interval.
     """
@@ -325,10 +405,12 @@ class EstimatorSpec:
     rate_hz : float
         Measurement (and UKF) rate.
     theta0, theta_std0 : tuple of float
-        Initial guess and its prior standard deviation.
+        Initial guess (physical, like ``[truth].theta``) and its prior standard deviation
+        (positive; wide priors are allowed).
     velocity_noise_std, angular_velocity_noise_std : float
-        Measurement noise σ of v (m/s) and ω (rad/s); the truth draws from it, the UKF's ``R``
-        and the planner's ``Sigma`` use it.
+        Measurement noise σ of v (m/s) and ω (rad/s), within ``[1e-12, 1e6]``
+        (:data:`NOISE_STD_BOUNDS`); the truth draws from it, the UKF's ``R`` and the
+        planner's ``Sigma`` use it.
     velocity_process_fraction : float
         UKF process noise on the velocity states per measurement step, as a fraction of the
         measurement noise covariance (``Q_vv = fraction · R``).
@@ -393,12 +475,13 @@ class PlannerSpec:
         Input bounds.
     gamma : GammaSpec
     criterion : {"A", "D", "E"}
+        Either case in the file; stored in upper case.
     accumulate : {"sum", "terminal"}
     info_scale : {"nominal", "none"}
         ``nominal`` scales the FIM by ``diag(θ̂)``, the planner's current estimate (relative
         uncertainty); ``none`` uses it unscaled.
     info_mask : tuple of bool or None
-        Only these parameters enter the information term.
+        Only these parameters enter the information term (at least one).
     max_iter : int or None
         SQP iteration cap (None: the planner's default).
     tol : float or None
@@ -573,7 +656,7 @@ def _parse(data: Mapping[str, Any], name: str | None) -> Scenario:
 
     tr = _take(top.get("truth", {}), "truth", ("theta", "dt"))
     truth = TruthSpec(
-        theta=_vector(tr, "truth", "theta", nth, positive=True),
+        theta=_theta(tr, "truth", "theta", model.kind, nth),
         dt=_number(tr, "truth", "dt", 0.01, positive=True),
     )
 
@@ -617,12 +700,10 @@ def _parse(data: Mapping[str, Any], name: str | None) -> Scenario:
     )
     estimator = EstimatorSpec(
         rate_hz=_number(e, "estimator", "rate_hz", positive=True),
-        theta0=_vector(e, "estimator", "theta0", nth, positive=True),
-        theta_std0=_vector(e, "estimator", "theta_std0", nth, positive=True),
-        velocity_noise_std=_number(e, "estimator", "velocity_noise_std", positive=True),
-        angular_velocity_noise_std=_number(
-            e, "estimator", "angular_velocity_noise_std", positive=True
-        ),
+        theta0=_theta(e, "estimator", "theta0", model.kind, nth),
+        theta_std0=_std_vector(e, "estimator", "theta_std0", nth),
+        velocity_noise_std=_noise_std(e, "estimator", "velocity_noise_std"),
+        angular_velocity_noise_std=_noise_std(e, "estimator", "angular_velocity_noise_std"),
         velocity_process_fraction=_number(
             e, "estimator", "velocity_process_fraction", 1e-2, nonnegative=True
         ),
@@ -661,11 +742,6 @@ def _parse(data: Mapping[str, Any], name: str | None) -> Scenario:
         value=_number(gd, "planner.gamma", "value", 1.0, nonnegative=True),
         scale=_number(gd, "planner.gamma", "scale", 1.0, nonnegative=True),
     )
-    mask = p.get("info_mask")
-    if mask is not None and (
-        not isinstance(mask, list) or len(mask) != nth or not all(isinstance(b, bool) for b in mask)
-    ):
-        raise _err("planner", "info_mask", f"expected {nth} booleans, got {mask!r}")
     planner = PlannerSpec(
         dt=_number(p, "planner", "dt", positive=True),
         horizon=_integer(p, "planner", "horizon", None),
@@ -677,10 +753,10 @@ def _parse(data: Mapping[str, Any], name: str | None) -> Scenario:
         u_min=_vector(p, "planner", "u_min", nu),
         u_max=_vector(p, "planner", "u_max", nu),
         gamma=gamma,
-        criterion=_string(p, "planner", "criterion", "A", ("A", "D", "E")),
+        criterion=_criterion(p, "planner", "criterion"),
         accumulate=_string(p, "planner", "accumulate", "sum", ("sum", "terminal")),
         info_scale=_string(p, "planner", "info_scale", "nominal", ("nominal", "none")),
-        info_mask=tuple(mask) if mask is not None else None,
+        info_mask=_info_mask(p, "planner", "info_mask", nth),
         max_iter=_integer(p, "planner", "max_iter", 0, minimum=1) if "max_iter" in p else None,
         tol=_optional_number(p, "planner", "tol", positive=True),
         substeps=_integer(p, "planner", "substeps", 1),
@@ -763,8 +839,13 @@ def load_scenario(name_or_path: str | Path) -> Scenario:
         text = path.read_text(encoding="utf-8")
     except OSError as exc:
         raise ScenarioError(f"cannot read scenario file {str(path)!r}: {exc}") from exc
+    except UnicodeDecodeError as exc:
+        raise ScenarioError(
+            f"{path}: expected UTF-8 text, got a file that is not UTF-8 text (byte "
+            f"{exc.object[exc.start]:#04x} at offset {exc.start}); save it as UTF-8"
+        ) from None
     try:
         data = tomllib.loads(text)
     except tomllib.TOMLDecodeError as exc:
-        raise ScenarioError(f"{path.name}: invalid TOML: {exc}") from exc
+        raise ScenarioError(f"{path}: invalid TOML: {exc}") from None
     return Scenario.from_dict(data, name=path.stem)

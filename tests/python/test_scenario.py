@@ -156,3 +156,126 @@ def test_planar_state_layout(tmp_path: Path) -> None:
         load_scenario(
             _with(tmp_path, "position = [1.0, -0.5]", "position = [1.0, -0.5, 0.0]", "paper-3dof")
         )
+
+
+@pytest.mark.parametrize(
+    ("name", "old", "new", "match"),
+    [
+        (
+            "paper-6dof",
+            "theta = [9.7, 7.0, 7.0, 10.0]",
+            "theta = [9.7, 2.0, 7.0, 10.0]",
+            r"\[truth\]\.theta: expected principal inertias of a rigid body "
+            r"\(Ixx \+ Iyy >= Izz: 2 \+ 7 < 10\), got \[9\.7, 2\.0, 7\.0, 10\.0\]",
+        ),
+        (
+            "paper-6dof",
+            "theta0 = [12.0, 5.0, 5.0, 7.0]",
+            "theta0 = [12.0, 20.0, 5.0, 7.0]",
+            r"\[estimator\]\.theta0: expected principal inertias .*Iyy \+ Izz >= Ixx",
+        ),
+        (
+            "paper-6dof",
+            "theta0 = [12.0, 5.0, 5.0, 7.0]",
+            "theta0 = [0.0, 5.0, 5.0, 7.0]",
+            r"\[estimator\]\.theta0: expected positive numbers, got \[0\.0",
+        ),
+        (
+            "paper-3dof",
+            "theta0 = [12.0, 13.0]",
+            "theta0 = [12.0, -1.0]",
+            r"\[estimator\]\.theta0: expected positive numbers",
+        ),
+        (
+            "paper-6dof",
+            "velocity_noise_std = 0.005",
+            "velocity_noise_std = 1e-300",
+            r"\[estimator\]\.velocity_noise_std: expected a standard deviation in "
+            r"\[1e-12, 1e\+06\], got 1e-300",
+        ),
+        (
+            "paper-3dof",
+            "angular_velocity_noise_std = 0.005",
+            "angular_velocity_noise_std = 1e7",
+            r"\[estimator\]\.angular_velocity_noise_std: expected a standard deviation",
+        ),
+        (
+            "paper-6dof",
+            "theta_std0 = [3.0, 3.0, 3.0, 3.0]",
+            "theta_std0 = [3.0, 1e-300, 3.0, 3.0]",
+            r"\[estimator\]\.theta_std0: expected standard deviations whose squares are finite",
+        ),
+        (
+            "paper-6dof",
+            "theta_std0 = [3.0, 3.0, 3.0, 3.0]",
+            "theta_std0 = [3.0, 0.0, 3.0, 3.0]",
+            r"\[estimator\]\.theta_std0: expected positive numbers",
+        ),
+        (
+            "paper-6dof",
+            'criterion = "A"',
+            'criterion = "trace"',
+            r"\[planner\]\.criterion: expected one of 'A', 'D', 'E' \(either case\), got 'trace'",
+        ),
+        (
+            "paper-6dof",
+            'criterion = "A"',
+            'criterion = "A"\ninfo_mask = [false, false, false, false]',
+            r"\[planner\]\.info_mask: expected at least one true entry",
+        ),
+        (
+            "paper-6dof",
+            'criterion = "A"',
+            'criterion = "A"\ninfo_mask = [true, false]',
+            r"\[planner\]\.info_mask: expected 4 booleans, got \[True, False\]",
+        ),
+    ],
+)
+def test_non_physical_or_hopeless_values_are_rejected_at_load(
+    tmp_path: Path, name: str, old: str, new: str, match: str
+) -> None:
+    with pytest.raises(ScenarioError, match=match):
+        load_scenario(_with(tmp_path, old, new, name))
+
+
+def test_triangle_equality_and_wide_priors_are_allowed(tmp_path: Path) -> None:
+    # a thin plate (Ixx + Iyy = Izz) is a rigid body; wide priors are the user's choice
+    sc = load_scenario(
+        _with(tmp_path, "theta = [9.7, 7.0, 7.0, 10.0]", "theta = [9.7, 5.0, 5.0, 10.0]")
+    )
+    assert sc.truth.theta == (9.7, 5.0, 5.0, 10.0)
+    for std in (30.0, 100.0):
+        wide = sc.updated({"estimator": {"theta_std0": [std] * 4}})
+        assert wide.estimator.theta_std0 == (std,) * 4
+
+
+def test_criterion_is_case_insensitive(tmp_path: Path) -> None:
+    sc = load_scenario(_with(tmp_path, 'criterion = "A"', 'criterion = "d"'))
+    assert sc.planner.criterion == "D"
+    assert fimrs.Scenario.from_dict(sc.to_dict()) == sc
+
+
+def test_not_utf8_is_a_scenario_error(tmp_path: Path) -> None:
+    text = scenario_path("paper-3dof").read_text()
+    p = tmp_path / "latin1.toml"
+    p.write_bytes(text.replace("Planar", "Planär").encode("latin-1"))
+    with pytest.raises(ScenarioError, match=r"latin1\.toml: expected UTF-8 text, got a file"):
+        load_scenario(p)
+
+
+def test_toml_syntax_error_names_the_file(tmp_path: Path) -> None:
+    p = tmp_path / "broken.toml"
+    p.write_text("t_final = = 3\n")
+    with pytest.raises(ScenarioError, match=r"broken\.toml: invalid TOML: .*line 1"):
+        load_scenario(p)
+
+
+@pytest.mark.parametrize(
+    "exc",
+    [ScenarioError("[planner].horizon: expected an integer >= 1, got -3"), ScenarioError()],
+)
+def test_scenario_error_pickles(exc: ScenarioError) -> None:
+    import pickle
+
+    back = pickle.loads(pickle.dumps(exc))
+    assert type(back) is ScenarioError and back.args == exc.args and str(back) == str(exc)
