@@ -63,7 +63,9 @@ class Status(str, Enum):
     QP_FAILED = "qp_failed"
     #: No step along the QP direction decreased ``J``; best iterate returned.
     LINE_SEARCH_FAILED = "line_search_failed"
-    #: The information cost could not be evaluated at the guess; guess returned.
+    #: The dynamics, the information term or the QP data are not finite at the guess or
+    #: at an iterate (e.g. ``θ̂`` or ``P_θ`` far out of range); best iterate (at worst the
+    #: guess, within the bounds) returned, :attr:`Plan.message` says why.
     NUMERICAL_ERROR = "numerical_error"
 
     def __str__(self) -> str:
@@ -102,6 +104,8 @@ class Plan:
         ``qp_assembly``, ``qp_solve`` and ``line_search``.
     violation : float
         Keep-out violation ``Σ max(0, radius − |r_k − c|)`` of the nodes (0 when clear).
+    message : str
+        Why the status is ``numerical_error`` (empty otherwise).
     """
 
     u: np.ndarray
@@ -117,6 +121,7 @@ class Plan:
     solve_time: float
     timing: dict[str, float] = field(default_factory=dict)
     violation: float = 0.0
+    message: str = ""
 
     @property
     def u0(self) -> np.ndarray:
@@ -221,7 +226,8 @@ class NMPC:
     goal : array_like, optional
         Goal state ``(nx,)``; default: origin, identity attitude, at rest.
     criterion : {"A", "D", "E"}, optional
-        ``tr(F⁻¹)``, ``log det F⁻¹`` or ``λ_max(F⁻¹)`` (see :func:`fimrs.info_cost`).
+        ``tr(F⁻¹)``, ``log det F⁻¹`` or ``λ_max(F⁻¹)`` (see :func:`fimrs.info_cost`);
+        either case, as there.
     accumulate : {"sum", "terminal"}, optional
         ``Σ_i crit(F_i)`` (the paper's) or ``crit(F_N)``.
     keep_out : sequence of (center, radius), optional
@@ -433,7 +439,7 @@ class NMPC:
             raise fail("qp_backend", "'rust' or 'python'", repr(qp_backend))
         if hessian not in HESSIANS:
             raise fail("hessian", f"one of {HESSIANS}", repr(hessian))
-        if hessian == "gauss-newton" and criterion != "A":
+        if hessian == "gauss-newton" and self.problem.criterion != "A":
             raise fail("hessian", "'proximal' with criterion 'D' or 'E'", repr(hessian))
         self.hessian = hessian
         # the Gauss-Newton model couples every input: one QP, lifted
@@ -587,8 +593,12 @@ class NMPC:
 
         Raises
         ------
-        ValueError
-            Bad shapes or values (NaN state, non-SPD ``P_theta``, negative ``γ``).
+        fimrs.FimrsError
+            Bad arguments (a ``ValueError``): shapes, a NaN state, a non-SPD ``P_theta``,
+            a negative ``γ``, a ``t`` that is not a finite number. Valid arguments for which
+            the problem cannot be evaluated (e.g. ``P_theta = 1e300 I`` or a ``theta`` many
+            orders of magnitude off) do not raise: the plan's status is
+            ``"numerical_error"`` and its inputs are the best iterate, at worst the guess.
         """
         t_start = time.perf_counter()
         p = self.problem
@@ -683,10 +693,18 @@ class NMPC:
             return self._warm.U[0].copy()
         return None
 
-    def _check_time(self, t) -> float:
-        if not (isinstance(t, (int, float, np.floating, np.integer)) and math.isfinite(t)):
+    @staticmethod
+    def _valid_time(t) -> float:
+        """``t`` as a float: a finite real number of seconds (``bool`` is rejected)."""
+        number = isinstance(t, (int, float, np.floating, np.integer)) and not isinstance(
+            t, (bool, np.bool_)
+        )
+        if not (number and math.isfinite(t)):
             raise fail("t", "a finite time in seconds", repr(t))
-        t = float(t)
+        return float(t)
+
+    def _check_time(self, t) -> float:
+        t = self._valid_time(t)
         if self._warm is not None and t <= self._warm.t:
             warnings.warn(
                 f"NMPC.solve: t = {t:g} s does not advance past the previous solve's "
@@ -759,6 +777,7 @@ class NMPC:
             info_cost=info_term, information=it.info, gamma=gamma, status=Status(s.status),
             iterations=s.iterations, qp_iterations=s.qp_iterations,
             solve_time=time.perf_counter() - t_start, timing=s.timing, violation=it.viol,
+            message=s.message if s.status == Status.NUMERICAL_ERROR else "",
         )  # fmt: skip
 
     def _failed_plan(self, x, theta, U, gamma, t, t_start) -> Plan:
@@ -776,6 +795,7 @@ class NMPC:
             qp_iterations=0, solve_time=time.perf_counter() - t_start,
             timing={"rollout": 0.0, "qp_assembly": 0.0, "qp_solve": 0.0, "line_search": 0.0},
             violation=p.violation(X) if np.all(np.isfinite(X)) else math.inf,
+            message="the dynamics or the information term overflow at the initial guess",
         )  # fmt: skip
 
     def _qp_data(
@@ -865,5 +885,5 @@ class NMPC:
         """``(J, tracking cost, Σ crit)`` of the inputs ``U`` from ``x`` (γ from the schedule)."""
         p = self.problem
         x, theta, prior = p.check(x, theta, P_theta)
-        gamma = p.gamma(t, x, P_theta)
+        gamma = p.gamma(self._valid_time(t), x, P_theta)
         return p.evaluate(x, p.check_inputs(U), theta, prior, gamma)

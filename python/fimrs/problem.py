@@ -32,7 +32,7 @@ from fimrs._core import Planar3, RigidBody6, info_cost
 from fimrs.errors import as_bounds, as_positive_int, as_psd, as_spd, as_vector, fail
 from fimrs.gamma import Schedule, as_schedule
 
-__all__ = ["Problem", "KeepOut", "SoftBounds"]
+__all__ = ["Problem", "KeepOut", "SoftBounds", "check_criterion"]
 
 CRITERIA = ("A", "D", "E")
 ACCUMULATE = ("sum", "terminal")
@@ -59,6 +59,14 @@ class SoftBounds:
     tangent: np.ndarray  # their error-state indices
     bound: np.ndarray
     weight: float
+
+
+def check_criterion(criterion: str) -> str:
+    """The optimality criterion in upper case: ``"A"``, ``"D"`` or ``"E"``, given in either
+    case (as :func:`fimrs.info_cost` accepts it)."""
+    if not isinstance(criterion, str) or criterion.upper() not in CRITERIA:
+        raise fail("criterion", "one of 'A', 'D', 'E' (either case)", repr(criterion))
+    return criterion.upper()
 
 
 class Problem:
@@ -112,11 +120,10 @@ class Problem:
         self.goal = self._check_goal(es.default_goal(model) if goal is None else goal, "goal")
         self.X_ref: np.ndarray | None = None
         self.U_ref: np.ndarray | None = None
-        if criterion not in CRITERIA:
-            raise fail("criterion", f"one of {CRITERIA}", repr(criterion))
+        self.criterion = check_criterion(criterion)
         if accumulate not in ACCUMULATE:
             raise fail("accumulate", f"one of {ACCUMULATE}", repr(accumulate))
-        self.criterion, self.accumulate = criterion, accumulate
+        self.accumulate = accumulate
         w = float(measurements_per_step)
         if not (math.isfinite(w) and w >= 0):
             raise fail("measurements_per_step", "a non-negative number", measurements_per_step)

@@ -172,7 +172,7 @@ class CasadiNMPC:
             x_max=x_max,
             soft_weight=soft_weight,
         )
-        if criterion == "E":
+        if self.problem.criterion == "E":
             raise fail("criterion", "'A' or 'D' for the casadi reference", "'E'")
         if mode not in ("sqp", "rti"):
             raise fail("mode", "'sqp' or 'rti'", repr(mode))

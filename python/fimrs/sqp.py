@@ -84,6 +84,7 @@ class SQPState:
     qp_data: tuple | None = None
     lift: np.ndarray | None = None
     crossed: bool = False
+    message: str = ""
     timing: dict[str, float] = field(
         default_factory=lambda: {
             "rollout": 0.0,
@@ -92,6 +93,19 @@ class SQPState:
             "line_search": 0.0,
         }
     )
+
+
+def all_finite(arrays) -> bool:
+    """True if every array of ``arrays`` (``None`` entries are skipped) is finite."""
+    return all(a is None or bool(np.all(np.isfinite(a))) for a in arrays)
+
+
+#: Why a run ends with ``numerical_error`` although its guess could be evaluated.
+NONFINITE_LINEARIZATION = (
+    "the linearization or the information gradient is not finite at this estimate "
+    "(theta or P_theta far outside the range the problem is scaled for)"
+)
+NONFINITE_QP = "the QP data is not finite at this estimate (theta or P_theta far out of range)"
 
 
 class SQP:
@@ -166,10 +180,15 @@ class SQP:
                 s.g_info = self.gamma * g
             else:
                 s.g_info = np.zeros_like(s.it.U)
-        except NumericalError:
+        except NumericalError as exc:
+            s.message = str(exc)
             return False
         finally:
             s.timing["rollout"] += time.perf_counter() - t0
+        roll = s.roll
+        if not all_finite((roll.x, roll.A, roll.B, s.g_info, s.lift)):
+            s.message = NONFINITE_LINEARIZATION
+            return False
         s.fresh = True
         return True
 
@@ -196,12 +215,16 @@ class SQP:
         return grad, L.reshape(U.shape[0], U.shape[1], r)
 
     def propose(self, s: SQPState) -> Proposal | None:
-        """Solve the QP at the current linearization; ``None`` if the QP failed."""
+        """Solve the QP at the current linearization; ``None`` if the QP failed or its
+        data is not finite (then ``s.message`` says so and nothing is solved)."""
         pl = self.planner
         t1 = time.perf_counter()
         data = s.qp_data = pl._qp_data(s.roll, s.it.U, s.g_info, s.rho, s.trust, s.lift)
         t2 = time.perf_counter()
         s.timing["qp_assembly"] += t2 - t1
+        if not all_finite(data):
+            s.message = NONFINITE_QP
+            return None
         dU, value, its, ok = pl._solve_qps(data, s.it.U)
         s.qp_iterations += its
         s.timing["qp_solve"] += time.perf_counter() - t2
@@ -343,7 +366,7 @@ class SQP:
             prop = self.propose(s)
             s.iterations += 1
             if prop is None:
-                s.status = "qp_failed"
+                s.status = "numerical_error" if s.message else "qp_failed"
                 break
             if self.probe(s, prop):
                 s.iterations -= 1

@@ -11,7 +11,16 @@ import warnings
 import numpy as np
 import pytest
 from scipy.spatial.transform import Rotation
-from test_nmpc import SIGMA6, THETA0_6, planar_setup, rb6_setup, rb6_start
+from test_nmpc import PLANAR_START as PLANAR
+from test_nmpc import (
+    SIGMA3,
+    SIGMA6,
+    THETA0_3,
+    THETA0_6,
+    planar_setup,
+    rb6_setup,
+    rb6_start,
+)
 
 import fimrs
 from fimrs import error_state as es
@@ -311,3 +320,85 @@ def test_rti_with_a_wrong_model_stays_at_the_goal():
     r = fimrs.simulate(sc, info=False, update=False, seed=0)
     att = r.errors["attitude_deg"]
     assert att[r.t >= 20.0].max() < 1.0
+
+
+# ---------------------------------------------------------------------------- hopeless inputs
+def _hopeless_cases(nth: int):
+    return {
+        "huge P_theta": (np.full(nth, 10.0), 1e300 * np.eye(nth)),
+        "tiny theta": (np.full(nth, 1e-6), np.eye(nth)),
+    }
+
+
+@pytest.mark.parametrize("backend", ["rust", "python"])
+@pytest.mark.parametrize("mode", ["sqp", "rti"])
+@pytest.mark.parametrize("kind", ["RigidBody6", "Planar3"])
+def test_numerically_hopeless_estimates_give_a_status_not_an_exception(kind, mode, backend):
+    """A huge P_theta made the QP data NaN and the solve raised; now it is a status."""
+    model = getattr(fimrs, kind)()
+    setup, x = (rb6_setup, rb6_start()) if kind == "RigidBody6" else (planar_setup, PLANAR)
+    for case, (theta, P) in _hopeless_cases(model.ntheta).items():
+        nmpc = fimrs.NMPC(model, **setup(1.0, horizon=6), mode=mode, qp_backend=backend)
+        plan = nmpc.solve(x, theta, P, t=0.0)
+        assert plan.status in set(Status), case
+        assert plan.u.shape == (6, model.nu), case
+        assert np.all(np.isfinite(plan.u)), case
+        assert np.all(plan.u >= -1.0) and np.all(plan.u <= 1.0), case
+
+
+@pytest.mark.parametrize("kind", ["RigidBody6", "Planar3"])
+def test_non_finite_qp_data_is_a_numerical_error_with_a_message(kind):
+    model = getattr(fimrs, kind)()
+    setup, x = (rb6_setup, rb6_start()) if kind == "RigidBody6" else (planar_setup, PLANAR)
+    nmpc = fimrs.NMPC(model, **setup(1.0, horizon=6), globalize=False)
+    plan = nmpc.solve(x, np.full(model.ntheta, 10.0), 1e300 * np.eye(model.ntheta), t=0.0)
+    assert plan.status == Status.NUMERICAL_ERROR
+    assert "not finite" in plan.message
+    assert np.all(np.isfinite(plan.u))
+    # the next, sensible solve works from there
+    plan = nmpc.solve(x, np.full(model.ntheta, 10.0), np.eye(model.ntheta), t=1.0)
+    assert plan.status != Status.NUMERICAL_ERROR and plan.message == ""
+
+
+@pytest.mark.parametrize("t", [float("inf"), float("nan"), "0.0", None, True, np.inf])
+def test_bad_time_is_a_clear_error(t):
+    nmpc = fimrs.NMPC(fimrs.Planar3(), **planar_setup(1.0, horizon=4))
+    with pytest.raises(fimrs.FimrsError, match=r"^t: expected a finite time in seconds, got"):
+        nmpc.solve(PLANAR, THETA0_3, np.eye(2), t=t)
+    with pytest.raises(fimrs.FimrsError, match=r"^t: expected a finite time"):
+        nmpc.evaluate(PLANAR, THETA0_3, np.eye(2), np.zeros((4, 3)), t=t)
+
+
+def test_invalid_arguments_still_raise():
+    nmpc = fimrs.NMPC(fimrs.Planar3(), **planar_setup(1.0, horizon=4))
+    bad_x = PLANAR.copy()
+    bad_x[0] = np.nan
+    with pytest.raises(fimrs.FimrsError):
+        nmpc.solve(bad_x, THETA0_3, np.eye(2), t=0.0)
+    with pytest.raises(fimrs.FimrsError):
+        nmpc.solve(PLANAR, THETA0_3, -np.eye(2), t=0.0)
+    with pytest.raises(fimrs.FimrsError):
+        nmpc.solve(PLANAR, THETA0_3[:1], np.eye(2), t=0.0)
+
+
+# ---------------------------------------------------------------------------- criterion names
+@pytest.mark.parametrize("name", ["A", "a", "D", "d", "E", "e"])
+def test_criterion_spelling_matches_info_cost(name):
+    model = fimrs.Planar3()
+    nmpc = fimrs.NMPC(model, **planar_setup(1.0, horizon=4), criterion=name)
+    assert nmpc.problem.criterion == name.upper()
+    U = 0.3 * np.random.default_rng(0).normal(size=(4, 3))
+    P = np.eye(2)
+    want = fimrs.info_cost(model, PLANAR, U, THETA0_3, 1.0, SIGMA3, np.linalg.inv(P), name)
+    same = fimrs.info_cost(model, PLANAR, U, THETA0_3, 1.0, SIGMA3, np.linalg.inv(P), name.upper())
+    assert np.allclose(want[0], same[0])
+
+
+@pytest.mark.parametrize("name", ["trace", " A", "", "F"])
+def test_unknown_criterion_is_rejected_by_both(name):
+    model = fimrs.Planar3()
+    with pytest.raises(fimrs.FimrsError, match="criterion: expected one of 'A', 'D', 'E'"):
+        fimrs.NMPC(model, **planar_setup(1.0, horizon=4), criterion=name)
+    U = np.zeros((4, 3))
+    with pytest.raises(fimrs.FimrsError, match="criterion: expected one of 'A', 'D', 'E'"):
+        fimrs.info_cost(model, PLANAR, U, THETA0_3, 1.0, SIGMA3, np.eye(2), name)
