@@ -26,7 +26,14 @@ import numpy as np
 
 from fimrs.errors import fail
 
-__all__ = ["FORMAT", "result_paths", "write_pair", "read_pair", "check_shapes"]
+__all__ = [
+    "FORMAT",
+    "result_paths",
+    "write_pair",
+    "read_pair",
+    "check_shapes",
+    "write_text_atomic",
+]
 
 #: Version of the file pair written by :func:`write_pair`.
 FORMAT = 2
@@ -86,6 +93,15 @@ def _write_temp(final: Path, data: bytes) -> Path:
         tmp.unlink(missing_ok=True)
         raise
     return tmp
+
+
+def write_text_atomic(path: Path, text: str) -> None:
+    """Write ``text`` (UTF-8) to ``path`` through a temporary file renamed into place."""
+    tmp = _write_temp(path, text.encode("utf-8"))
+    try:
+        os.replace(tmp, path)
+    finally:
+        tmp.unlink(missing_ok=True)
 
 
 def _fsync_dir(directory: Path) -> None:
