@@ -54,7 +54,14 @@ GAMMA_KINDS = ("paper", "constant", "zero", "covariance")
 
 
 class ScenarioError(FimrsError):
-    """A scenario file or dictionary is malformed; the message names the offending key."""
+    """A scenario file or dictionary is malformed; the message names the offending key.
+
+    It pickles as itself (type and message), so it crosses process boundaries intact.
+    """
+
+    def __reduce__(self) -> tuple[Any, ...]:
+        # explicit, so that it does not depend on how the base class pickles
+        return (type(self), self.args, self.__dict__ or None)
 
 
 Model = RigidBody6 | Planar3

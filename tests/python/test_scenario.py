@@ -279,3 +279,13 @@ def test_scenario_error_pickles(exc: ScenarioError) -> None:
 
     back = pickle.loads(pickle.dumps(exc))
     assert type(back) is ScenarioError and back.args == exc.args and str(back) == str(exc)
+
+
+def test_scenario_error_crosses_a_process_boundary() -> None:
+    from concurrent.futures import ProcessPoolExecutor
+    from multiprocessing import get_context
+
+    with ProcessPoolExecutor(1, mp_context=get_context("spawn")) as ex:
+        fut = ex.submit(load_scenario, "no-such-scenario")
+        with pytest.raises(ScenarioError, match="unknown scenario 'no-such-scenario'"):
+            fut.result()
