@@ -7,13 +7,23 @@ Rust core's errors.
 
 from __future__ import annotations
 
+import math
 from typing import Any
 
 import numpy as np
 
 from fimrs._core import FimrsError
 
-__all__ = ["as_vector", "as_square", "as_psd", "as_spd", "as_bounds", "as_positive_int", "fail"]
+__all__ = [
+    "as_vector",
+    "as_square",
+    "as_psd",
+    "as_spd",
+    "as_bounds",
+    "as_positive_int",
+    "as_real",
+    "fail",
+]
 
 
 def fail(what: str, expected: str, got: Any) -> FimrsError:
@@ -96,3 +106,17 @@ def as_positive_int(value: Any, what: str) -> int:
     if isinstance(value, bool) or not isinstance(value, (int, np.integer)) or value < 1:
         raise fail(what, "a positive integer", value)
     return int(value)
+
+
+def as_real(value: Any, what: str, *, minimum: float = -math.inf, strict: bool = False) -> float:
+    """A finite real number ``>= minimum`` (``> minimum`` when ``strict``); a string, a bool
+    or anything else that is not a real number is rejected with its type named."""
+    if isinstance(value, bool) or not isinstance(value, (int, float, np.integer, np.floating)):
+        got = f"{value!r} ({type(value).__name__})"
+        raise fail(what, "a real number", got)
+    v = float(value)
+    low_ok = v > minimum if strict else v >= minimum
+    if not (math.isfinite(v) and low_ok):
+        bound = "" if minimum == -math.inf else f" {'>' if strict else '>='} {minimum:g}"
+        raise fail(what, f"a finite number{bound}", value)
+    return v

@@ -21,6 +21,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from fimrs.errors import as_real, fail
+
 __all__ = [
     "Schedule",
     "Paper",
@@ -92,18 +94,13 @@ def paper(tau: float, scale: float = 1.0) -> Paper:
     scale : float, optional
         Multiplier (>= 0).
     """
-    if not (math.isfinite(tau) and tau > 0):
-        raise ValueError(f"paper: expected a positive finite tau, got {tau}")
-    if not (math.isfinite(scale) and scale >= 0):
-        raise ValueError(f"paper: expected a non-negative scale, got {scale}")
-    return Paper(float(tau), float(scale))
+    tau = as_real(tau, "paper: tau", minimum=0.0, strict=True)
+    return Paper(tau, as_real(scale, "paper: scale", minimum=0.0))
 
 
 def constant(g: float) -> Constant:
     """A constant weight ``γ = g`` (>= 0)."""
-    if not (math.isfinite(g) and g >= 0):
-        raise ValueError(f"constant: expected a non-negative finite gamma, got {g}")
-    return Constant(float(g))
+    return Constant(as_real(g, "constant: gamma", minimum=0.0))
 
 
 def zero() -> Constant:
@@ -125,25 +122,21 @@ def covariance(gamma0: float, sigma0, power: float = 1.0) -> Covariance:
     power : float, optional
         Exponent (> 0); 2 makes ``γ`` proportional to the variances.
     """
-    s0 = np.asarray(sigma0, dtype=float).ravel()
-    if not (math.isfinite(gamma0) and gamma0 >= 0):
-        raise ValueError(f"covariance: expected a non-negative gamma0, got {gamma0}")
+    gamma0 = as_real(gamma0, "covariance: gamma0", minimum=0.0)
+    power = as_real(power, "covariance: power", minimum=0.0, strict=True)
+    try:
+        s0 = np.asarray(sigma0, dtype=float).ravel()
+    except (TypeError, ValueError):
+        raise fail("covariance: sigma0", "an array of positive floats", repr(sigma0)) from None
     if s0.size == 0 or not np.all(np.isfinite(s0)) or np.any(s0 <= 0):
-        raise ValueError(f"covariance: expected positive finite sigma0, got {s0}")
-    if not (math.isfinite(power) and power > 0):
-        raise ValueError(f"covariance: expected a positive power, got {power}")
-    return Covariance(float(gamma0), tuple(float(v) for v in s0), float(power))
+        raise fail("covariance: sigma0", "positive finite standard deviations", s0)
+    return Covariance(gamma0, tuple(float(v) for v in s0), power)
 
 
 def as_schedule(gamma: float | Schedule) -> Schedule:
     """A number becomes :func:`constant`; a callable is used as is."""
     if callable(gamma):
         return gamma
-    try:
-        g = float(gamma)
-    except (TypeError, ValueError):
-        raise ValueError(
-            f"gamma: expected a number or a callable (t, e, P_theta) -> float, "
-            f"got {type(gamma).__name__}"
-        ) from None
-    return constant(g)
+    if isinstance(gamma, bool) or not isinstance(gamma, (int, float, np.integer, np.floating)):
+        raise fail("gamma", "a number or a callable (t, e, P_theta) -> float", type(gamma).__name__)
+    return constant(float(gamma))

@@ -29,10 +29,10 @@ import numpy as np
 
 from fimrs import error_state as es
 from fimrs._core import Planar3, RigidBody6, info_cost
-from fimrs.errors import as_bounds, as_positive_int, as_psd, as_spd, as_vector, fail
+from fimrs.errors import as_bounds, as_positive_int, as_psd, as_real, as_spd, as_vector, fail
 from fimrs.gamma import Schedule, as_schedule
 
-__all__ = ["Problem", "KeepOut", "SoftBounds"]
+__all__ = ["Problem", "KeepOut", "SoftBounds", "check_criterion"]
 
 CRITERIA = ("A", "D", "E")
 ACCUMULATE = ("sum", "terminal")
@@ -59,6 +59,14 @@ class SoftBounds:
     tangent: np.ndarray  # their error-state indices
     bound: np.ndarray
     weight: float
+
+
+def check_criterion(criterion: str) -> str:
+    """The optimality criterion in upper case: ``"A"``, ``"D"`` or ``"E"``, given in either
+    case (as :func:`fimrs.info_cost` accepts it)."""
+    if not isinstance(criterion, str) or criterion.upper() not in CRITERIA:
+        raise fail("criterion", "one of 'A', 'D', 'E' (either case)", repr(criterion))
+    return criterion.upper()
 
 
 class Problem:
@@ -99,9 +107,7 @@ class Problem:
         nu, nth = model.nu, model.ntheta
         self.ne = es.error_dim(model)
         self.N = as_positive_int(horizon, "horizon")
-        if not (isinstance(dt, (int, float)) and math.isfinite(dt) and dt > 0):
-            raise fail("dt", "a positive finite time step", dt)
-        self.dt = float(dt)
+        self.dt = as_real(dt, "dt", minimum=0.0, strict=True)
         self.substeps = as_positive_int(substeps, "substeps")
         self.Q = as_psd(Q, "Q", self.ne)
         self.R = as_psd(R, "R", nu)
@@ -112,15 +118,11 @@ class Problem:
         self.goal = self._check_goal(es.default_goal(model) if goal is None else goal, "goal")
         self.X_ref: np.ndarray | None = None
         self.U_ref: np.ndarray | None = None
-        if criterion not in CRITERIA:
-            raise fail("criterion", f"one of {CRITERIA}", repr(criterion))
+        self.criterion = check_criterion(criterion)
         if accumulate not in ACCUMULATE:
             raise fail("accumulate", f"one of {ACCUMULATE}", repr(accumulate))
-        self.criterion, self.accumulate = criterion, accumulate
-        w = float(measurements_per_step)
-        if not (math.isfinite(w) and w >= 0):
-            raise fail("measurements_per_step", "a non-negative number", measurements_per_step)
-        self.weight = w
+        self.accumulate = accumulate
+        self.weight = as_real(measurements_per_step, "measurements_per_step", minimum=0.0)
         if info_scale is None or (isinstance(info_scale, str) and info_scale == "nominal"):
             self.info_scale = info_scale
         else:

@@ -110,3 +110,41 @@ def test_fault_arguments_are_checked(scenario):
         Outliers(rate=2.0)
     with pytest.raises(fimrs.FimrsError, match=r"faults: expected fimrs.faults.Fault"):
         fimrs.simulate(scenario, faults=["outlier"])
+
+
+def test_health_warnings_name_what_went_wrong():
+    from fimrs.metrics import estimator_health, health_warnings
+
+    n = 1000
+    ok = estimator_health(
+        nis=np.full(n, 6.0),
+        gated=np.zeros(n, bool),
+        dropped=np.zeros(n, bool),
+        consistent=np.ones(100, bool),
+        ny=6,
+    )
+    assert health_warnings(ok) == []
+    gated = np.zeros(n, bool)
+    gated[::10] = True
+    bad = estimator_health(
+        nis=np.full(n, 0.2),
+        gated=gated,
+        dropped=np.arange(n) == 3,
+        consistent=np.arange(100) > 50,
+        ny=6,
+    )
+    assert bad["gated"] == 100 and bad["dropped"] == 1
+    assert bad["inconsistent_fraction"] == pytest.approx(0.51)
+    text = "\n".join(health_warnings(bad))
+    assert "10.0% of the measurements failed the innovation gate" in text
+    assert "smaller than the filter's R" in text
+    assert "failed before 51% of the plans" in text
+    assert "1 measurement(s) were not finite" in text
+
+
+def test_compare_reports_carry_the_runs_warnings():
+    from fimrs.cli import _warnings_section
+
+    assert _warnings_section({"a": {"warnings": []}}) == []
+    lines = _warnings_section({"a": {"warnings": ["estimator: x"]}, "b": {}})
+    assert lines[0] == "## Warnings" and "- a: estimator: x" in lines

@@ -8,6 +8,7 @@ import pickle
 import numpy as np
 import pytest
 
+import fimrs
 from fimrs import gamma
 
 E = np.array([3.0, 4.0])  # ‖e‖ = 5
@@ -57,13 +58,15 @@ def test_as_schedule_accepts_numbers_and_callables():
     [
         (lambda: gamma.paper(0.0), "tau"),
         (lambda: gamma.paper(1.0, scale=-1.0), "scale"),
-        (lambda: gamma.constant(-1.0), "non-negative"),
-        (lambda: gamma.constant(math.nan), "non-negative"),
+        (lambda: gamma.constant(-1.0), r"gamma: expected a finite number >= 0, got -1.0"),
+        (lambda: gamma.constant(math.nan), r"gamma: expected a finite number >= 0, got nan"),
+        (lambda: gamma.paper("10"), r"tau: expected a real number, got '10' \(str\)"),
+        (lambda: gamma.paper(math.inf), r"tau: expected a finite number > 0"),
         (lambda: gamma.covariance(1.0, [0.0, 1.0]), "sigma0"),
         (lambda: gamma.covariance(1.0, [1.0], power=0.0), "power"),
         (lambda: gamma.as_schedule("x"), "callable"),
     ],
 )
 def test_bad_schedules_raise_value_error(make, match):
-    with pytest.raises(ValueError, match=match):
+    with pytest.raises(fimrs.FimrsError, match=match):
         make()

@@ -243,3 +243,32 @@ def test_ctrl_c_stops_a_long_rust_call(name):
         pytest.fail(f"{name} ignored Ctrl-C")
     assert proc.returncode == 3, (out, err)
     assert "interrupted" in out
+
+
+def test_python_level_numbers_name_the_argument_and_its_type():
+    kw = dict(
+        horizon=5,
+        Q=np.ones(12),
+        R=0.1 * np.ones(6),
+        u_min=-1,
+        u_max=1,
+        Sigma=R,
+        gamma=0.0,
+    )
+    with pytest.raises(fimrs.FimrsError, match=r"dt: expected a real number, got '1.0' \(str\)"):
+        fimrs.NMPC(MODEL, dt="1.0", **kw)
+    with pytest.raises(fimrs.FimrsError, match=r"measurements_per_step: expected a real"):
+        fimrs.NMPC(MODEL, dt=1.0, measurements_per_step="x", **kw)
+    with pytest.raises(fimrs.FimrsError, match=r"gamma: expected a number or a callable"):
+        fimrs.NMPC(MODEL, dt=1.0, **{**kw, "gamma": "0.5"})
+
+
+@pytest.mark.parametrize("sd", [30.0, 100.0])
+def test_a_scenario_with_a_wide_prior_runs(sd):
+    sc = fimrs.load_scenario("paper-6dof").updated(
+        {"t_final": 20.0, "estimator": {"theta_std0": [sd] * 4}}
+    )
+    r = fimrs.simulate(sc, seed=0)
+    assert np.all(np.isfinite(r.theta_hat)) and np.all(r.theta_hat > 0)
+    np.testing.assert_allclose(r.theta_std[0], sd, rtol=1e-9)
+    assert r.theta_std[-1][0] < 0.1 * sd
