@@ -41,20 +41,27 @@
 //! the metric of the filter's covariance; see [`PhysicalParameters`] for the
 //! mechanism and for why a parametrization that builds the inequalities in
 //! (log principal second moments) was rejected: it made the filter invent
-//! information about unexcited axes. Physical covariances are mapped to and
-//! from `η` by the delta method (`P_θ = diag(θ) P_η diag(θ)`): the prior at
-//! `θ₀`, the process noise `Q` at the current mean. NEES is computed in filter
-//! coordinates, where the filter's Gaussian lives.
+//! information about unexcited axes. The prior is matched as a log-normal,
+//! `P_η,ij = log(1 + P_θ,ij / (θ₀,i θ₀,j))`, and the parameter covariance is
+//! reported through the inverse map, `P_θ,ij = θ_i θ_j (exp P_η,ij − 1)`, so a
+//! fresh filter reports exactly its prior and a wide one (σ many times θ₀)
+//! keeps its sigma points reasonable bodies; both maps are the delta method
+//! to first order, which maps the process noise `Q` at the current mean. NEES
+//! is computed in filter coordinates, where the filter's Gaussian lives.
 //!
 //! **Robustness.** Every operation computes the new mean and covariance on the
 //! side, symmetrizes the covariance, and commits only if everything is finite
 //! and a Cholesky factorization succeeds; otherwise it returns
 //! [`FimError::Numerical`] and the filter is exactly as before. Invalid
 //! arguments (wrong length, NaN/inf, non-unit pose quaternion, bad `dt`) are
-//! rejected before anything is computed. An optional chi-square gate on the
-//! normalized innovation squared (NIS) rejects outlying measurements; the
-//! rejection is reported in the returned [`Innovation`] and leaves the state
-//! unchanged.
+//! rejected before anything is computed. A chi-square gate on the normalized
+//! innovation squared (NIS), on by default ([`DEFAULT_GATE`]), rejects gross
+//! outliers; the rejection is reported in the returned [`Innovation`] and
+//! leaves the state unchanged. A run of rejections re-acquires (see
+//! [`UkfOptions::reacquire`]), no accepted update may change a parameter by
+//! more than [`MAX_PARAMETER_FACTOR`], and a windowed [`Monitor`] tests the
+//! innovations for consistency with the noise model. Long batches and
+//! predicts with many substeps poll for interruption ([`crate::interrupt`]).
 
 mod chi2;
 mod consistency;
