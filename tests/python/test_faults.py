@@ -44,8 +44,8 @@ def test_the_clean_run_is_consistent_and_warns_of_nothing(clean):
 @pytest.mark.parametrize("t", [0.5, 37.3, 80.0])
 @pytest.mark.parametrize(
     "glitch",
-    [dict(magnitude=100.0), dict(magnitude=200.0, channels=[0])],
-    ids=["100-sigma-all-channels", "1-m-per-s-on-vx"],
+    [dict(magnitude=100.0), dict(magnitude=200.0, channels=[0]), dict(magnitude=1e4)],
+    ids=["100-sigma-all-channels", "1-m-per-s-on-vx", "50-m-per-s-all-channels"],
 )
 def test_a_single_gross_outlier_changes_the_final_estimates_by_less_than_1pct(
     scenario, clean, t, glitch
