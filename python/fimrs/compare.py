@@ -1,0 +1,261 @@
+"""The ``compare`` experiment: the paper's T1 and T2, as ``report.md`` with figures.
+
+Four closed loops (:data:`RUNS`: information or γ = 0, updating or frozen model) on one
+scenario and seed; the report holds their metrics table, the paper's claims checked
+against those metrics, each run's estimator warnings, and the figures
+(:data:`COMPARE_FIGURES`).
+"""
+
+from __future__ import annotations
+
+import json
+import time
+from collections.abc import Sequence
+from pathlib import Path
+from typing import Any
+
+from fimrs._output import _plots, _write_text
+from fimrs.metrics import metrics_table
+from fimrs.scenario import Scenario
+
+__all__ = ["compare", "RUNS", "COMPARE_FIGURES"]
+
+
+#: The four runs of ``compare``: label → (information weighting, model updating).
+RUNS = {
+    # label: (info, update)
+    "info, updating": (True, True),
+    "γ=0, updating": (False, True),
+    "info, frozen": (True, False),
+    # T2's mechanism: is it the wrong model or the information term that keeps a frozen
+    # robot from settling?
+    "γ=0, frozen": (False, False),
+}
+
+
+def _claims(sc: Scenario, m: dict[str, dict[str, Any]]) -> list[str]:
+    """Check the paper's claims against measured metrics."""
+    a, b, c = m["info, updating"], m["γ=0, updating"], m["info, frozen"]
+    lines = _t1_claims(_param_names(sc), a, b) + _t2_claims(sc, a, c, m["γ=0, frozen"])
+    if sc.model.kind == "Planar3":
+        key = _input_names(sc)[-1]
+        ta, tb = a["max_abs_u"][key], b["max_abs_u"][key]
+        lines.append(f"- 3DoF: max |{key}| {ta:.3g} N m with information, {tb:.3g} with γ = 0")
+    return lines
+
+
+def _t1_claims(names: list[str], a: dict[str, Any], b: dict[str, Any]) -> list[str]:
+    """T1 (``a``: information, ``b``: γ = 0, both updating): the weak axis, the others."""
+    weak = names[-1]  # Izz: the axis a goal-only motion barely excites
+    lines = []
+    err = abs(a["theta_error_pct"][weak])
+    ratio = b["theta_std_final"][weak] / a["theta_std_final"][weak]
+    lines.append(
+        f"- T1: {weak} with information: error {err:.2f}% (claim ≤ 2%), σ "
+        f"{a['theta_std_final'][weak]:.3g} vs {b['theta_std_final'][weak]:.3g} with γ = 0, "
+        f"ratio {ratio:.1f}x (claim ≥ 5x): **{'holds' if err <= 2 and ratio >= 5 else 'fails'}**"
+    )
+    others = [n for n in names if n != weak]
+    worst = {
+        k: max(abs(v["theta_error_pct"][n]) for n in others) for k, v in (("info", a), ("γ=0", b))
+    }
+    lines.append(
+        f"- T1: {', '.join(others)} learned in both: worst error {worst['info']:.2f}% (info), "
+        f"{worst['γ=0']:.2f}% (γ = 0)"
+    )
+    return lines
+
+
+def _settled(x: dict[str, Any]) -> str:
+    """Whether and when a run settled within the goal region."""
+    s = x["settle_time"]
+    return "never settles" if s is None else f"settled (within the goal region) from {s:.1f} s"
+
+
+def _t2_claims(sc: Scenario, a: dict[str, Any], c: dict[str, Any], d: dict[str, Any]) -> list[str]:
+    """T2 (``a``: updating, ``c``: frozen, both with information) and its mechanism
+    (``d``: frozen with γ = 0)."""
+    reg = sc.goal_region
+    lines = [
+        f"- T2: updating: {_settled(a)}; final errors {1e3 * a['position_error_final']:.3g} mm, "
+        f"{a['attitude_error_final_deg']:.3g}° (region: {1e3 * reg.position_tol:g} mm, "
+        f"{reg.attitude_tol_deg:g}°)",
+        f"- T2: frozen: {_settled(c)}; final errors {1e3 * c['position_error_final']:.3g} mm, "
+        f"{c['attitude_error_final_deg']:.3g}°; max over the last 20%: "
+        f"{1e3 * c['position_error_max_last20pct']:.3g} mm, "
+        f"{c['attitude_error_max_last20pct_deg']:.3g}° (updating: "
+        f"{1e3 * a['position_error_max_last20pct']:.3g} mm, "
+        f"{a['attitude_error_max_last20pct_deg']:.3g}°)",
+    ]
+    lines.append(
+        f"- T2 mechanism: frozen model with γ = 0: {_settled(d)}; so "
+        + (
+            "the wrong model alone does not prevent settling: the information term, whose "
+            "pull never fades when the prior is not updated, does"
+            if d["settle_time"] is not None and c["settle_time"] is None
+            else "the frozen model's tracking is limited by the model error itself"
+        )
+    )
+    return lines
+
+
+def _param_names(sc: Scenario) -> list[str]:
+    """The scenario model's parameter names (the metrics table's columns)."""
+    return list(sc.build_model().param_names)
+
+
+def _input_names(sc: Scenario) -> list[str]:
+    """The scenario model's input names."""
+    return list(sc.build_model().input_names)
+
+
+#: The figures of ``compare``, in the order the report lists them.
+COMPARE_FIGURES = (
+    "t1-parameters.png",
+    "t1-trajectory.png",
+    "t2-tracking.png",
+    "t2-parameters.png",
+    "gamma.png",
+    "inputs-info.png",
+    "inputs-gamma0.png",
+)
+
+
+def _slug(label: str) -> str:
+    """A run label as a file name: ``"γ=0, frozen"`` → ``"gamma0-frozen"``."""
+    return label.replace("γ=0", "gamma0").replace(", ", "-")
+
+
+def _compare_runs(
+    sc: Scenario, *, seed: int, planner: str, progress: bool
+) -> tuple[dict[str, Any], dict[str, float]]:
+    """The four runs of :data:`RUNS` and their wall times."""
+    from fimrs.sim import simulate
+
+    results, walls = {}, {}
+    for label, (info, update) in RUNS.items():
+        t0 = time.perf_counter()
+        results[label] = simulate(
+            sc, info=info, update=update, seed=seed, planner=planner, progress=progress
+        )
+        walls[label] = time.perf_counter() - t0
+    return results, walls
+
+
+def _compare_figures(results: dict[str, Any]) -> dict[str, Any]:
+    """The figures of :data:`COMPARE_FIGURES`, by file name, in that order."""
+    p = _plots()
+    t1 = {k: results[k] for k in ("info, updating", "γ=0, updating")}
+    t2 = {k: results[k] for k in ("info, updating", "info, frozen")}
+    figs = {
+        "t1-parameters.png": p.plot_parameters(t1),
+        "t1-trajectory.png": p.plot_trajectory(t1),
+        "t2-tracking.png": p.plot_tracking(t2),
+        "t2-parameters.png": p.plot_parameters(t2),
+        "gamma.png": p.plot_gamma(results),
+        "inputs-info.png": p.plot_inputs(results["info, updating"]),
+        "inputs-gamma0.png": p.plot_inputs(results["γ=0, updating"]),
+    }
+    return {name: figs[name] for name in COMPARE_FIGURES}
+
+
+def _compare_report(
+    sc: Scenario,
+    results: dict[str, Any],
+    walls: dict[str, float],
+    *,
+    seed: int,
+    planner: str,
+    figs: Sequence[str],
+) -> str:
+    """The text of ``report.md``: setup, metrics table, claims, warnings, figures."""
+    metrics = {k: r.metrics for k, r in results.items()}
+    lines = [
+        f"# fimrs compare {sc.name}",
+        "",
+        sc.description,
+        "",
+        f"Seed {seed}, planner `{planner}`, {sc.t_final:g} s, NMPC at {1 / sc.planner.dt:g} Hz "
+        f"(horizon {sc.planner.horizon} x {sc.planner.dt:g} s), UKF at "
+        f"{sc.estimator.rate_hz:g} Hz. Truth θ = {list(sc.truth.theta)}, initial guess "
+        f"{list(sc.estimator.theta0)}.",
+        "",
+        "- **T1**: information weighting vs γ = 0, both updating the model.",
+        "- **T2**: updating vs frozen initial model, both with information weighting; the "
+        "fourth run (frozen, γ = 0) separates the model error from the information term.",
+        "",
+        metrics_table(metrics, _param_names(sc)),
+        "",
+        "Wall time per run: " + ", ".join(f"{k} {v:.1f} s" for k, v in walls.items()) + ".",
+        "",
+        "## Claims",
+        "",
+        "The paper's claims (made for `paper-6dof` and `paper-3dof`), checked against the "
+        "table above; the weakly excited parameter is the last one (Izz).",
+        "",
+        *_claims(sc, metrics),
+        "",
+        *_warnings_section(metrics),
+    ]
+    if figs:
+        lines += ["## Figures", ""] + [f"![{f[:-4]}]({f})" for f in figs] + [""]
+    return "\n".join(lines)
+
+
+def _warnings_section(metrics: dict[str, dict[str, Any]]) -> list[str]:
+    """A "Warnings" section listing each run's estimator warnings (none: no section)."""
+    items = [f"- {label}: {w}" for label, m in metrics.items() for w in m.get("warnings", [])]
+    return ["## Warnings", "", *items, ""] if items else []
+
+
+def _write_compare(out: Path, results: dict[str, Any], text: str, plots: bool) -> None:
+    """Write the runs, the figures, ``report.md`` and ``metrics.json`` into ``out``."""
+    out.mkdir(parents=True, exist_ok=True)
+    for label, r in results.items():
+        r.save(out / "runs" / _slug(label))
+    if plots:
+        for name, fig in _compare_figures(results).items():
+            fig.savefig(out / name, dpi=72)
+    metrics = {k: r.metrics for k, r in results.items()}
+    _write_text(out / "metrics.json", json.dumps(metrics, indent=2) + "\n")
+    _write_text(out / "report.md", text)
+
+
+def compare(
+    sc: Scenario,
+    out: Path,
+    *,
+    seed: int = 0,
+    planner: str = "rti",
+    progress: bool = True,
+    plots: bool = True,
+) -> str:
+    """Run the paper's T1 (information vs γ = 0, both updating) and T2 (updating vs frozen
+    model, both with information) and write ``out/report.md``; returns the report text.
+
+    The four runs are saved under ``out/runs/``, with ``metrics.json`` and (if ``plots``)
+    the figures; nothing is written before all runs have finished.
+
+    Parameters
+    ----------
+    sc : Scenario
+    out : Path
+        The directory to write into (created if missing).
+    seed : int
+        Measurement-noise seed of all four runs.
+    planner : {"rti", "sqp", "ipopt"}
+    progress : bool
+        Show a progress bar per run.
+    plots : bool
+        Also write the figures.
+
+    Returns
+    -------
+    str
+        The text of ``report.md``.
+    """
+    results, walls = _compare_runs(sc, seed=seed, planner=planner, progress=progress)
+    figs = COMPARE_FIGURES if plots else ()
+    text = _compare_report(sc, results, walls, seed=seed, planner=planner, figs=figs)
+    _write_compare(Path(out), results, text, plots)
+    return text
