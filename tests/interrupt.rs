@@ -22,7 +22,9 @@ fn diag(v: &[f64]) -> Vec<f64> {
     m
 }
 
-const X0: [f64; 13] = [0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 1.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0];
+const X0: [f64; 13] = [
+    0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 1.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0,
+];
 const THETA: [f64; 4] = [9.7, 7.0, 7.0, 10.0];
 
 #[test]
@@ -61,6 +63,9 @@ fn long_calls_stop_when_asked_and_commit_nothing() {
         .batch(k, &vec![0.0; 6 * k], &poses, &vec![0.0; 6 * k], &[0.1])
         .unwrap_err();
     assert_eq!(e, FimError::Interrupted);
-    assert_eq!((f.filter_mean().clone_owned(), f.filter_cov().clone_owned()), before);
+    assert_eq!(
+        (f.filter_mean().clone_owned(), f.filter_cov().clone_owned()),
+        before
+    );
     STOP.store(false, Ordering::Relaxed);
 }

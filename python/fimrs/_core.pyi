@@ -79,6 +79,24 @@ class _Model:
     @property
     def pose_indices(self) -> list[int]:
         """Indices of the pose (non-measured) states."""
+    @property
+    def quaternion(self) -> int | None:
+        """Index of the state's unit quaternion ``(x, y, z, w)``, or None."""
+    @property
+    def angles(self) -> list[int]:
+        """Indices of the angle states (their error wraps at ±π)."""
+    @property
+    def positions(self) -> list[int]:
+        """Indices of the position states."""
+    @property
+    def positive(self) -> list[int]:
+        """Indices of the parameters that must be positive."""
+    @property
+    def constraints(self) -> list[tuple[str, list[float]]]:
+        """Linear constraints ``a @ theta >= 0`` beyond positivity, as ``(name, a)``."""
+    @property
+    def name(self) -> str:
+        """The model's name."""
     def f(self, x: ArrayLike, u: ArrayLike, theta: ArrayLike) -> NDArray[np.float64]:
         """Continuous dynamics ``f(x, u, theta)``, shape ``(nx,)``."""
     def step(

@@ -131,6 +131,10 @@ pub trait Model: Clone + Send + Sync + 'static {
     const MEASURED: &'static [usize];
     /// Index of the first of four quaternion components `(x, y, z, w)`, if any.
     const QUATERNION: Option<usize>;
+    /// States that are angles, whose error wraps at ±π (e.g. a planar heading).
+    const ANGLES: &'static [usize];
+    /// The position states (the ones keep-out spheres act on), in axis order.
+    const POSITIONS: &'static [usize];
     /// States that `f` does not depend on (positions of a free flyer): their
     /// columns of `A_k` are unit vectors, so the rollout does not seed them.
     const CYCLIC: &'static [usize];

@@ -21,6 +21,8 @@ impl Model for Planar3 {
     const QUATERNION: Option<usize> = None;
 
     const CYCLIC: &'static [usize] = &[0, 1, 2];
+    const ANGLES: &'static [usize] = &[2];
+    const POSITIONS: &'static [usize] = &[0, 1];
 
     super::dual_kernels!(8, 2);
 

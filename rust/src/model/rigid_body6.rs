@@ -51,6 +51,8 @@ impl Model for RigidBody6 {
     const QUATERNION: Option<usize> = Some(3);
 
     const CYCLIC: &'static [usize] = &[0, 1, 2];
+    const ANGLES: &'static [usize] = &[];
+    const POSITIONS: &'static [usize] = &[0, 1, 2];
 
     super::dual_kernels!(20, 4);
 

@@ -4,6 +4,7 @@ use super::convert::{array, read, vector, FimrsError, IntoPyResult, Substeps};
 use crate::integrate;
 use crate::model::{ForceFrame, Model, Planar3, RigidBody6};
 use crate::sensitivity::{propagate, Rollout};
+use crate::ukf::PhysicalParameters;
 use numpy::PyArrayDyn;
 use pyo3::prelude::*;
 use pyo3::types::PyTuple;
@@ -189,6 +190,43 @@ macro_rules! model_methods {
             #[getter]
             fn pose_indices(&self) -> Vec<usize> {
                 <$variant as Model>::pose_indices()
+            }
+            /// Index of the first of the four components ``(x, y, z, w)`` of the
+            /// state's unit quaternion, or None.
+            #[getter]
+            fn quaternion(&self) -> Option<usize> {
+                <$variant as Model>::QUATERNION
+            }
+            /// Indices of the states that are angles (their error wraps at ±π).
+            #[getter]
+            fn angles(&self) -> Vec<usize> {
+                <$variant as Model>::ANGLES.to_vec()
+            }
+            /// Indices of the position states (keep-out spheres act on them).
+            #[getter]
+            fn positions(&self) -> Vec<usize> {
+                <$variant as Model>::POSITIONS.to_vec()
+            }
+            /// Indices of the parameters that must be positive (estimated in log
+            /// coordinates): all of them for masses and inertias.
+            #[getter]
+            fn positive(&self) -> Vec<usize> {
+                (0..<$variant as Model>::NP).collect()
+            }
+            /// Linear physical constraints ``a @ theta >= 0`` beyond positivity, as
+            /// ``(name, a)`` pairs (the triangle inequalities of principal inertias).
+            #[getter]
+            fn constraints(&self) -> Vec<(&'static str, Vec<f64>)> {
+                <$variant as PhysicalParameters>::CONSTRAINT_NAMES
+                    .iter()
+                    .zip(<$variant as PhysicalParameters>::CONSTRAINTS)
+                    .map(|(n, a)| (*n, a.to_vec()))
+                    .collect()
+            }
+            /// The model's name (``"RigidBody6"``, ``"Planar3"``).
+            #[getter]
+            fn name(&self) -> &'static str {
+                <$variant as Model>::NAME
             }
 
             /// Continuous dynamics `f(x, u, θ)`, shape `(nx,)`.
