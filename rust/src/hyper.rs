@@ -34,7 +34,7 @@ impl<const P: usize, const C: usize> Hyper<P, C> {
     /// `g(self)` for a scalar function with value `g0`, first and second
     /// derivatives `g1`, `g2` at `self.re`.
     #[inline(always)]
-    fn chain(self, g0: f64, g1: f64, g2: f64) -> Self {
+    pub fn chain(self, g0: f64, g1: f64, g2: f64) -> Self {
         let mut out = Self::constant(g0);
         for p in 0..P {
             out.a[p] = g1 * self.a[p];

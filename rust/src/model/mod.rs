@@ -7,12 +7,11 @@
 //! Jacobian, which the adjoint of the information gradient needs.
 
 pub mod planar3;
+pub mod scalar;
 pub mod quaternion;
 pub mod rigid_body6;
 
 use crate::error::{check_finite, check_len, FimError, Result};
-use num_dual::DualNum;
-use std::ops::{Add, AddAssign, Div, Mul, MulAssign, Neg, Sub, SubAssign};
 
 pub use planar3::Planar3;
 pub use rigid_body6::{ForceFrame, RigidBody6};
@@ -74,39 +73,8 @@ pub(crate) use dual_kernels;
 /// Largest state, input or parameter dimension of any model (stack buffers).
 pub const MAXN: usize = 16;
 
-/// Scalar types the models run on: `f64`, `num-dual` numbers (forward-mode
-/// derivatives) and [`crate::lanes::Lanes`] (batched reverse sweeps). Only field
-/// arithmetic is needed: the models are rational in `(x, u, θ)`.
-pub trait Scalar:
-    Copy
-    + Add<Output = Self>
-    + Sub<Output = Self>
-    + Mul<Output = Self>
-    + Div<Output = Self>
-    + Neg<Output = Self>
-    + AddAssign
-    + SubAssign
-    + MulAssign
-    + Mul<f64, Output = Self>
-    + From<f64>
-    + 'static
-{
-    /// The additive identity.
-    #[inline(always)]
-    fn zero() -> Self {
-        Self::from(0.0)
-    }
-    /// `1 / self`.
-    #[inline(always)]
-    fn recip(self) -> Self {
-        Self::from(1.0) / self
-    }
-}
+pub use scalar::Scalar;
 
-impl<T: DualNum<f64> + Copy> Scalar for T {}
-impl<const P: usize> Scalar for crate::lanes::Lanes<P> {}
-impl<const D: usize> Scalar for crate::jet::Jet<D> {}
-impl<const P: usize, const C: usize> Scalar for crate::hyper::Hyper<P, C> {}
 
 /// Accepted deviation of a state quaternion from unit norm, `| |q| - 1 |`.
 ///
