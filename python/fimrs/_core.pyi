@@ -524,3 +524,26 @@ class QpStage:
     @property
     def sizes(self) -> list[tuple[int, int]]:
         """``(variables, constraint rows)`` of every group's QP."""
+
+@final
+class Tape:
+    """The tape of ``y = f(x, u, theta)`` read from a casadi ``SX`` function."""
+
+    def __new__(
+        cls,
+        sizes: tuple[int, int, int],
+        n_out: int,
+        instructions: list[tuple[str, list[int], list[int], float]],
+    ) -> Self: ...
+    @property
+    def sizes(self) -> tuple[int, int, int]: ...
+    @property
+    def n_out(self) -> int: ...
+    def __len__(self) -> int: ...
+    def eval(self, x: ArrayLike, u: ArrayLike, theta: ArrayLike) -> NDArray[np.float64]: ...
+    def jacobian(
+        self, x: ArrayLike, u: ArrayLike, theta: ArrayLike
+    ) -> tuple[NDArray[np.float64], NDArray[np.float64], NDArray[np.float64]]: ...
+    def vjp(
+        self, x: ArrayLike, u: ArrayLike, theta: ArrayLike, lam: ArrayLike
+    ) -> tuple[NDArray[np.float64], NDArray[np.float64], NDArray[np.float64]]: ...

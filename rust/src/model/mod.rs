@@ -7,9 +7,10 @@
 //! Jacobian, which the adjoint of the information gradient needs.
 
 pub mod planar3;
-pub mod scalar;
 pub mod quaternion;
 pub mod rigid_body6;
+pub mod scalar;
+pub mod tape;
 
 use crate::error::{check_finite, check_len, FimError, Result};
 
@@ -74,7 +75,6 @@ pub(crate) use dual_kernels;
 pub const MAXN: usize = 16;
 
 pub use scalar::Scalar;
-
 
 /// Accepted deviation of a state quaternion from unit norm, `| |q| - 1 |`.
 ///

@@ -37,8 +37,13 @@ pub trait Scalar:
 
     /// `if_true` where `pred(re self, re other)`, else `if_false` (lane-wise for
     /// lane types): the branch of a piecewise function.
-    fn select(self, other: Self, pred: impl Fn(f64, f64) -> bool, if_true: Self, if_false: Self)
-        -> Self;
+    fn select(
+        self,
+        other: Self,
+        pred: impl Fn(f64, f64) -> bool,
+        if_true: Self,
+        if_false: Self,
+    ) -> Self;
 
     #[inline(always)]
     fn zero() -> Self {
@@ -160,7 +165,19 @@ pub trait Scalar:
     }
     /// `-1, 0, 1` (a constant: zero derivative).
     fn sign(self) -> Self {
-        self.map(|x| [if x > 0.0 { 1.0 } else if x < 0.0 { -1.0 } else { 0.0 }, 0.0, 0.0])
+        self.map(|x| {
+            [
+                if x > 0.0 {
+                    1.0
+                } else if x < 0.0 {
+                    -1.0
+                } else {
+                    0.0
+                },
+                0.0,
+                0.0,
+            ]
+        })
     }
     fn floor(self) -> Self {
         self.map(|x| [x.floor(), 0.0, 0.0])
@@ -283,7 +300,12 @@ mod tests {
     use super::*;
     use num_dual::{Dual64, HyperDual64};
 
-    type Case = (&'static str, fn(f64) -> bool, fn(Dual64) -> Dual64, fn(HyperDual64) -> HyperDual64);
+    type Case = (
+        &'static str,
+        fn(f64) -> bool,
+        fn(Dual64) -> Dual64,
+        fn(HyperDual64) -> HyperDual64,
+    );
 
     /// Each function on `num-dual`'s own implementation (the oracle), and its domain.
     fn cases() -> Vec<Case> {
@@ -334,7 +356,10 @@ mod tests {
     }
 
     fn close(a: f64, b: f64, what: &str) {
-        assert!((a - b).abs() <= 1e-13 * (1.0 + b.abs()), "{what}: {a} vs {b}");
+        assert!(
+            (a - b).abs() <= 1e-13 * (1.0 + b.abs()),
+            "{what}: {a} vs {b}"
+        );
     }
 
     #[test]

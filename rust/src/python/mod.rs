@@ -5,6 +5,7 @@ pub mod convert;
 pub mod fisher;
 pub mod models;
 pub mod qp;
+pub mod tape;
 pub mod ukf;
 
 use pyo3::prelude::*;
@@ -24,6 +25,7 @@ fn _core(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add_function(wrap_pyfunction!(fisher::info_cost, m)?)?;
     m.add_class::<qp::PyQpStage>()?;
     m.add_function(wrap_pyfunction!(fisher::info_gauss_newton, m)?)?;
+    m.add_class::<tape::PyTape>()?;
     m.add_class::<ukf::PyUkf>()?;
     m.add_class::<ukf::PyUkfHistory>()?;
     Ok(())

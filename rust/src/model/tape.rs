@@ -1,0 +1,648 @@
+//! A straight-line program read from a casadi `SX` function: evaluated on any
+//! [`Scalar`] (forward derivatives for free) and differentiated in reverse
+//! (its vector-Jacobian product).
+//!
+//! casadi lists an `SX` function's algorithm as instructions on a work vector
+//! whose slots it reuses. The tape renames them to single assignment, so that
+//! slot `i` holds the value of instruction `i` and the reverse sweep can read
+//! every operand it needs. An operation the tape does not implement is an error
+//! at construction, naming it; it never evaluates to a wrong result.
+
+use super::Scalar;
+use crate::error::{FimError, Result};
+
+/// A smooth or piecewise function of one operand.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub enum Unary {
+    Neg,
+    Sq,
+    Twice,
+    Inv,
+    Sqrt,
+    Exp,
+    Log,
+    Log1p,
+    Expm1,
+    Sin,
+    Cos,
+    Tan,
+    Asin,
+    Acos,
+    Atan,
+    Sinh,
+    Cosh,
+    Tanh,
+    Asinh,
+    Acosh,
+    Atanh,
+    Fabs,
+    Sign,
+    Floor,
+    Ceil,
+    Not,
+    /// `x^c` for a constant exponent `c`.
+    Powc(f64),
+}
+
+/// A function of two operands.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub enum Binary {
+    Add,
+    Sub,
+    Mul,
+    Div,
+    Pow,
+    Atan2,
+    Fmin,
+    Fmax,
+    Hypot,
+    Copysign,
+    /// `a != 0 ? b : 0`.
+    IfElseZero,
+    Lt,
+    Le,
+    Eq,
+    Ne,
+    And,
+    Or,
+}
+
+/// One single-assignment instruction; operands are earlier slots.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub enum Instr {
+    Const(f64),
+    /// Entry `nz` of argument `arg` (0: x, 1: u, 2: θ).
+    Input {
+        arg: usize,
+        nz: usize,
+    },
+    Unary(Unary, usize),
+    Binary(Binary, usize, usize),
+}
+
+/// One casadi instruction as the Python layer reads it.
+#[derive(Clone, Debug, PartialEq)]
+pub struct RawInstr {
+    /// casadi's operation name without the `OP_` prefix (`"SIN"`, `"MUL"`, ...).
+    pub op: String,
+    pub inputs: Vec<usize>,
+    pub outputs: Vec<usize>,
+    pub constant: f64,
+}
+
+/// The tape of `y = f(a₀, a₁, a₂)` with dense vector arguments and output.
+#[derive(Clone, Debug, PartialEq)]
+pub struct Tape {
+    sizes: [usize; 3],
+    instr: Vec<Instr>,
+    /// Slot of each output entry (`None`: structurally zero).
+    outputs: Vec<Option<usize>>,
+}
+
+fn unary(op: &str) -> Option<Unary> {
+    use Unary::*;
+    Some(match op {
+        "NEG" => Neg,
+        "SQ" => Sq,
+        "TWICE" => Twice,
+        "INV" => Inv,
+        "SQRT" => Sqrt,
+        "EXP" => Exp,
+        "LOG" => Log,
+        "LOG1P" => Log1p,
+        "EXPM1" => Expm1,
+        "SIN" => Sin,
+        "COS" => Cos,
+        "TAN" => Tan,
+        "ASIN" => Asin,
+        "ACOS" => Acos,
+        "ATAN" => Atan,
+        "SINH" => Sinh,
+        "COSH" => Cosh,
+        "TANH" => Tanh,
+        "ASINH" => Asinh,
+        "ACOSH" => Acosh,
+        "ATANH" => Atanh,
+        "FABS" => Fabs,
+        "SIGN" => Sign,
+        "FLOOR" => Floor,
+        "CEIL" => Ceil,
+        "NOT" => Not,
+        _ => return None,
+    })
+}
+
+fn binary(op: &str) -> Option<Binary> {
+    use Binary::*;
+    Some(match op {
+        "ADD" => Add,
+        "SUB" => Sub,
+        "MUL" => Mul,
+        "DIV" => Div,
+        "POW" | "CONSTPOW" => Pow,
+        "ATAN2" => Atan2,
+        "FMIN" => Fmin,
+        "FMAX" => Fmax,
+        "HYPOT" => Hypot,
+        "COPYSIGN" => Copysign,
+        "IF_ELSE_ZERO" => IfElseZero,
+        "LT" => Lt,
+        "LE" => Le,
+        "EQ" => Eq,
+        "NE" => Ne,
+        "AND" => And,
+        "OR" => Or,
+        _ => return None,
+    })
+}
+
+/// The operations [`Tape::from_casadi`] accepts (casadi names without `OP_`).
+pub const SUPPORTED: &[&str] = &[
+    "CONST",
+    "INPUT",
+    "OUTPUT",
+    "ASSIGN",
+    "NEG",
+    "SQ",
+    "TWICE",
+    "INV",
+    "SQRT",
+    "EXP",
+    "LOG",
+    "LOG1P",
+    "EXPM1",
+    "SIN",
+    "COS",
+    "TAN",
+    "ASIN",
+    "ACOS",
+    "ATAN",
+    "SINH",
+    "COSH",
+    "TANH",
+    "ASINH",
+    "ACOSH",
+    "ATANH",
+    "FABS",
+    "SIGN",
+    "FLOOR",
+    "CEIL",
+    "NOT",
+    "ADD",
+    "SUB",
+    "MUL",
+    "DIV",
+    "POW",
+    "CONSTPOW",
+    "ATAN2",
+    "FMIN",
+    "FMAX",
+    "HYPOT",
+    "COPYSIGN",
+    "IF_ELSE_ZERO",
+    "LT",
+    "LE",
+    "EQ",
+    "NE",
+    "AND",
+    "OR",
+];
+
+impl Tape {
+    /// Read casadi's instruction list of a function with three dense vector
+    /// arguments of the given sizes and one dense vector output of `n_out`.
+    pub fn from_casadi(sizes: [usize; 3], n_out: usize, raw: &[RawInstr]) -> Result<Self> {
+        let mut slot_of_work: Vec<Option<usize>> = Vec::new();
+        let mut instr: Vec<Instr> = Vec::with_capacity(raw.len());
+        let mut outputs = vec![None; n_out];
+        let operand = |map: &Vec<Option<usize>>, w: usize, k: usize| -> Result<usize> {
+            map.get(w).copied().flatten().ok_or_else(|| {
+                FimError::value(
+                    format!("instruction {k}"),
+                    "operands written by earlier instructions",
+                    format!("work slot {w} read before it is written"),
+                )
+            })
+        };
+        for (k, r) in raw.iter().enumerate() {
+            let bad_arity = || {
+                FimError::value(
+                    format!("instruction {k} ({})", r.op),
+                    "casadi's operand layout",
+                    format!("inputs {:?}, outputs {:?}", r.inputs, r.outputs),
+                )
+            };
+            let new = match r.op.as_str() {
+                "OUTPUT" => {
+                    let (&w, &[o, nz]) = (r.inputs.first().ok_or_else(bad_arity)?, &r.outputs[..])
+                    else {
+                        return Err(bad_arity());
+                    };
+                    if o != 0 || nz >= n_out {
+                        return Err(FimError::value(
+                            format!("instruction {k} (OUTPUT)"),
+                            format!("output 0, entry < {n_out}"),
+                            format!("output {o}, entry {nz}"),
+                        ));
+                    }
+                    outputs[nz] = Some(operand(&slot_of_work, w, k)?);
+                    continue;
+                }
+                "ASSIGN" => {
+                    let (&a, &w) = (
+                        r.inputs.first().ok_or_else(bad_arity)?,
+                        r.outputs.first().ok_or_else(bad_arity)?,
+                    );
+                    let s = operand(&slot_of_work, a, k)?;
+                    set(&mut slot_of_work, w, s);
+                    continue;
+                }
+                "CONST" => Instr::Const(r.constant),
+                "INPUT" => {
+                    let &[arg, nz] = &r.inputs[..] else {
+                        return Err(bad_arity());
+                    };
+                    if arg > 2 || nz >= sizes[arg] {
+                        return Err(FimError::value(
+                            format!("instruction {k} (INPUT)"),
+                            format!(
+                                "an entry of x ({}), u ({}) or theta ({})",
+                                sizes[0], sizes[1], sizes[2]
+                            ),
+                            format!("argument {arg}, entry {nz}"),
+                        ));
+                    }
+                    Instr::Input { arg, nz }
+                }
+                op => {
+                    if let Some(u) = unary(op) {
+                        let a =
+                            operand(&slot_of_work, *r.inputs.first().ok_or_else(bad_arity)?, k)?;
+                        Instr::Unary(u, a)
+                    } else if let Some(b) = binary(op) {
+                        let &[wa, wb] = &r.inputs[..] else {
+                            return Err(bad_arity());
+                        };
+                        let (a, c) = (
+                            operand(&slot_of_work, wa, k)?,
+                            operand(&slot_of_work, wb, k)?,
+                        );
+                        match (b, instr[c]) {
+                            // x^c with a constant exponent: defined for negative x too.
+                            (Binary::Pow, Instr::Const(e)) => Instr::Unary(Unary::Powc(e), a),
+                            (Binary::Pow, _) if op == "CONSTPOW" => {
+                                return Err(FimError::value(
+                                    format!("instruction {k} (CONSTPOW)"),
+                                    "a constant exponent",
+                                    "an expression",
+                                ))
+                            }
+                            _ => Instr::Binary(b, a, c),
+                        }
+                    } else {
+                        return Err(FimError::value(
+                            format!("instruction {k}"),
+                            format!(
+                                "an operation fimrs's tape supports ({})",
+                                SUPPORTED.join(", ")
+                            ),
+                            format!("OP_{op}"),
+                        ));
+                    }
+                }
+            };
+            let w = *r.outputs.first().ok_or_else(bad_arity)?;
+            set(&mut slot_of_work, w, instr.len());
+            instr.push(new);
+        }
+        Ok(Self {
+            sizes,
+            instr,
+            outputs,
+        })
+    }
+
+    /// Argument sizes `[nx, nu, nθ]`.
+    pub fn sizes(&self) -> [usize; 3] {
+        self.sizes
+    }
+    /// Output size.
+    pub fn n_out(&self) -> usize {
+        self.outputs.len()
+    }
+    /// Number of instructions.
+    pub fn len(&self) -> usize {
+        self.instr.len()
+    }
+    pub fn is_empty(&self) -> bool {
+        self.instr.is_empty()
+    }
+
+    /// Forward sweep: every slot's value into `work` (cleared first).
+    pub fn forward<T: Scalar>(&self, args: [&[T]; 3], work: &mut Vec<T>) {
+        work.clear();
+        for ins in &self.instr {
+            let v = match *ins {
+                Instr::Const(c) => T::from(c),
+                Instr::Input { arg, nz } => args[arg][nz],
+                Instr::Unary(op, a) => apply_unary(op, work[a]),
+                Instr::Binary(op, a, b) => apply_binary(op, work[a], work[b]),
+            };
+            work.push(v);
+        }
+    }
+
+    /// `y = f(args)` into `out`.
+    pub fn eval<T: Scalar>(&self, args: [&[T]; 3], out: &mut [T], work: &mut Vec<T>) {
+        self.forward(args, work);
+        for (o, s) in out.iter_mut().zip(&self.outputs) {
+            *o = s.map_or(T::zero(), |s| work[s]);
+        }
+    }
+
+    /// Vector-Jacobian product: adds `λᵀ ∂f/∂aᵢ` to `grads[i]` (one reverse
+    /// sweep after a forward one; `work` and `adj` are scratch).
+    pub fn vjp<T: Scalar>(
+        &self,
+        args: [&[T]; 3],
+        lambda: &[T],
+        grads: [&mut [T]; 3],
+        work: &mut Vec<T>,
+        adj: &mut Vec<T>,
+    ) {
+        self.forward(args, work);
+        adj.clear();
+        adj.resize(self.instr.len(), T::zero());
+        for (l, s) in lambda.iter().zip(&self.outputs) {
+            if let Some(s) = *s {
+                adj[s] += *l;
+            }
+        }
+        let [gx, gu, gt] = grads;
+        let g: [&mut [T]; 3] = [gx, gu, gt];
+        for i in (0..self.instr.len()).rev() {
+            let bar = adj[i];
+            match self.instr[i] {
+                Instr::Const(_) => {}
+                Instr::Input { arg, nz } => g[arg][nz] += bar,
+                Instr::Unary(op, a) => {
+                    let d = unary_partial(op, work[a], work[i]);
+                    adj[a] += bar * d;
+                }
+                Instr::Binary(op, a, b) => {
+                    let (da, db) = binary_partials(op, work[a], work[b], work[i]);
+                    adj[a] += bar * da;
+                    adj[b] += bar * db;
+                }
+            }
+        }
+    }
+}
+
+fn set(map: &mut Vec<Option<usize>>, w: usize, slot: usize) {
+    if map.len() <= w {
+        map.resize(w + 1, None);
+    }
+    map[w] = Some(slot);
+}
+
+/// 1 where the real part satisfies `pred`, else 0 (a constant).
+fn indicator<T: Scalar>(a: T, b: T, pred: impl Fn(f64, f64) -> bool) -> T {
+    a.select(b, pred, T::from(1.0), T::zero())
+}
+
+fn apply_unary<T: Scalar>(op: Unary, a: T) -> T {
+    use Unary::*;
+    match op {
+        Neg => -a,
+        Sq => a * a,
+        Twice => a * 2.0,
+        Inv => a.recip(),
+        Sqrt => a.sqrt(),
+        Exp => a.exp(),
+        Log => a.ln(),
+        Log1p => a.log1p(),
+        Expm1 => a.expm1(),
+        Sin => a.sin(),
+        Cos => a.cos(),
+        Tan => a.tan(),
+        Asin => a.asin(),
+        Acos => a.acos(),
+        Atan => a.atan(),
+        Sinh => a.sinh(),
+        Cosh => a.cosh(),
+        Tanh => a.tanh(),
+        Asinh => a.asinh(),
+        Acosh => a.acosh(),
+        Atanh => a.atanh(),
+        Fabs => a.abs(),
+        Sign => a.sign(),
+        Floor => a.floor(),
+        Ceil => a.ceil(),
+        Not => indicator(a, T::zero(), |x, _| x == 0.0),
+        Powc(c) => a.powf(c),
+    }
+}
+
+fn apply_binary<T: Scalar>(op: Binary, a: T, b: T) -> T {
+    use Binary::*;
+    match op {
+        Add => a + b,
+        Sub => a - b,
+        Mul => a * b,
+        Div => a / b,
+        Pow => a.pow(b),
+        Atan2 => a.atan2(b),
+        Fmin => a.min(b),
+        Fmax => a.max(b),
+        Hypot => (a * a + b * b).sqrt(),
+        Copysign => {
+            a.abs()
+                * indicator(b, T::zero(), |y, _| y.is_sign_negative())
+                    .map(|s| [1.0 - 2.0 * s, 0.0, 0.0])
+        }
+        IfElseZero => b * indicator(a, T::zero(), |c, _| c != 0.0),
+        Lt => indicator(a, b, |x, y| x < y),
+        Le => indicator(a, b, |x, y| x <= y),
+        Eq => indicator(a, b, |x, y| x == y),
+        Ne => indicator(a, b, |x, y| x != y),
+        And => indicator(a, b, |x, y| x != 0.0 && y != 0.0),
+        Or => indicator(a, b, |x, y| x != 0.0 || y != 0.0),
+    }
+}
+
+/// `∂v/∂a` of a unary instruction with operand `a` and value `v`.
+fn unary_partial<T: Scalar>(op: Unary, a: T, v: T) -> T {
+    use Unary::*;
+    let one = T::from(1.0);
+    match op {
+        Neg => -one,
+        Sq => a * 2.0,
+        Twice => T::from(2.0),
+        Inv => -(v * v),
+        Sqrt => (v * 2.0).recip(),
+        Exp => v,
+        Log => a.recip(),
+        Log1p => (a + one).recip(),
+        Expm1 => v + one,
+        Sin => a.cos(),
+        Cos => -a.sin(),
+        Tan => one + v * v,
+        Asin => (one - a * a).sqrt().recip(),
+        Acos => -(one - a * a).sqrt().recip(),
+        Atan => (one + a * a).recip(),
+        Sinh => a.cosh(),
+        Cosh => a.sinh(),
+        Tanh => one - v * v,
+        Asinh => (one + a * a).sqrt().recip(),
+        Acosh => (a * a - one).sqrt().recip(),
+        Atanh => (one - a * a).recip(),
+        Fabs => a.select(T::zero(), |x, _| x < 0.0, -one, one),
+        Sign | Floor | Ceil | Not => T::zero(),
+        Powc(c) => a.powf(c - 1.0) * c,
+    }
+}
+
+/// `(∂v/∂a, ∂v/∂b)` of a binary instruction with value `v`.
+fn binary_partials<T: Scalar>(op: Binary, a: T, b: T, v: T) -> (T, T) {
+    use Binary::*;
+    let (zero, one) = (T::zero(), T::from(1.0));
+    match op {
+        Add => (one, one),
+        Sub => (one, -one),
+        Mul => (b, a),
+        Div => {
+            let r = b.recip();
+            (r, -(v * r))
+        }
+        Pow => (b * a.pow(b - one), v * a.ln()),
+        Atan2 => {
+            let r = (a * a + b * b).recip();
+            (b * r, -(a * r))
+        }
+        Fmin => (
+            indicator(a, b, |x, y| x <= y),
+            indicator(a, b, |x, y| x > y),
+        ),
+        Fmax => (
+            indicator(a, b, |x, y| x >= y),
+            indicator(a, b, |x, y| x < y),
+        ),
+        Hypot => (a / v, b / v),
+        Copysign => {
+            let s = indicator(a, b, |x, y| x.is_sign_negative() != y.is_sign_negative());
+            (one - s * 2.0, zero)
+        }
+        IfElseZero => (zero, indicator(a, zero, |c, _| c != 0.0)),
+        Lt | Le | Eq | Ne | And | Or => (zero, zero),
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::jet::Jet;
+
+    fn raw(op: &str, inputs: &[usize], outputs: &[usize], constant: f64) -> RawInstr {
+        RawInstr {
+            op: op.into(),
+            inputs: inputs.to_vec(),
+            outputs: outputs.to_vec(),
+            constant,
+        }
+    }
+
+    /// casadi's listing of `[sin(x0)·p0 + 3.5, atan2(x1, u) + x0³ + fmax(x0, p1)]`
+    /// (the slot reuse is casadi's own).
+    fn example() -> Tape {
+        let r = vec![
+            raw("INPUT", &[0, 0], &[0], 0.0),
+            raw("SIN", &[0], &[1], 0.0),
+            raw("INPUT", &[2, 0], &[2], 0.0),
+            raw("MUL", &[1, 2], &[1], 0.0),
+            raw("CONST", &[], &[2], 3.5),
+            raw("ADD", &[1, 2], &[1], 0.0),
+            raw("OUTPUT", &[1], &[0, 0], 0.0),
+            raw("INPUT", &[0, 1], &[1], 0.0),
+            raw("INPUT", &[1, 0], &[2], 0.0),
+            raw("ATAN2", &[1, 2], &[1], 0.0),
+            raw("SQ", &[0], &[2], 0.0),
+            raw("MUL", &[0, 2], &[2], 0.0),
+            raw("ADD", &[1, 2], &[1], 0.0),
+            raw("INPUT", &[2, 1], &[2], 0.0),
+            raw("FMAX", &[0, 2], &[0], 0.0),
+            raw("ADD", &[1, 0], &[1], 0.0),
+            raw("OUTPUT", &[1], &[0, 1], 0.0),
+        ];
+        Tape::from_casadi([2, 1, 2], 2, &r).unwrap()
+    }
+
+    fn reference(x: [f64; 2], u: f64, p: [f64; 2]) -> [f64; 2] {
+        [
+            x[0].sin() * p[0] + 3.5,
+            x[1].atan2(u) + x[0].powi(3) + x[0].max(p[1]),
+        ]
+    }
+
+    #[test]
+    fn the_tape_evaluates_casadis_program_despite_slot_reuse() {
+        let t = example();
+        let (x, u, p) = ([0.7, -0.4], [1.3], [2.0, 0.1]);
+        let mut out = [0.0; 2];
+        t.eval([&x, &u, &p], &mut out, &mut Vec::new());
+        let want = reference(x, u[0], p);
+        assert!((out[0] - want[0]).abs() < 1e-15 && (out[1] - want[1]).abs() < 1e-15);
+    }
+
+    #[test]
+    fn the_reverse_sweep_is_the_transpose_of_the_forward_jacobian() {
+        let t = example();
+        let (x, u, p) = ([0.7, -0.4], [1.3], [2.0, 0.1]);
+        // forward Jacobian: 5 tangent directions
+        let s = |v: f64, i: usize| Jet::<5>::variable(v, i);
+        let (xd, ud, pd) = (
+            [s(x[0], 0), s(x[1], 1)],
+            [s(u[0], 2)],
+            [s(p[0], 3), s(p[1], 4)],
+        );
+        let mut yd = [Jet::<5>::constant(0.0); 2];
+        t.eval([&xd, &ud, &pd], &mut yd, &mut Vec::new());
+        let lambda = [0.3, -1.7];
+        let (mut gx, mut gu, mut gp) = ([0.0; 2], [0.0; 1], [0.0; 2]);
+        t.vjp(
+            [&x, &u, &p],
+            &lambda,
+            [&mut gx, &mut gu, &mut gp],
+            &mut Vec::new(),
+            &mut Vec::new(),
+        );
+        let g: Vec<f64> = gx.iter().chain(&gu).chain(&gp).copied().collect();
+        for (j, gj) in g.iter().enumerate() {
+            let want = lambda[0] * yd[0].eps[j] + lambda[1] * yd[1].eps[j];
+            assert!((gj - want).abs() < 1e-14, "{j}: {gj} vs {want}");
+        }
+    }
+
+    #[test]
+    fn unsupported_and_malformed_programs_are_clear_errors() {
+        let e = Tape::from_casadi(
+            [1, 0, 0],
+            1,
+            &[
+                raw("INPUT", &[0, 0], &[0], 0.0),
+                raw("ERF", &[0], &[1], 0.0),
+            ],
+        )
+        .unwrap_err()
+        .to_string();
+        assert!(e.contains("OP_ERF") && e.contains("instruction 1"), "{e}");
+        let e = Tape::from_casadi([1, 0, 0], 1, &[raw("SIN", &[3], &[0], 0.0)])
+            .unwrap_err()
+            .to_string();
+        assert!(e.contains("read before it is written"), "{e}");
+        let e = Tape::from_casadi([1, 0, 0], 1, &[raw("INPUT", &[0, 4], &[0], 0.0)])
+            .unwrap_err()
+            .to_string();
+        assert!(e.contains("argument 0, entry 4"), "{e}");
+    }
+}
