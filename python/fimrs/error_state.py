@@ -1,6 +1,10 @@
 """Error to the goal and the error-state (tangent) coordinates of the QP.
 
-The tracking cost is written on the error ``e`` to the goal:
+The tracking cost is written on the error ``e`` to the goal. The map reads the model's
+description (:mod:`fimrs.models`): the unit quaternion ``x[q:q+4]`` (if ``quaternion`` is
+not None) gives a three-component attitude error, the states in ``angles`` a wrapped
+difference ``wrap(a) = atan2(sin a, cos a)``, every other state a plain difference, so
+``e`` has ``nx − 1`` entries with a quaternion and ``nx`` without. For the built-ins:
 
 * RigidBody6 (12 values): ``[r − r_g, e_q, v − v_g, ω − ω_g]``. With the error quaternion
   ``q_e = s·(q_g* ⊗ q)``, ``s = ±1`` chosen so that its scalar part is ``>= 0``, the
@@ -17,24 +21,28 @@ The tracking cost is written on the error ``e`` to the goal:
   continuing round the long way through the quaternion sign. The rotation vector's
   Jacobian ``J_r⁻¹(e_q)`` (the inverse right Jacobian of SO(3)) is well conditioned up to
   180° and a full turn costs up to ``π²`` per node, so neither happens;
-* Planar3 (6 values): ``[px, py, wrap(ψ − ψ_g), vx, vy, ωz]`` minus the goal, with
-  ``wrap(a) = atan2(sin a, cos a)``.
+* Planar3 (6 values): ``[px, py, wrap(ψ − ψ_g), vx, vy, ωz]`` minus the goal.
 
-The QP uses error-state coordinates ``δx`` (12 for RigidBody6, so the quaternion needs no
+The QP uses error-state coordinates ``δx`` (the same layout, so the quaternion needs no
 unit-norm constraint): the attitude is perturbed on the right, ``q = q_k ⊗ (δϑ/2, 1)``
 to first order, i.e. ``δq = G(q_k) δϑ`` with ``G(q) = ½ L(q)[:, :3]``.
 :func:`tangent_dynamics` maps the rollout's ``A_k``, ``B_k`` to these coordinates and
-:func:`error_jacobian` gives ``∂e/∂δx``. Planar3's state is its own error state.
+:func:`error_jacobian` gives ``∂e/∂δx``. A state without a quaternion is its own error
+state.
 
 All functions are vectorized over a trajectory of shape ``(n, nx)``.
 """
 
 from __future__ import annotations
 
+import functools
+from typing import NamedTuple
+
 import numpy as np
 
-from fimrs._core import Planar3, RigidBody6
+from fimrs import models
 from fimrs.errors import fail
+from fimrs.models import ModelDescription
 
 __all__ = [
     "ATTITUDE_ERRORS",
@@ -46,45 +54,73 @@ __all__ = [
     "error",
     "error_jacobian",
     "error_quaternion_scalar",
+    "check_attitude_error",
     "tangent_dynamics",
+    "tangent_difference",
 ]
 
-# RigidBody6: tangent index -> full state index for everything but the attitude.
-_RB_T = np.r_[0:3, 6:12]
-_RB_F = np.r_[0:3, 7:13]
-
-#: The attitude error maps of RigidBody6 (see the module docstring).
+#: The attitude error maps of a model with a quaternion (see the module docstring).
 ATTITUDE_ERRORS = ("rotvec", "quaternion")
 # Below this vector-part norm the rotation-vector formulas use their series.
 _SMALL = 1e-6
 
 
-def error_dim(model: RigidBody6 | Planar3) -> int:
-    """Dimension of the error ``e`` and of the QP's error state (12 or 6)."""
-    return 12 if isinstance(model, RigidBody6) else 6
+class _Layout(NamedTuple):
+    """Where the parts of a model's state sit in the state and in the error state."""
+
+    q: int | None  # first quaternion component in the state (None: no quaternion)
+    full: np.ndarray  # state indices of everything but the quaternion
+    tangent: np.ndarray  # their error-state indices
+    angles: np.ndarray  # error-state indices of the angles (wrapped differences)
 
 
-def position_indices(model: RigidBody6 | Planar3) -> np.ndarray:
-    """Indices of the position in both the state and the error state."""
-    return np.arange(3) if isinstance(model, RigidBody6) else np.arange(2)
+@functools.lru_cache(maxsize=64)
+def _layout_of(nx: int, q: int | None, angles: tuple[int, ...]) -> _Layout:
+    full = np.arange(nx) if q is None else np.r_[0:q, q + 4 : nx]
+    tangent = np.arange(nx) if q is None else np.r_[0:q, q + 3 : nx - 1]
+    ang = np.asarray(angles, dtype=int)
+    if q is not None:
+        ang = np.where(ang < q, ang, ang - 1)
+    return _Layout(q, full, tangent, ang)
 
 
-def default_goal(model: RigidBody6 | Planar3) -> np.ndarray:
+def _layout(model: ModelDescription) -> _Layout:
+    return _layout_of(int(model.nx), model.quaternion, tuple(int(i) for i in model.angles))
+
+
+def error_dim(model: ModelDescription) -> int:
+    """Dimension of the error ``e`` and of the QP's error state (``nx`` less one for a
+    quaternion: 12 for RigidBody6, 6 for Planar3)."""
+    return models.error_dim(model)
+
+
+def position_indices(model: ModelDescription) -> np.ndarray:
+    """State indices of the position (``model.positions``)."""
+    return np.asarray(model.positions, dtype=int)
+
+
+def default_goal(model: ModelDescription) -> np.ndarray:
     """The paper's goal: the origin, identity attitude, at rest."""
     g = np.zeros(model.nx)
-    if isinstance(model, RigidBody6):
-        g[6] = 1.0
+    if model.quaternion is not None:
+        g[model.quaternion + 3] = 1.0
     return g
 
 
-def tangent_index(model: RigidBody6 | Planar3, state_index: np.ndarray) -> np.ndarray:
+def tangent_index(model: ModelDescription, state_index: np.ndarray) -> np.ndarray:
     """Error-state indices of full-state indices (quaternion entries have none: error)."""
     idx = np.asarray(state_index, dtype=int)
-    if not isinstance(model, RigidBody6):
+    q = model.quaternion
+    if q is None:
         return idx
-    if np.any((idx >= 3) & (idx < 7)):
-        raise fail("state bounds", "no bound on the quaternion x[3:7]", idx.tolist())
-    return np.where(idx < 3, idx, idx - 1)
+    if np.any((idx >= q) & (idx < q + 4)):
+        raise fail("state bounds", f"no bound on the quaternion x[{q}:{q + 4}]", idx.tolist())
+    return np.where(idx < q, idx, idx - 1)
+
+
+def _wrap(a: np.ndarray) -> np.ndarray:
+    """``atan2(sin a, cos a)``: an angle difference in ``[−π, π]``."""
+    return np.arctan2(np.sin(a), np.cos(a))
 
 
 def quat_left(q: np.ndarray) -> np.ndarray:
@@ -114,15 +150,22 @@ def _apply_left(q: np.ndarray, X: np.ndarray) -> np.ndarray:
     return np.einsum("kij,kj->ki", L, X)
 
 
-def _error_quaternion(X: np.ndarray, goal: np.ndarray) -> np.ndarray:
-    """``q_e = s·(q_g* ⊗ q)`` with ``s`` making the scalar part non-negative, ``(n, 4)``."""
-    qe = _apply_left(_conj(goal[..., 3:7]), X[:, 3:7])
+def _error_quaternion(X: np.ndarray, goal: np.ndarray, q: int = 3) -> np.ndarray:
+    """``q_e = s·(q_g* ⊗ q)`` with ``s`` making the scalar part non-negative, ``(n, 4)``.
+
+    The quaternion is ``x[q:q+4]`` of the states and of the goal.
+    """
+    qe = _apply_left(_conj(goal[..., q : q + 4]), X[:, q : q + 4])
     return np.where(qe[:, 3:4] >= 0.0, 1.0, -1.0) * qe
 
 
-def error_quaternion_scalar(X: np.ndarray, goal: np.ndarray) -> np.ndarray:
-    """Scalar part of ``q_g* ⊗ q`` for the rows of ``X`` (negative beyond 180° of error)."""
-    return _apply_left(_conj(goal[..., 3:7]), np.atleast_2d(X)[:, 3:7])[:, 3]
+def error_quaternion_scalar(X: np.ndarray, goal: np.ndarray, index: int = 3) -> np.ndarray:
+    """Scalar part of ``q_g* ⊗ q`` for the rows of ``X`` (negative beyond 180° of error).
+
+    The quaternion is ``x[index:index+4]`` (the model's ``quaternion``).
+    """
+    q = index
+    return _apply_left(_conj(goal[..., q : q + 4]), np.atleast_2d(X)[:, q : q + 4])[:, 3]
 
 
 def _log_scale(qe: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
@@ -170,28 +213,35 @@ def check_attitude_error(attitude: str) -> str:
 
 
 def error(
-    model: RigidBody6 | Planar3, X: np.ndarray, goal: np.ndarray, attitude: str = "rotvec"
+    model: ModelDescription, X: np.ndarray, goal: np.ndarray, attitude: str = "rotvec"
 ) -> np.ndarray:
     """Errors ``e`` of the states ``X (n, nx)`` to ``goal``, shape ``(n, ne)``.
 
     ``goal`` is one state ``(nx,)`` or one per row ``(n, nx)`` (a time-varying reference);
-    ``attitude`` selects the RigidBody6 attitude error (``"rotvec"`` or ``"quaternion"``).
+    ``attitude`` selects the quaternion's attitude error (``"rotvec"`` or ``"quaternion"``).
+    The quaternion (if any) gives three components, the angles a wrapped difference, every
+    other state a plain difference.
     """
     X = np.atleast_2d(X)
-    if isinstance(model, RigidBody6):
-        qe = _error_quaternion(X, goal)
+    lay = _layout(model)
+    d = X - goal
+    if lay.q is None:
+        e = d
+    else:
+        qe = _error_quaternion(X, goal, lay.q)
         eq = qe[:, :3]
         if attitude == "rotvec":
             eq = _log_scale(qe)[0][:, None] * eq
-        d = X - goal
-        return np.concatenate([d[:, 0:3], eq, d[:, 7:13]], axis=1)
-    e = X - goal
-    e[:, 2] = np.arctan2(np.sin(e[:, 2]), np.cos(e[:, 2]))
+        e = np.empty((X.shape[0], error_dim(model)))
+        e[:, lay.tangent] = d[:, lay.full]
+        e[:, lay.q : lay.q + 3] = eq
+    if lay.angles.size:
+        e[:, lay.angles] = _wrap(e[:, lay.angles])
     return e
 
 
 def error_jacobian(
-    model: RigidBody6 | Planar3, X: np.ndarray, goal: np.ndarray, attitude: str = "rotvec"
+    model: ModelDescription, X: np.ndarray, goal: np.ndarray, attitude: str = "rotvec"
 ) -> np.ndarray:
     """``E_k = ∂e/∂δx`` at each state, shape ``(n, ne, ne)`` (identity but the attitude).
 
@@ -202,32 +252,36 @@ def error_jacobian(
     X = np.atleast_2d(X)
     ne = error_dim(model)
     E = np.broadcast_to(np.eye(ne), (X.shape[0], ne, ne)).copy()
-    if isinstance(model, RigidBody6):
-        if attitude == "rotvec":
-            qe = _error_quaternion(X, goal)
-            k, theta = _log_scale(qe)
-            E[:, 3:6, 3:6] = _inverse_right_jacobian(k[:, None] * qe[:, :3], theta)
-        else:
-            lg = quat_left(_conj(goal[..., 3:7]))
-            qe = _apply_left(_conj(goal[..., 3:7]), X[:, 3:7])
-            s = np.where(qe[:, 3] >= 0.0, 1.0, -1.0)
-            # e_q = s vec(L(q_g*) q) and δq = ½ L(q_k)[:, :3] δϑ
-            E[:, 3:6, 3:6] = 0.5 * s[:, None, None] * (lg @ quat_left(X[:, 3:7]))[:, :3, :3]
+    q = model.quaternion
+    if q is None:
+        return E
+    t = slice(q, q + 3)
+    if attitude == "rotvec":
+        qe = _error_quaternion(X, goal, q)
+        k, theta = _log_scale(qe)
+        E[:, t, t] = _inverse_right_jacobian(k[:, None] * qe[:, :3], theta)
+    else:
+        lg = quat_left(_conj(goal[..., q : q + 4]))
+        qe = _apply_left(_conj(goal[..., q : q + 4]), X[:, q : q + 4])
+        s = np.where(qe[:, 3] >= 0.0, 1.0, -1.0)
+        # e_q = s vec(L(q_g*) q) and δq = ½ L(q_k)[:, :3] δϑ
+        E[:, t, t] = 0.5 * s[:, None, None] * (lg @ quat_left(X[:, q : q + 4]))[:, :3, :3]
     return E
 
 
 def tangent_dynamics(
-    model: RigidBody6 | Planar3, X: np.ndarray, A: np.ndarray, B: np.ndarray
+    model: ModelDescription, X: np.ndarray, A: np.ndarray, B: np.ndarray
 ) -> tuple[np.ndarray, np.ndarray]:
     """The linearized dynamics in error-state coordinates.
 
     ``Ã_k = T⁺_{k+1} A_k T_k`` and ``B̃_k = T⁺_{k+1} B_k`` with ``T_k`` mapping ``δx`` to a
     full-state perturbation (``δq = ½ L(q_k)[:, :3] δϑ``) and ``T⁺`` its left inverse
-    (``δϑ = 2 (L(q)ᵀ δq)[:3] / |q|²``).
+    (``δϑ = 2 (L(q)ᵀ δq)[:3] / |q|²``); the identity for a model without a quaternion.
 
     Parameters
     ----------
-    model : RigidBody6 or Planar3
+    model : ModelDescription
+        The model (a :class:`fimrs.RigidBody6`, :class:`fimrs.Planar3`, ...).
     X : ndarray, shape (N+1, nx)
         The rollout's states.
     A, B : ndarray, shapes (N, nx, nx), (N, nx, nu)
@@ -237,40 +291,48 @@ def tangent_dynamics(
     -------
     At, Bt : ndarray, shapes (N, ne, ne), (N, ne, nu)
     """
-    if not isinstance(model, RigidBody6):
+    lay = _layout(model)
+    if lay.q is None:
         return A, B
-    L = quat_left(X[:, 3:7])
+    qs, qt = slice(lay.q, lay.q + 4), slice(lay.q, lay.q + 3)
+    F, T = lay.full, lay.tangent
+    nx, ne = model.nx, error_dim(model)
+    L = quat_left(X[:, qs])
     G = 0.5 * L[:, :, :3]  # (N+1, 4, 3)
-    Gp = 2.0 * np.swapaxes(L, 1, 2)[:, :3, :] / np.sum(X[:, 3:7] ** 2, axis=1)[:, None, None]
+    Gp = 2.0 * np.swapaxes(L, 1, 2)[:, :3, :] / np.sum(X[:, qs] ** 2, axis=1)[:, None, None]
     n = A.shape[0]
     # columns: x_k in tangent coordinates
-    AT = np.empty((n, 13, 12))
-    AT[:, :, _RB_T] = A[:, :, _RB_F]
-    AT[:, :, 3:6] = A[:, :, 3:7] @ G[:-1]
-    At = np.empty((n, 12, 12))
-    At[:, _RB_T, :] = AT[:, _RB_F, :]
-    At[:, 3:6, :] = Gp[1:] @ AT[:, 3:7, :]
-    Bt = np.empty((n, 12, B.shape[2]))
-    Bt[:, _RB_T, :] = B[:, _RB_F, :]
-    Bt[:, 3:6, :] = Gp[1:] @ B[:, 3:7, :]
+    AT = np.empty((n, nx, ne))
+    AT[:, :, T] = A[:, :, F]
+    AT[:, :, qt] = A[:, :, qs] @ G[:-1]
+    At = np.empty((n, ne, ne))
+    At[:, T, :] = AT[:, F, :]
+    At[:, qt, :] = Gp[1:] @ AT[:, qs, :]
+    Bt = np.empty((n, ne, B.shape[2]))
+    Bt[:, T, :] = B[:, F, :]
+    Bt[:, qt, :] = Gp[1:] @ B[:, qs, :]
     return At, Bt
 
 
-def tangent_difference(model: RigidBody6 | Planar3, X: np.ndarray, Xref: np.ndarray) -> np.ndarray:
+def tangent_difference(model: ModelDescription, X: np.ndarray, Xref: np.ndarray) -> np.ndarray:
     """Error-state coordinates ``δx`` of the states ``X`` relative to ``Xref`` (both ``(n, nx)``).
 
     The inverse of the QP's perturbation ``q = q_ref ⊗ (δϑ/2, 1)`` to first order:
-    ``δϑ = 2 s·vec(q_ref* ⊗ q)/|q_ref|²``; plain differences otherwise (Planar3's heading
-    wrapped).
+    ``δϑ = 2 s·vec(q_ref* ⊗ q)/|q_ref|²``; plain differences otherwise (angles wrapped).
     """
     X, Xref = np.atleast_2d(X), np.atleast_2d(Xref)
-    if isinstance(model, RigidBody6):
-        qr = Xref[:, 3:7] * np.array([-1.0, -1.0, -1.0, 1.0])
-        qd = np.einsum("kij,kj->ki", quat_left(qr), X[:, 3:7])
-        s = np.where(qd[:, 3:4] >= 0.0, 1.0, -1.0)
-        dth = 2.0 * s * qd[:, :3] / np.sum(Xref[:, 3:7] ** 2, axis=1)[:, None]
-        d = X - Xref
-        return np.concatenate([d[:, 0:3], dth, d[:, 7:13]], axis=1)
+    lay = _layout(model)
     d = X - Xref
-    d[:, 2] = np.arctan2(np.sin(d[:, 2]), np.cos(d[:, 2]))
+    if lay.q is not None:
+        qs = slice(lay.q, lay.q + 4)
+        qr = Xref[:, qs] * np.array([-1.0, -1.0, -1.0, 1.0])
+        qd = np.einsum("kij,kj->ki", quat_left(qr), X[:, qs])
+        s = np.where(qd[:, 3:4] >= 0.0, 1.0, -1.0)
+        dth = 2.0 * s * qd[:, :3] / np.sum(Xref[:, qs] ** 2, axis=1)[:, None]
+        out = np.empty((X.shape[0], error_dim(model)))
+        out[:, lay.tangent] = d[:, lay.full]
+        out[:, lay.q : lay.q + 3] = dth
+        d = out
+    if lay.angles.size:
+        d[:, lay.angles] = _wrap(d[:, lay.angles])
     return d
