@@ -97,7 +97,7 @@ def build_model(kind: str, **options: Any) -> Any:
     return ctor(**{k: v for k, v in options.items() if k in names})
 
 
-@functools.lru_cache(maxsize=None)
+@functools.cache
 def _described(kind: str, options: tuple[tuple[str, Any], ...]) -> Any:
     return build_model(kind, **dict(options))
 

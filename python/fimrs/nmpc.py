@@ -6,15 +6,16 @@ effort and ``γ Σ_i crit(F_i)``) from the current state and parameter estimate:
 1. Rust rollout of the current input guess: trajectory, ``A_k``, ``B_k`` (exact
    derivatives of the RK4 map) and the information cost with its exact input gradient
    ``g`` (one adjoint sweep, :func:`fimrs.info_cost`).
-2. A convex QP in error-state coordinates (12 for RigidBody6, so the quaternion needs no
-   norm constraint): Gauss-Newton tracking ``(e_k + E_k δx_k)ᵀ Q (·)``, ``(u + δu)ᵀ R (·)``,
-   the information term as ``γ gᵀ δu`` plus a proximal ``ρ ‖δu‖²`` (Levenberg-Marquardt
-   ``ρ``), the linearized dynamics, input bounds intersected with a box trust region, and
-   linearized keep-out half-spaces (which lie outside the spheres, so a QP step that meets
-   them keeps the nodes outside). The QP splits into independent groups when the
-   structure allows it (with inertial-frame forces: each translation axis and the
-   rotation), each a sparse Clarabel QP built once and updated in place. The Rust
-   :class:`fimrs._core.QpStage` updates and solves all groups of an iteration in one
+2. A convex QP in error-state coordinates (three tangent components for a quaternion,
+   12 for RigidBody6, so the quaternion needs no norm constraint): Gauss-Newton tracking
+   ``(e_k + E_k δx_k)ᵀ Q (·)``, ``(u + δu)ᵀ R (·)``, the information term as ``γ gᵀ δu``
+   plus a proximal ``ρ ‖δu‖²`` (Levenberg-Marquardt ``ρ``), the linearized dynamics,
+   input bounds intersected with a box trust region, and linearized keep-out half-spaces
+   (which lie outside the spheres, so a QP step that meets them keeps the nodes outside).
+   The QP splits into independent groups when the structure allows it (with
+   inertial-frame forces: each translation axis and the rotation), each a sparse
+   Clarabel QP built once and updated in place. The Rust :class:`fimrs._core.QpStage`
+   updates and solves all groups of an iteration in one
    call (``qp_backend="python"``: one :class:`fimrs.qp.HorizonQP` per group).
 3. Armijo backtracking on the true nonlinear ``J`` (Rust propagation), adaptation of
    ``ρ`` and the trust region from the ratio of actual to predicted decrease.
@@ -38,9 +39,10 @@ from enum import Enum
 import numpy as np
 
 from fimrs import error_state as es
-from fimrs._core import NumericalError, Planar3, QpStage, RigidBody6
+from fimrs._core import NumericalError, QpStage
 from fimrs.errors import as_positive_int, as_vector, fail
 from fimrs.gamma import Schedule
+from fimrs.models import ModelDescription
 from fimrs.problem import Problem
 from fimrs.qp import HorizonQP
 from fimrs.sqp import SQP, SQPState
@@ -203,15 +205,17 @@ class NMPC:
 
     Parameters
     ----------
-    model : RigidBody6 or Planar3
-        The dynamics.
+    model : ModelDescription
+        The dynamics (:class:`fimrs.RigidBody6`, :class:`fimrs.Planar3`, ...); the planner
+        reads only its description (:mod:`fimrs.models`).
     horizon : int, optional
         Number of intervals ``N``.
     dt : float, optional
         Interval length (s).
     Q : array_like
-        Error weight, ``(ne, ne)`` or its diagonal ``(ne,)``; ``ne = 12`` (RigidBody6:
-        ``[r, attitude error, v, ω]``) or 6 (Planar3). Positive semi-definite.
+        Error weight, ``(ne, ne)`` or its diagonal ``(ne,)``; ``ne = nx − 1`` with a
+        quaternion (RigidBody6: 12, ``[r, attitude error, v, ω]``), else ``nx`` (Planar3:
+        6). Positive semi-definite.
     R : array_like
         Input weight ``(nu, nu)`` or ``(nu,)``, positive semi-definite.
     Q_terminal : array_like, optional
@@ -231,7 +235,8 @@ class NMPC:
     accumulate : {"sum", "terminal"}, optional
         ``Σ_i crit(F_i)`` (the paper's) or ``crit(F_N)``.
     keep_out : sequence of (center, radius), optional
-        Spheres (discs for Planar3) the nodes ``x_1..x_N`` must stay outside.
+        Spheres on the position states ``model.positions`` (discs for a planar model) the
+        nodes ``x_1..x_N`` must stay outside.
     mode : {"sqp", "rti"}, optional
         Iterate to ``tol``, or one QP per call (real-time iteration).
     max_iter : int, optional
@@ -265,7 +270,7 @@ class NMPC:
     decouple : bool, optional
         Split the QP into its independent groups (same solution, smaller QPs).
     attitude_error : {"rotvec", "quaternion"}, optional
-        RigidBody6 attitude error of the tracking cost: the rotation vector (geodesic,
+        Quaternion attitude error of the tracking cost: the rotation vector (geodesic,
         default) or the quaternion vector part (see :mod:`fimrs.error_state`).
     globalize : bool, optional
         Run the globalization candidates on cold starts, after the problem changed and
@@ -350,7 +355,7 @@ class NMPC:
 
     def __init__(
         self,
-        model: RigidBody6 | Planar3,
+        model: ModelDescription,
         *,
         horizon: int = 40,
         dt: float = 1.0,
@@ -468,8 +473,9 @@ class NMPC:
         ne, nu = p.ne, m.nu
         A_pat, B_pat = self._structure()
         E_pat = np.eye(ne, dtype=bool)
-        if isinstance(m, RigidBody6):
-            E_pat[3:6, 3:6] = True
+        q = m.quaternion
+        if q is not None:  # the attitude block of ∂e/∂δx is dense
+            E_pat[q : q + 3, q : q + 3] = True
         Qs = p.Q != 0
         if p.Q_terminal is not None:
             Qs = Qs | (p.Q_terminal != 0)
@@ -481,13 +487,13 @@ class NMPC:
             edges += [(i, ne + j) for i, j in zip(*np.nonzero(B_pat), strict=True)]
             edges += [(ne + i, ne + j) for i, j in zip(*np.nonzero(R_pat), strict=True)]
             if p.keep_out:
-                edges += [(int(p.pos[0]), int(i)) for i in p.pos[1:]]
+                edges += [(int(p.pos_tangent[0]), int(i)) for i in p.pos_tangent[1:]]
             comps = _components(ne + nu, edges)
         else:
             comps = [np.arange(ne + nu)]
         # a group without inputs is dropped: no input reaches its states, their δx stays 0
         defs = [(c[c < ne], c[c >= ne] - ne) for c in comps if np.any(c >= ne)]
-        pats = (H_pat, R_pat, A_pat, B_pat, p.pos, len(p.keep_out))
+        pats = (H_pat, R_pat, A_pat, B_pat, p.pos_tangent, len(p.keep_out))
         self._stage = None
         blocks = {
             "lift_rank": self.lift_rank,
@@ -831,7 +837,7 @@ class NMPC:
                 dist = np.linalg.norm(d, axis=1)
                 nrm = d / np.maximum(dist, 1e-12)[:, None]
                 nrm[dist < 1e-12] = np.eye(p.pos.size)[0]
-                ko_n[s][:, p.pos] = nrm
+                ko_n[s][:, p.pos_tangent] = nrm
                 # n·(r + δr − c) >= radius (1 + 1e-6): the half-space lies outside the sphere
                 ko_d[s] = np.sum(nrm * d, axis=1) - ko.radius * (1.0 + 1e-6)
         return (H, h, Hu, gu, At, Bt, lo, hi, ko_n, ko_d, lift, *self._rate_rows(U),

@@ -28,19 +28,21 @@ from dataclasses import dataclass
 import numpy as np
 
 from fimrs import error_state as es
-from fimrs._core import Planar3, RigidBody6, info_cost
+from fimrs._core import info_cost
 from fimrs.errors import as_bounds, as_positive_int, as_psd, as_real, as_spd, as_vector, fail
 from fimrs.gamma import Schedule, as_schedule
+from fimrs.models import MODEL_KINDS, ModelDescription, is_model
 
 __all__ = ["Problem", "KeepOut", "SoftBounds", "check_criterion"]
 
 CRITERIA = ("A", "D", "E")
 ACCUMULATE = ("sum", "terminal")
+KNOWN_MODELS = ", ".join(f"fimrs.{k}" for k in MODEL_KINDS)
 
 
 @dataclass(frozen=True)
 class KeepOut:
-    """A keep-out sphere (a disc for Planar3) on the position."""
+    """A keep-out sphere on the position states (a disc for a planar model)."""
 
     center: np.ndarray
     radius: float
@@ -77,7 +79,7 @@ class Problem:
 
     def __init__(
         self,
-        model: RigidBody6 | Planar3,
+        model: ModelDescription,
         *,
         horizon: int = 40,
         dt: float = 1.0,
@@ -101,8 +103,10 @@ class Problem:
         x_max=None,
         soft_weight: float = 1e3,
     ) -> None:
-        if not isinstance(model, (RigidBody6, Planar3)):
-            raise fail("model", "fimrs.RigidBody6 or fimrs.Planar3", type(model).__name__)
+        if not is_model(model):
+            raise fail(
+                "model", "a fimrs model (fimrs.RigidBody6, fimrs.Planar3)", type(model).__name__
+            )
         self.model = model
         nu, nth = model.nu, model.ntheta
         self.ne = es.error_dim(model)
@@ -139,6 +143,7 @@ class Problem:
             self.info_mask = [bool(v) for v in m]
         self.attitude_error = es.check_attitude_error(attitude_error)
         self.pos = es.position_indices(model)
+        self.pos_tangent = es.tangent_index(model, self.pos)
         self.keep_out = tuple(self._keep_out(k, i) for i, k in enumerate(keep_out))
         self.du_max = None
         if du_max is not None:
@@ -160,10 +165,11 @@ class Problem:
     # ------------------------------------------------------------------ validation
     def _check_goal(self, goal, what: str) -> np.ndarray:
         g = as_vector(goal, what, self.model.nx)
-        if isinstance(self.model, RigidBody6):
-            nq = float(np.linalg.norm(g[3:7]))
+        q = self.model.quaternion
+        if q is not None:
+            nq = float(np.linalg.norm(g[q : q + 4]))
             if abs(nq - 1.0) > 1e-6:
-                raise fail(f"{what}[3:7]", "a unit quaternion", f"norm {nq}")
+                raise fail(f"{what}[{q}:{q + 4}]", "a unit quaternion", f"norm {nq}")
         return g
 
     def set_goal(self, goal) -> None:
@@ -191,12 +197,14 @@ class Problem:
                 raise fail(what, f"shape ({N}, {nx}) or ({N + 1}, {nx})", f"shape {X.shape}")
             if not np.all(np.isfinite(X)):
                 raise fail(what, "finite values", "non-finite entries")
-            if isinstance(self.model, RigidBody6):
-                nq = np.linalg.norm(X[:, 3:7], axis=1)
+            q = self.model.quaternion
+            if q is not None:
+                nq = np.linalg.norm(X[:, q : q + 4], axis=1)
                 if np.any(np.abs(nq - 1.0) > 1e-3):
                     bad = float(nq[np.argmax(np.abs(nq - 1.0))])
-                    raise fail(f"{what}[:, 3:7]", "unit quaternions (within 1e-3)", f"norm {bad}")
-                X[:, 3:7] /= nq[:, None]
+                    where = f"{what}[:, {q}:{q + 4}]"
+                    raise fail(where, "unit quaternions (within 1e-3)", f"norm {bad}")
+                X[:, q : q + 4] /= nq[:, None]
             self.X_ref = X
         if U_ref is None:
             self.U_ref = None
@@ -249,12 +257,13 @@ class Problem:
         m = self.model
         x = as_vector(x, "x", m.nx)
         theta = as_vector(theta, "theta", m.ntheta)
-        if np.any(theta <= 0):
+        if np.any(theta[m.positive] <= 0):
             raise fail("theta", "strictly positive mass and inertias", theta)
-        if isinstance(m, RigidBody6):
-            nq = float(np.linalg.norm(x[3:7]))
+        q = m.quaternion
+        if q is not None:
+            nq = float(np.linalg.norm(x[q : q + 4]))
             if abs(nq - 1.0) > 1e-3:
-                raise fail("x[3:7]", "a unit quaternion (within 1e-3)", f"norm {nq}")
+                raise fail(f"x[{q}:{q + 4}]", "a unit quaternion (within 1e-3)", f"norm {nq}")
         P = as_spd(P_theta, "P_theta", m.ntheta)
         prior = np.linalg.inv(P)
         return x, theta, 0.5 * (prior + prior.T)
@@ -305,9 +314,11 @@ class Problem:
         ``targets`` defaults to :meth:`node_targets`; ``None`` for models without a
         quaternion.
         """
-        if not isinstance(self.model, RigidBody6):
+        q = self.model.quaternion
+        if q is None:
             return None
-        return es.error_quaternion_scalar(Xn, self.node_targets() if targets is None else targets)
+        g = self.node_targets() if targets is None else targets
+        return es.error_quaternion_scalar(Xn, g, q)
 
     def input_error(self, U: np.ndarray) -> np.ndarray:
         """``u − u_ref`` (``u`` when there is no input reference)."""
@@ -394,8 +405,9 @@ class Problem:
         out = []
         for _ in range(count):
             x = rng.normal(size=m.nx)
-            if isinstance(m, RigidBody6):
-                x[3:7] /= np.linalg.norm(x[3:7])
+            q = m.quaternion
+            if q is not None:
+                x[q : q + 4] /= np.linalg.norm(x[q : q + 4])
             U = rng.normal(size=(2, m.nu))
             out.append(m.rollout(x, U, 1.0 + rng.random(m.ntheta), self.dt, self.substeps))
         return out

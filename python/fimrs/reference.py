@@ -35,9 +35,10 @@ from typing import Any
 import numpy as np
 
 from fimrs import error_state as es
-from fimrs._core import Planar3, RigidBody6, fisher_information
+from fimrs._core import fisher_information
 from fimrs.errors import as_positive_int, fail
 from fimrs.gamma import Schedule
+from fimrs.models import ModelDescription
 from fimrs.nmpc import Plan, Status
 from fimrs.problem import Problem
 
@@ -66,6 +67,34 @@ def _needed_sensitivities(problem: Problem) -> np.ndarray:
             break
         nz = new
     return nz & rows[:, None]
+
+
+def _casadi_error(model: ModelDescription, x: Any, g: np.ndarray, attitude: str) -> Any:
+    """The error of :func:`fimrs.error_state.error` to the goal ``g`` as a casadi expression.
+
+    The quaternion ``x[q:q+4]`` (if any) gives the three attitude components, the angles a
+    wrapped difference, every other state a plain difference.
+    """
+    import casadi as ca
+
+    q, angles = model.quaternion, set(model.angles)
+    parts: list[Any] = []
+    i = 0
+    while i < model.nx:
+        if i == q:
+            gc = [-g[q], -g[q + 1], -g[q + 2], g[q + 3]]
+            qe = ca.mtimes(ca.DM(es.quat_left(np.array(gc))), x[q : q + 4])
+            s = ca.if_else(qe[3] >= 0, 1.0, -1.0)
+            eq = s * qe[0:3]
+            if attitude == "rotvec":
+                eq = _casadi_log_scale(s * qe) * eq
+            parts.append(eq)
+            i += 4
+            continue
+        d = x[i] - g[i]
+        parts.append(ca.atan2(ca.sin(d), ca.cos(d)) if i in angles else d)
+        i += 1
+    return ca.vertcat(*parts)
 
 
 def _casadi_log_scale(qe):
@@ -114,7 +143,7 @@ class CasadiNMPC:
 
     def __init__(
         self,
-        model: RigidBody6 | Planar3,
+        model: ModelDescription,
         *,
         horizon: int = 40,
         dt: float = 1.0,
@@ -203,20 +232,7 @@ class CasadiNMPC:
         step = casadi_rk4_step(m, p.dt, p.substeps)
         xn = step(x, u, th)
         # error to the goal
-        g = p.goal
-        if isinstance(m, RigidBody6):
-            q = x[3:7]
-            gc = [-g[3], -g[4], -g[5], g[6]]
-            lg = es.quat_left(np.array(gc))
-            qe = ca.mtimes(ca.DM(lg), q)
-            s = ca.if_else(qe[3] >= 0, 1.0, -1.0)
-            eq = s * qe[0:3]
-            if p.attitude_error == "rotvec":
-                eq = _casadi_log_scale(s * qe) * eq
-            err = ca.vertcat(x[0:3] - g[0:3], eq, x[7:10] - g[7:10], x[10:13] - g[10:13])
-        else:
-            d = x[2] - g[2]
-            err = ca.vertcat(x[0:2] - g[0:2], ca.atan2(ca.sin(d), ca.cos(d)), x[3:6] - g[3:6])
+        err = _casadi_error(m, x, p.goal, p.attitude_error)
         self._f_err = ca.Function("err", [x], [err])
         self._f_step = ca.Function("step", [x, u, th], [xn])
         # sensitivity step on the needed entries
