@@ -12,7 +12,7 @@ Identification and Trajectory Optimization: Real-time Planning for Information
 Gain", ASTRA 2019.
 """
 
-from fimrs import gamma, reference
+from fimrs import gamma, models, reference
 from fimrs._core import (
     QUATERNION_TOLERANCE,
     UKF,
@@ -27,6 +27,7 @@ from fimrs._core import (
     info_cost,
     info_gauss_newton,
 )
+from fimrs.models import ModelDescription
 from fimrs.nmpc import NMPC, Plan
 from fimrs.scenario import Scenario, load_scenario
 from fimrs.sim import SimResult, simulate
@@ -36,6 +37,8 @@ __all__ = [
     "RigidBody6",
     "Planar3",
     "Rollout",
+    "models",
+    "ModelDescription",
     # information
     "fisher_information",
     "info_cost",

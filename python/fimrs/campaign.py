@@ -83,7 +83,7 @@ def _draw_guess(sc: Scenario, seed: int) -> Scenario:
     th0, sd = np.asarray(sc.estimator.theta0), np.asarray(sc.estimator.theta_std0)
     for _ in range(1000):
         th = th0 + sd * rng.standard_normal(th0.size)
-        if np.all(th > 0.1 * th0) and nonphysical_theta(sc.model.kind, th) is None:
+        if np.all(th > 0.1 * th0) and nonphysical_theta(sc.model.describe(), th) is None:
             return sc.updated({"estimator": {"theta0": th.tolist()}})
     raise ScenarioError("could not draw a physical initial guess from the prior")
 

@@ -10,13 +10,15 @@ planner (:mod:`fimrs.reference`).
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from typing import Any
 
 import casadi as ca
 
-from fimrs._core import Planar3, RigidBody6
+from fimrs.models import ModelDescription
 
 __all__ = [
+    "CASADI_DYNAMICS",
     "casadi_dynamics",
     "casadi_rk4_step",
     "casadi_fim_increment",
@@ -36,7 +38,7 @@ def quat_mul(p: Any, q: Any) -> Any:
     )
 
 
-def _rigid_body6(model: RigidBody6, x: Any, u: Any, th: Any) -> Any:
+def _rigid_body6(model: ModelDescription, x: Any, u: Any, th: Any) -> Any:
     q, v, w = x[3:7], x[7:10], x[10:13]
     m, inertia = th[0], th[1:4]
     qd = 0.5 * quat_mul(q, ca.vertcat(w, 0))
@@ -49,17 +51,25 @@ def _rigid_body6(model: RigidBody6, x: Any, u: Any, th: Any) -> Any:
     return ca.vertcat(v, qd, F / m, wd)
 
 
-def _planar3(x: Any, u: Any, th: Any) -> Any:
+def _planar3(model: ModelDescription, x: Any, u: Any, th: Any) -> Any:
     return ca.vertcat(x[3], x[4], x[5], u[0] / th[0], u[1] / th[0], u[2] / th[1])
 
 
-def casadi_dynamics(model: RigidBody6 | Planar3) -> ca.Function:
+#: The casadi twins of the built-in models, by model name: ``(model, x, u, theta) -> xdot``.
+CASADI_DYNAMICS: dict[str, Callable[[ModelDescription, Any, Any, Any], Any]] = {
+    "RigidBody6": _rigid_body6,
+    "Planar3": _planar3,
+}
+
+
+def casadi_dynamics(model: ModelDescription) -> ca.Function:
     """Continuous dynamics ``f(x, u, theta)`` of a fimrs model as a casadi SX Function.
 
     Parameters
     ----------
-    model : RigidBody6 or Planar3
-        The model (its ``force_frame`` is honoured).
+    model : ModelDescription
+        A model with a casadi twin in :data:`CASADI_DYNAMICS` (its ``name``; a
+        RigidBody6's ``force_frame`` is honoured).
 
     Returns
     -------
@@ -69,21 +79,21 @@ def casadi_dynamics(model: RigidBody6 | Planar3) -> ca.Function:
     x = ca.SX.sym("x", model.nx)
     u = ca.SX.sym("u", model.nu)
     th = ca.SX.sym("theta", model.ntheta)
-    if isinstance(model, RigidBody6):
-        xd = _rigid_body6(model, x, u, th)
-    elif isinstance(model, Planar3):
-        xd = _planar3(x, u, th)
-    else:
-        raise TypeError(f"model: expected fimrs.RigidBody6 or fimrs.Planar3, got {type(model)}")
+    twin = CASADI_DYNAMICS.get(getattr(model, "name", None))  # type: ignore[arg-type]
+    if twin is None:
+        known = ", ".join(f"fimrs.{k}" for k in CASADI_DYNAMICS)
+        raise TypeError(f"model: expected one of {known}, got {type(model)}")
+    xd = twin(model, x, u, th)
     return ca.Function("f", [x, u, th], [xd], ["x", "u", "theta"], ["xdot"])
 
 
-def casadi_rk4_step(model: RigidBody6 | Planar3, dt: float, substeps: int = 1) -> ca.Function:
+def casadi_rk4_step(model: ModelDescription, dt: float, substeps: int = 1) -> ca.Function:
     """One RK4 interval of length ``dt`` with ``substeps`` substeps, as a casadi SX Function.
 
     Parameters
     ----------
-    model : RigidBody6 or Planar3
+    model : ModelDescription
+        As for :func:`casadi_dynamics`.
     dt : float
         Interval length in seconds.
     substeps : int
@@ -109,7 +119,7 @@ def casadi_rk4_step(model: RigidBody6 | Planar3, dt: float, substeps: int = 1) -
     return ca.Function("rk4", [x, u, th], [xs], ["x", "u", "theta"], ["x_next"])
 
 
-def casadi_fim_increment(model: RigidBody6 | Planar3, phi: Any, sigma_inv: Any) -> Any:
+def casadi_fim_increment(model: ModelDescription, phi: Any, sigma_inv: Any) -> Any:
     """``φᵀ Cᵀ Σ⁻¹ C φ`` for a (symbolic) sensitivity ``φ`` of shape ``(nx, ntheta)``."""
     cphi = phi[model.measured, :]
     return ca.mtimes([cphi.T, sigma_inv, cphi])

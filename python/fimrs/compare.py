@@ -37,10 +37,13 @@ def _claims(sc: Scenario, m: dict[str, dict[str, Any]]) -> list[str]:
     """Check the paper's claims against measured metrics."""
     a, b, c = m["info, updating"], m["γ=0, updating"], m["info, frozen"]
     lines = _t1_claims(_param_names(sc), a, b) + _t2_claims(sc, a, c, m["γ=0, frozen"])
-    if sc.model.kind == "Planar3":
+    model = sc.model.describe()
+    if model.quaternion is None and len(model.angles) == 1:
+        # a planar robot: its one torque is what the information term excites
+        dof = len(model.positions) + 1
         key = _input_names(sc)[-1]
         ta, tb = a["max_abs_u"][key], b["max_abs_u"][key]
-        lines.append(f"- 3DoF: max |{key}| {ta:.3g} N m with information, {tb:.3g} with γ = 0")
+        lines.append(f"- {dof}DoF: max |{key}| {ta:.3g} N m with information, {tb:.3g} with γ = 0")
     return lines
 
 

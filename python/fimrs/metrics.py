@@ -1,7 +1,9 @@
 """Goal errors and summary metrics of a closed-loop run.
 
-The tracking-error norm uses the quaternion form of the goal error: for RigidBody6
-``e = [r − r_g, vec(q_g^* ⊗ q) (scalar part ≥ 0), v − v_g, ω − ω_g]``; for Planar3
+The tracking-error norm uses the quaternion form of the goal error, read from the model's
+description (:mod:`fimrs.models`): a quaternion gives ``vec(q_g^* ⊗ q)`` (scalar part
+≥ 0), angles a wrapped difference, every other state a plain difference; for RigidBody6
+``e = [r − r_g, vec(q_g^* ⊗ q), v − v_g, ω − ω_g]``, for Planar3
 ``e = [px, py, wrap(ψ), vx, vy, ωz] − goal``. Besides ``‖e‖₂`` (the paper's tracking-error
 norm) the metrics use physical errors: position in m, attitude angle in degrees.
 """
@@ -14,6 +16,14 @@ from collections.abc import Sequence
 from typing import Any
 
 import numpy as np
+
+from fimrs.models import (
+    ModelDescription,
+    angular_velocities,
+    force_inputs,
+    linear_velocities,
+    torque_inputs,
+)
 
 __all__ = [
     "goal_errors",
@@ -37,38 +47,63 @@ def _quat_conj_mul(qg: np.ndarray, q: np.ndarray) -> np.ndarray:
     return np.column_stack([out_v, out_w])
 
 
-def goal_errors(kind: str, x: np.ndarray, x_goal: np.ndarray) -> dict[str, np.ndarray]:
+def _state_error(model: ModelDescription, x: np.ndarray, x_goal: np.ndarray) -> np.ndarray:
+    """Plain differences ``x − x_goal``, the angles wrapped to ``[−π, π]``."""
+    d = x - x_goal
+    ang = list(model.angles)
+    if ang:
+        d[:, ang] = np.angle(np.exp(1j * d[:, ang]))
+    return d
+
+
+def goal_errors(
+    model: ModelDescription, x: np.ndarray, x_goal: np.ndarray
+) -> dict[str, np.ndarray]:
     """Error series of states ``x (T, nx)`` with respect to ``x_goal``.
+
+    Read from the model's description (:mod:`fimrs.models`): the position error is the
+    norm over ``positions``; the attitude angle comes from the quaternion if the model
+    has one, else from the norm of the wrapped ``angles`` errors (zero without either);
+    the velocity errors split the measured states into the linear velocities (one per
+    position axis, first) and the angular ones (:func:`fimrs.models.linear_velocities`).
+
+    Parameters
+    ----------
+    model : ModelDescription
+        The model (:class:`fimrs.RigidBody6`, :class:`fimrs.Planar3`, ...).
+    x : array
+        States ``(T, nx)`` (or one state).
+    x_goal : array
+        The goal ``(nx,)``.
 
     Returns
     -------
     dict
-        ``e (T, ne)`` the planner's error vector, ``norm`` its 2-norm, ``position`` (m),
-        ``attitude_deg``, ``velocity`` (m/s) and ``angular_velocity`` (rad/s) norms.
+        ``e (T, ne)`` the planner's error vector (quaternion form of the attitude error),
+        ``norm`` its 2-norm, ``position`` (m), ``attitude_deg``, ``velocity`` (m/s) and
+        ``angular_velocity`` (rad/s) norms.
     """
     x = np.atleast_2d(np.asarray(x, dtype=float))
-    if kind == "RigidBody6":
-        dq = _quat_conj_mul(np.asarray(x_goal[3:7]), x[:, 3:7])
-        dq *= np.where(dq[:, 3:4] < 0.0, -1.0, 1.0)
-        dr = x[:, 0:3] - x_goal[0:3]
-        dv = x[:, 7:10] - x_goal[7:10]
-        dw = x[:, 10:13] - x_goal[10:13]
-        e = np.column_stack([dr, dq[:, :3], dv, dw])
-        att = np.degrees(2.0 * np.arctan2(np.linalg.norm(dq[:, :3], axis=1), dq[:, 3]))
+    x_goal = np.asarray(x_goal, dtype=float)
+    d = _state_error(model, x, x_goal)
+    q = model.quaternion
+    if q is None:
+        e = d
+        ang = list(model.angles)
+        att = np.degrees(np.linalg.norm(d[:, ang], axis=1))
     else:
-        dpsi = np.angle(np.exp(1j * (x[:, 2] - x_goal[2])))
-        dr = x[:, 0:2] - x_goal[0:2]
-        dv = x[:, 3:5] - x_goal[3:5]
-        dw = x[:, 5:6] - x_goal[5:6]
-        e = np.column_stack([dr, dpsi, dv, dw])
-        att = np.degrees(np.abs(dpsi))
+        dq = _quat_conj_mul(x_goal[q : q + 4], x[:, q : q + 4])
+        dq *= np.where(dq[:, 3:4] < 0.0, -1.0, 1.0)
+        e = np.column_stack([d[:, :q], dq[:, :3], d[:, q + 4 :]])
+        att = np.degrees(2.0 * np.arctan2(np.linalg.norm(dq[:, :3], axis=1), dq[:, 3]))
+    pos = list(model.positions)
     return {
         "e": e,
         "norm": np.linalg.norm(e, axis=1),
-        "position": np.linalg.norm(dr, axis=1),
+        "position": np.linalg.norm(d[:, pos], axis=1),
         "attitude_deg": att,
-        "velocity": np.linalg.norm(dv, axis=1),
-        "angular_velocity": np.linalg.norm(dw, axis=1),
+        "velocity": np.linalg.norm(d[:, linear_velocities(model)], axis=1),
+        "angular_velocity": np.linalg.norm(d[:, angular_velocities(model)], axis=1),
     }
 
 
@@ -104,7 +139,7 @@ def _none_if_nan(v: float) -> float | None:
 
 def summarize(
     *,
-    kind: str,
+    model: ModelDescription,
     t: np.ndarray,
     x: np.ndarray,
     u: np.ndarray,
@@ -124,6 +159,10 @@ def summarize(
 
     Parameters
     ----------
+    model : ModelDescription
+        The model (its description splits the errors and the inputs, see
+        :func:`goal_errors`; the fuel splits the forces from the torques with
+        :func:`fimrs.models.force_inputs`).
     t, x : arrays
         Measurement-rate time ``(T+1,)`` and truth state ``(T+1, nx)``.
     u : array
@@ -140,12 +179,12 @@ def summarize(
         inside until the end); fuel ``∫‖u‖₁ dt`` split into force and torque; per-input
         ``max_abs_u``; planner time statistics and status counts; mean NIS.
     """
-    err = goal_errors(kind, x, x_goal)
+    err = goal_errors(model, x, x_goal)
     inside = in_goal_region(err, region)
     dt = np.diff(t)
     theta_true = np.asarray(theta_true, dtype=float)
     rel = 100.0 * (theta_hat[-1] - theta_true) / theta_true
-    nf = 3 if kind == "RigidBody6" else 2
+    force, torque = force_inputs(model), torque_inputs(model)
     absu = np.abs(u)
     tail = t >= t[0] + 0.8 * (t[-1] - t[0])
     solve_time = np.asarray(solve_time, dtype=float)
@@ -165,8 +204,8 @@ def summarize(
         "time_to_goal": first_time(t, inside),
         "settle_time": settle_time(t, inside),
         "fuel": float(np.sum(absu.sum(axis=1) * dt)),
-        "fuel_force": float(np.sum(absu[:, :nf].sum(axis=1) * dt)),
-        "fuel_torque": float(np.sum(absu[:, nf:].sum(axis=1) * dt)),
+        "fuel_force": float(np.sum(absu[:, force].sum(axis=1) * dt)),
+        "fuel_torque": float(np.sum(absu[:, torque].sum(axis=1) * dt)),
         "max_abs_u": dict(zip(input_names, map(float, absu.max(axis=0)), strict=True)),
         "planner_solve_time_median": float(np.median(solve_time)),
         "planner_solve_time_mean": float(np.mean(solve_time)),

@@ -14,6 +14,8 @@ from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
+from fimrs import models
+
 if TYPE_CHECKING:
     from matplotlib.figure import Figure
 
@@ -130,41 +132,53 @@ def _arc_indices(p: np.ndarray, n: int) -> np.ndarray:
     return np.unique(np.searchsorted(s, np.linspace(0.0, s[-1], n)).clip(0, len(s) - 1))
 
 
+def _angle_panel(ax: Any, rs: dict[str, SimResult], angles: list[int], names: list[str]) -> None:
+    """The angle states over time (the excitation is a few degrees of yaw)."""
+    for i, (label, r) in enumerate(rs.items()):
+        for a in angles:
+            ax.plot(r.t, np.degrees(r.x[:, a]), color=f"C{i}", lw=1.3, label=label)
+    ax.set_xlabel("t [s]")
+    ax.set_ylabel(f"heading {', '.join(names[a] for a in angles)} [deg]")
+    ax.grid(alpha=0.3)
+    ax.set_title("heading")
+
+
 def plot_trajectory(results: Any, *, markers: int = 12) -> Figure:
-    """The path: 3D with body x-axis markers (RigidBody6) or 2D with heading arrows (Planar3,
-    where the information-weighted "wiggle" shows)."""
+    """The path over the position states: 3D with body x-axis markers (a model with three
+    positions and a quaternion, RigidBody6) or 2D with heading arrows next to the heading
+    over time (a planar model with an angle state, Planar3, where the information-weighted
+    "wiggle" shows). Axes are labelled with the model's state names."""
     rs = _as_mapping(results)
     first = next(iter(rs.values()))
     from matplotlib.figure import Figure
 
-    three_d = first.scenario.model.kind == "RigidBody6"
+    model = first.scenario.model.describe()
+    names = list(model.state_names)
+    q, angles = model.quaternion, list(model.angles)
+    three_d = len(model.positions) >= 3
+    pos = list(model.positions)[: 3 if three_d else 2]
     if three_d:
         fig = Figure(figsize=(6.5, 5.5), layout="constrained")
         ax = fig.add_subplot(projection="3d")
-    else:
-        # the heading over time next to the path: the excitation is a few degrees of yaw
+    elif angles:
         fig = Figure(figsize=(11.0, 4.5), layout="constrained")
         ax, ax_psi = fig.subplots(1, 2, width_ratios=[1.2, 1.0])
-        for i, (label, r) in enumerate(rs.items()):
-            ax_psi.plot(r.t, np.degrees(r.x[:, 2]), color=f"C{i}", lw=1.3, label=label)
-        ax_psi.set_xlabel("t [s]")
-        ax_psi.set_ylabel("heading ψ [deg]")
-        ax_psi.grid(alpha=0.3)
-        ax_psi.set_title("heading")
-    span = max(float(np.ptp(r.x[:, : 3 if three_d else 2], axis=0).max()) for r in rs.values())
+        _angle_panel(ax_psi, rs, angles, names)
+    else:
+        fig = Figure(figsize=(6.5, 4.5), layout="constrained")
+        ax = fig.add_subplot()
+    span = max(float(np.ptp(r.x[:, pos], axis=0).max()) for r in rs.values())
     arrow = (0.07 if three_d else 0.12) * max(span, 1e-3)
     for i, (label, r) in enumerate(rs.items()):
         c = f"C{i}"
-        idx = _arc_indices(r.x[:, : 3 if three_d else 2], markers if not three_d else 8)
-        if three_d:
-            p = r.x[:, :3]
-            ax.plot(p[:, 0], p[:, 1], p[:, 2], color=c, lw=1.4, label=label)
-            d = np.einsum("kij,j->ki", _body_axes(r.x[idx, 3:7]), [1.0, 0.0, 0.0])
+        p = r.x[:, pos]
+        idx = _arc_indices(p, markers if not three_d else 8)
+        ax.plot(*p.T, color=c, lw=1.4, label=label)
+        if three_d and q is not None:
+            d = np.einsum("kij,j->ki", _body_axes(r.x[idx, q : q + 4]), [1.0, 0.0, 0.0])
             ax.quiver(*p[idx].T, *(arrow * d).T, color=c, lw=0.8)
-        else:
-            p = r.x[:, :2]
-            ax.plot(p[:, 0], p[:, 1], color=c, lw=1.4, label=label)
-            psi = r.x[idx, 2]
+        elif not three_d and angles:
+            psi = r.x[idx, angles[0]]
             ax.quiver(
                 p[idx, 0],
                 p[idx, 1],
@@ -179,39 +193,47 @@ def plot_trajectory(results: Any, *, markers: int = 12) -> Figure:
     g = first.scenario.x_goal
     s = first.scenario.x0
     if three_d:
-        ax.scatter(*g[:3], color="g", s=40, label="goal")
-        ax.scatter(*s[:3], color="k", s=20, label="start")
-        ax.set_zlabel("z [m]")
+        ax.scatter(*g[pos], color="g", s=40, label="goal")
+        ax.scatter(*s[pos], color="k", s=20, label="start")
+        ax.set_zlabel(f"{names[pos[2]]} [m]")
     else:
-        ax.scatter(*g[:2], color="g", s=40, label="goal", zorder=3)
-        ax.scatter(*s[:2], color="k", s=20, label="start", zorder=3)
+        ax.scatter(*g[pos], color="g", s=40, label="goal", zorder=3)
+        ax.scatter(*s[pos], color="k", s=20, label="start", zorder=3)
         ax.set_aspect("equal", adjustable="datalim")
         ax.grid(alpha=0.3)
-    ax.set_xlabel("x [m]")
-    ax.set_ylabel("y [m]")
+    ax.set_xlabel(f"{names[pos[0]]} [m]")
+    ax.set_ylabel(f"{names[pos[1]]} [m]")
     ax.legend(fontsize=8)
     ax.set_title(f"{first.scenario.name}: trajectory (arrows: body x axis)")
     return fig
 
 
 def plot_inputs(result: SimResult) -> Figure:
-    """Applied forces and torques (zero-order hold) with their bounds."""
-    names = list(result.scenario.build_model().input_names)
-    nf = 3 if result.scenario.model.kind == "RigidBody6" else 2
-    fig, axes = _figure(2, 1, height=2.3)
+    """Applied forces and torques (zero-order hold) with their bounds, labelled with the
+    model's input names (forces and torques as :func:`fimrs.models.force_inputs` splits
+    them)."""
+    model = result.scenario.model.describe()
+    names = list(model.input_names)
+    groups = [
+        (idx, unit)
+        for idx, unit in (
+            (models.force_inputs(model), "force [N]"),
+            (models.torque_inputs(model), "torque [N m]"),
+        )
+        if idx.size
+    ]
+    fig, axes = _figure(len(groups), 1, height=2.3)
     p = result.scenario.planner
+    lo, hi = np.asarray(p.u_min), np.asarray(p.u_max)
     tt = result.t
     u = np.vstack([result.u, result.u[-1:]]) if len(result.u) else np.zeros((1, len(names)))
-    for j, name in enumerate(names):
-        ax = axes[0 if j < nf else 1, 0]
-        ax.step(tt[: len(u)], u[:, j], where="post", lw=1.2, label=name)
-    axes[0, 0].axhline(max(p.u_max[:nf]), color="k", ls=":", lw=0.8)
-    axes[0, 0].axhline(min(p.u_min[:nf]), color="k", ls=":", lw=0.8)
-    axes[1, 0].axhline(max(p.u_max[nf:]), color="k", ls=":", lw=0.8)
-    axes[1, 0].axhline(min(p.u_min[nf:]), color="k", ls=":", lw=0.8)
-    axes[0, 0].set_ylabel("force [N]")
-    axes[1, 0].set_ylabel("torque [N m]")
-    for ax in axes[:, 0]:
+    for row, (idx, unit) in enumerate(groups):
+        ax = axes[row, 0]
+        for j in idx:
+            ax.step(tt[: len(u)], u[:, j], where="post", lw=1.2, label=names[j])
+        ax.axhline(hi[idx].max(), color="k", ls=":", lw=0.8)
+        ax.axhline(lo[idx].min(), color="k", ls=":", lw=0.8)
+        ax.set_ylabel(unit)
         ax.grid(alpha=0.3)
         ax.legend(fontsize=8, ncols=3, loc="upper right")
     axes[-1, 0].set_xlabel("t [s]")

@@ -104,9 +104,7 @@ class Problem:
         soft_weight: float = 1e3,
     ) -> None:
         if not is_model(model):
-            raise fail(
-                "model", "a fimrs model (fimrs.RigidBody6, fimrs.Planar3)", type(model).__name__
-            )
+            raise fail("model", f"a fimrs model ({KNOWN_MODELS})", type(model).__name__)
         self.model = model
         nu, nth = model.nu, model.ntheta
         self.ne = es.error_dim(model)

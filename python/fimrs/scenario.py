@@ -7,8 +7,12 @@ sections ``[model]``, ``[truth]``, ``[start]``, ``[goal]``, ``[goal_region]``,
 :class:`Scenario`; every unknown key and every bad value raises a :class:`ScenarioError`
 that names the key (``[planner].horizon: expected a positive integer, got -3``).
 
-Attitudes are given as an axis and an angle in degrees (RigidBody6) or a heading in
-degrees (Planar3) so that the files read like the paper's text, not like quaternions.
+States are written the way people describe them, read through the model's description
+(:mod:`fimrs.models`): a position, an attitude as an axis and an angle in degrees (a model
+with a quaternion, RigidBody6) or a heading in degrees (a model with one angle state,
+Planar3), and the linear and angular velocities, so that the files read like the paper's
+text, not like quaternions. Any model also accepts the plain state vector
+(``state = [...]``, ``nx`` numbers, a unit quaternion where the model has one).
 """
 
 from __future__ import annotations
@@ -25,7 +29,9 @@ from typing import Any
 
 import numpy as np
 
-from fimrs._core import FimrsError, Planar3, RigidBody6
+from fimrs import models
+from fimrs._core import FimrsError
+from fimrs.models import MODEL_KINDS, ModelDescription
 
 if sys.version_info >= (3, 11):
     import tomllib
@@ -49,7 +55,6 @@ __all__ = [
     "NOISE_STD_BOUNDS",
 ]
 
-MODEL_KINDS = ("RigidBody6", "Planar3")
 GAMMA_KINDS = ("paper", "constant", "zero", "covariance")
 
 
@@ -64,7 +69,7 @@ class ScenarioError(FimrsError):
         return (type(self), self.args, self.__dict__ or None)
 
 
-Model = RigidBody6 | Planar3
+Model = ModelDescription
 
 
 # --------------------------------------------------------------------------- helpers
@@ -197,32 +202,23 @@ NOISE_STD_BOUNDS = (1e-12, 1e6)
 CRITERIA = ("A", "D", "E")
 
 
-def nonphysical_theta(kind: str, theta: Sequence[float]) -> str | None:
-    """Why ``theta`` is not a physical parameter vector of ``kind``, or None if it is.
+def nonphysical_theta(model: ModelDescription, theta: Sequence[float]) -> str | None:
+    """Why ``theta`` is not a physical parameter vector of ``model``, or None if it is.
 
-    Every entry must be positive; a RigidBody6's principal inertias ``[Ixx, Iyy, Izz]``
-    (after the mass) must satisfy the triangle inequalities ``Ixx + Iyy >= Izz`` and
-    their cyclic permutations, which every rigid body does.
+    The check reads the model's description: the entries in ``model.positive`` must be
+    positive and every constraint ``a @ theta >= 0`` of ``model.constraints`` must hold
+    (for RigidBody6 the triangle inequalities ``Ixx + Iyy >= Izz`` and its cyclic
+    permutations of the principal inertias, which every rigid body satisfies). See
+    :func:`fimrs.models.nonphysical`.
     """
-    th = [float(v) for v in theta]
-    if not all(math.isfinite(v) and v > 0 for v in th):
-        return "positive numbers"
-    if kind == "RigidBody6":
-        names = ("Ixx", "Iyy", "Izz")
-        inertia = th[1:4]
-        for i in range(3):
-            a, b, c = inertia[i], inertia[(i + 1) % 3], inertia[(i + 2) % 3]
-            if a + b < c:
-                return (
-                    f"principal inertias of a rigid body ({names[i]} + {names[(i + 1) % 3]} "
-                    f">= {names[(i + 2) % 3]}: {a:g} + {b:g} < {c:g})"
-                )
-    return None
+    return models.nonphysical(model, theta)
 
 
-def _theta(d: Mapping[str, Any], where: str, key: str, kind: str, n: int) -> tuple[float, ...]:
-    v = _vector(d, where, key, n, positive=True)
-    why = nonphysical_theta(kind, v)
+def _theta(
+    d: Mapping[str, Any], where: str, key: str, model: ModelDescription
+) -> tuple[float, ...]:
+    v = _vector(d, where, key, model.ntheta, positive=True)
+    why = nonphysical_theta(model, v)
     if why is not None:
         raise _err(where, key, f"expected {why}, got {list(v)}")
     return v
@@ -292,39 +288,43 @@ class ModelSpec:
 
     Attributes
     ----------
-    kind : {"RigidBody6", "Planar3"}
+    kind : str
+        The name of a built-in model (:data:`fimrs.models.MODEL_KINDS`: RigidBody6,
+        Planar3).
     force_frame : {"inertial", "body"}
-        RigidBody6 only: frame in which the commanded force acts.
+        Frame in which the commanded force acts, for the models with that option.
     """
 
     kind: str
     force_frame: str = "inertial"
 
     def build(self) -> Model:
-        """Construct the fimrs model object."""
-        if self.kind == "RigidBody6":
-            return RigidBody6(force_frame=self.force_frame)
-        return Planar3()
+        """Construct a fresh fimrs model object."""
+        return models.build_model(self.kind, force_frame=self.force_frame)
+
+    def describe(self) -> Model:
+        """A shared model object of this kind, for reading its description."""
+        return models.describe(self.kind, force_frame=self.force_frame)
 
     @property
     def ntheta(self) -> int:
         """Number of uncertain parameters."""
-        return 4 if self.kind == "RigidBody6" else 2
+        return self.describe().ntheta
 
     @property
     def nu(self) -> int:
         """Input dimension."""
-        return 6 if self.kind == "RigidBody6" else 3
+        return self.describe().nu
 
     @property
     def nerror(self) -> int:
         """Dimension of the planner's goal error ``e`` (the size of ``Q``)."""
-        return 12 if self.kind == "RigidBody6" else 6
+        return models.error_dim(self.describe())
 
     @property
     def nmeasured(self) -> int:
         """Number of measured (velocity) states."""
-        return 6 if self.kind == "RigidBody6" else 3
+        return len(self.describe().measured)
 
 
 @dataclass(frozen=True)
@@ -335,8 +335,9 @@ class TruthSpec:
     ----------
     theta : tuple of float
         True parameters in the model's order (``[m, Ixx, Iyy, Izz]`` or ``[m, Izz]``):
-        positive, and for RigidBody6 principal inertias of a rigid body
-        (``Ixx + Iyy >= Izz`` and its cyclic permutations).
+        physical as the model describes it (``positive`` and ``constraints``: for
+        RigidBody6 principal inertias of a rigid body, ``Ixx + Iyy >= Izz`` and its cyclic
+        permutations).
     dt : float
         Fine RK4 step of the truth simulation (s); must divide the measurement interval.
     """
@@ -347,37 +348,60 @@ class TruthSpec:
 
 @dataclass(frozen=True)
 class StateSpec:
-    """A rigid-body state written the way people describe it.
+    """A state written the way people describe it, or as a plain vector.
 
     Attributes
     ----------
     position : tuple of float
-        3 (RigidBody6) or 2 (Planar3) coordinates (m).
+        The position states ``model.positions`` (3 for RigidBody6, 2 for Planar3; m).
     axis, angle_deg : tuple of float, float
-        RigidBody6 attitude as a rotation of ``angle_deg`` about ``axis`` (normalized on load).
+        The attitude as a rotation of ``angle_deg`` about ``axis`` (normalized on load), for
+        a model with a quaternion (RigidBody6).
     heading_deg : float
-        Planar3 heading ψ.
+        The angle state, for a model with one (Planar3's heading ψ).
     velocity, angular_velocity : tuple of float
-        Linear (inertial) and angular (body) velocity.
+        Linear (inertial) and angular (body) velocity: the measured states, one linear
+        velocity per position axis first (:func:`fimrs.models.linear_velocities`).
+    state : tuple of float or None
+        The whole state vector (``nx`` numbers); when given, the other fields are unused.
     """
 
-    position: tuple[float, ...]
-    velocity: tuple[float, ...]
-    angular_velocity: tuple[float, ...]
+    position: tuple[float, ...] = ()
+    velocity: tuple[float, ...] = ()
+    angular_velocity: tuple[float, ...] = ()
     axis: tuple[float, ...] = (0.0, 0.0, 1.0)
     angle_deg: float = 0.0
     heading_deg: float = 0.0
+    state: tuple[float, ...] | None = None
 
-    def vector(self, kind: str) -> np.ndarray:
-        """The state in the model's layout (``[r, q, v, ω]`` or ``[px, py, ψ, vx, vy, ωz]``)."""
-        if kind == "RigidBody6":
+    def vector(self, model: ModelDescription) -> np.ndarray:
+        """The state in the model's layout (``[r, q, v, ω]`` or ``[px, py, ψ, vx, vy, ωz]``).
+
+        States the description does not name (neither position, quaternion, angle nor
+        measured) are zero; give ``state`` for those.
+        """
+        if self.state is not None:
+            return np.array(self.state, dtype=float)
+        x = np.zeros(model.nx)
+        x[list(model.positions)] = self.position
+        q = model.quaternion
+        if q is not None:
             axis = np.asarray(self.axis) / np.linalg.norm(self.axis)
             half = 0.5 * math.radians(self.angle_deg)
-            q = np.concatenate([axis * math.sin(half), [math.cos(half)]])
-            return np.concatenate([self.position, q, self.velocity, self.angular_velocity])
-        return np.array(
-            [*self.position, math.radians(self.heading_deg), *self.velocity, *self.angular_velocity]
-        )
+            x[q : q + 4] = np.concatenate([axis * math.sin(half), [math.cos(half)]])
+        if len(model.angles) == 1:
+            x[model.angles[0]] = math.radians(self.heading_deg)
+        x[models.linear_velocities(model)] = self.velocity
+        x[models.angular_velocities(model)] = self.angular_velocity
+        return x
+
+    def to_dict(self, model: ModelDescription) -> dict[str, Any]:
+        """The keys that describe this state for ``model`` (what :func:`load_scenario`
+        reads back)."""
+        if self.state is not None:
+            return {"state": list(self.state)}
+        keys = _state_keys(model)
+        return {k: _listify(v) for k, v in dataclasses.asdict(self).items() if k in keys}
 
 
 @dataclass(frozen=True)
@@ -538,12 +562,12 @@ class Scenario:
     @property
     def x0(self) -> np.ndarray:
         """Start state in the model's layout."""
-        return self.start.vector(self.model.kind)
+        return self.start.vector(self.model.describe())
 
     @property
     def x_goal(self) -> np.ndarray:
         """Goal state in the model's layout."""
-        return self.goal.vector(self.model.kind)
+        return self.goal.vector(self.model.describe())
 
     @property
     def dt_meas(self) -> float:
@@ -558,8 +582,8 @@ class Scenario:
     @property
     def Sigma(self) -> np.ndarray:
         """Measurement noise covariance of the measured velocities."""
-        nl = 3 if self.model.kind == "RigidBody6" else 2
-        na = 3 if self.model.kind == "RigidBody6" else 1
+        m = self.model.describe()
+        nl, na = len(models.linear_velocities(m)), len(models.angular_velocities(m))
         s = [self.estimator.velocity_noise_std] * nl + [
             self.estimator.angular_velocity_noise_std
         ] * na
@@ -579,12 +603,11 @@ class Scenario:
     def to_dict(self) -> dict[str, Any]:
         """Plain nested dictionary (TOML/JSON friendly); ``from_dict`` inverts it."""
         d = _listify(dataclasses.asdict(self))
-        drop = ("heading_deg",) if self.model.kind == "RigidBody6" else ("axis", "angle_deg")
-        for section in ("start", "goal"):
-            for k in drop:
-                d[section].pop(k, None)
-        if self.model.kind == "Planar3":
-            d["model"].pop("force_frame", None)
+        m = self.model.describe()
+        d["start"], d["goal"] = self.start.to_dict(m), self.goal.to_dict(m)
+        for k in [k for k in d["model"] if k != "kind"]:
+            if k not in models.model_options(self.model.kind):
+                d["model"].pop(k)
         return d
 
     @classmethod
@@ -624,26 +647,50 @@ _TOP = (
 )
 
 
-def _parse_state(d: Mapping[str, Any], where: str, kind: str) -> StateSpec:
-    if kind == "RigidBody6":
-        d = _take(d, where, ("position", "axis", "angle_deg", "velocity", "angular_velocity"))
+def _state_keys(model: ModelDescription) -> tuple[str, ...]:
+    """The keys of a ``[start]``/``[goal]`` table for ``model``, besides ``state``."""
+    keys = ["position"]
+    if model.quaternion is not None:
+        keys += ["axis", "angle_deg"]
+    if len(model.angles) == 1:
+        keys.append("heading_deg")
+    return (*keys, "velocity", "angular_velocity")
+
+
+def _parse_plain_state(d: Mapping[str, Any], where: str, model: ModelDescription) -> StateSpec:
+    others = [k for k in d if k != "state"]
+    if others:
+        raise _err(where, others[0], "expected either 'state' or the named parts, not both")
+    v = _vector(d, where, "state", model.nx)
+    q = model.quaternion
+    if q is not None:
+        nq = float(np.linalg.norm(v[q : q + 4]))
+        if abs(nq - 1.0) > 1e-6:
+            raise _err(
+                where, "state", f"expected a unit quaternion in [{q}:{q + 4}], got norm {nq}"
+            )
+    return StateSpec(state=v)
+
+
+def _parse_state(d: Mapping[str, Any], where: str, model: ModelDescription) -> StateSpec:
+    d = _take(d, where, (*_state_keys(model), "state"))
+    if "state" in d:
+        return _parse_plain_state(d, where, model)
+    nl = len(models.linear_velocities(model))
+    na = len(models.angular_velocities(model))
+    out: dict[str, Any] = {
+        "position": _vector(d, where, "position", len(model.positions)),
+        "velocity": _vector(d, where, "velocity", nl, (0.0,) * nl),
+        "angular_velocity": _vector(d, where, "angular_velocity", na, (0.0,) * na),
+    }
+    if model.quaternion is not None:
         axis = _vector(d, where, "axis", 3, (0.0, 0.0, 1.0))
         if np.linalg.norm(axis) == 0.0:
             raise _err(where, "axis", "expected a non-zero rotation axis")
-        return StateSpec(
-            position=_vector(d, where, "position", 3),
-            axis=axis,
-            angle_deg=_number(d, where, "angle_deg", 0.0),
-            velocity=_vector(d, where, "velocity", 3, (0.0, 0.0, 0.0)),
-            angular_velocity=_vector(d, where, "angular_velocity", 3, (0.0, 0.0, 0.0)),
-        )
-    d = _take(d, where, ("position", "heading_deg", "velocity", "angular_velocity"))
-    return StateSpec(
-        position=_vector(d, where, "position", 2),
-        heading_deg=_number(d, where, "heading_deg", 0.0),
-        velocity=_vector(d, where, "velocity", 2, (0.0, 0.0)),
-        angular_velocity=_vector(d, where, "angular_velocity", 1, (0.0,)),
-    )
+        out.update(axis=axis, angle_deg=_number(d, where, "angle_deg", 0.0))
+    if len(model.angles) == 1:
+        out["heading_deg"] = _number(d, where, "heading_deg", 0.0)
+    return StateSpec(**out)
 
 
 def _parse(data: Mapping[str, Any], name: str | None) -> Scenario:
@@ -657,21 +704,22 @@ def _parse(data: Mapping[str, Any], name: str | None) -> Scenario:
         kind=_string(m, "model", "kind", None, MODEL_KINDS),
         force_frame=_string(m, "model", "force_frame", "inertial", ("inertial", "body")),
     )
-    if model.kind == "Planar3" and "force_frame" in m:
-        raise _err("model", "force_frame", "only RigidBody6 has a force frame")
+    if "force_frame" in m and "force_frame" not in models.model_options(model.kind):
+        raise _err("model", "force_frame", f"{model.kind} has no force frame")
+    desc = model.describe()
     nth, nu, ne = model.ntheta, model.nu, model.nerror
 
     tr = _take(top.get("truth", {}), "truth", ("theta", "dt"))
     truth = TruthSpec(
-        theta=_theta(tr, "truth", "theta", model.kind, nth),
+        theta=_theta(tr, "truth", "theta", desc),
         dt=_number(tr, "truth", "dt", 0.01, positive=True),
     )
 
     if "start" not in top:
         raise ScenarioError("[start]: missing required table")
-    start = _parse_state(top["start"], "start", model.kind)
-    goal_default: dict[str, Any] = {"position": [0.0] * (3 if model.kind == "RigidBody6" else 2)}
-    goal = _parse_state(top.get("goal", goal_default), "goal", model.kind)
+    start = _parse_state(top["start"], "start", desc)
+    goal_default: dict[str, Any] = {"position": [0.0] * len(desc.positions)}
+    goal = _parse_state(top.get("goal", goal_default), "goal", desc)
 
     g = _take(
         top.get("goal_region", {}),
@@ -707,7 +755,7 @@ def _parse(data: Mapping[str, Any], name: str | None) -> Scenario:
     )
     estimator = EstimatorSpec(
         rate_hz=_number(e, "estimator", "rate_hz", positive=True),
-        theta0=_theta(e, "estimator", "theta0", model.kind, nth),
+        theta0=_theta(e, "estimator", "theta0", desc),
         theta_std0=_std_vector(e, "estimator", "theta_std0", nth),
         velocity_noise_std=_noise_std(e, "estimator", "velocity_noise_std"),
         angular_velocity_noise_std=_noise_std(e, "estimator", "angular_velocity_noise_std"),

@@ -66,13 +66,17 @@ def _gamma_schedule(scenario: Scenario, info: bool) -> Any:
     from fimrs import gamma
 
     g = scenario.planner.gamma
-    if not info or g.kind == "zero" or g.scale == 0.0:
+    if not info or g.scale == 0.0:
         return gamma.zero()
-    if g.kind == "constant":
-        return gamma.constant(g.value * g.scale)
-    if g.kind == "covariance":
-        return gamma.covariance(g.value * g.scale, scenario.estimator.theta_std0)
-    return gamma.paper(g.tau, g.scale)
+    match g.kind:
+        case "zero":
+            return gamma.zero()
+        case "constant":
+            return gamma.constant(g.value * g.scale)
+        case "covariance":
+            return gamma.covariance(g.value * g.scale, scenario.estimator.theta_std0)
+        case _:
+            return gamma.paper(g.tau, g.scale)
 
 
 def build_planner(scenario: Scenario, *, info: bool = True, planner: str = "rti") -> Any:
@@ -213,7 +217,7 @@ class SimResult:
     @property
     def errors(self) -> dict[str, np.ndarray]:
         """Goal-error series at the measurement rate (see :func:`fimrs.metrics.goal_errors`)."""
-        return goal_errors(self.scenario.model.kind, self.x, self.scenario.x_goal)
+        return goal_errors(self.scenario.model.describe(), self.x, self.scenario.x_goal)
 
     @property
     def in_goal(self) -> np.ndarray:
@@ -424,7 +428,7 @@ def run_loop(
                 _record(ser, estimator, tj + dt_meas, x, u, u_true, y, gated, dropped)
             bar.update(1)
             if region.stop:
-                err = goal_errors(sc.model.kind, x[None, :], sc.x_goal)
+                err = goal_errors(model, x[None, :], sc.x_goal)
                 if in_goal_region(err, region)[0]:
                     break
     finally:
@@ -515,7 +519,7 @@ def _result(
         **arrays,
     )
     result.metrics = summarize(
-        kind=sc.model.kind,
+        model=model,
         t=result.t,
         x=result.x,
         u=result.u_applied,
