@@ -20,6 +20,7 @@ __all__ = [
     "UKF",
     "UKFHistory",
     "QpStage",
+    "Tape",
 ]
 __version__: str
 QUATERNION_TOLERANCE: float
