@@ -340,15 +340,14 @@ impl Tape {
 
     /// Forward sweep: every slot's value into `work` (cleared first).
     pub fn forward<T: Scalar>(&self, args: [&[T]; 3], work: &mut Vec<T>) {
-        work.clear();
-        for ins in &self.instr {
-            let v = match *ins {
+        work.resize(self.instr.len(), T::zero());
+        for (i, ins) in self.instr.iter().enumerate() {
+            work[i] = match *ins {
                 Instr::Const(c) => T::from(c),
                 Instr::Input { arg, nz } => args[arg][nz],
                 Instr::Unary(op, a) => apply_unary(op, work[a]),
                 Instr::Binary(op, a, b) => apply_binary(op, work[a], work[b]),
             };
-            work.push(v);
         }
     }
 
