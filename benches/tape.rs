@@ -4,7 +4,7 @@
 
 use criterion::{criterion_group, criterion_main, Criterion};
 use fimrs::jet::Jet;
-use fimrs::model::tape::{RawInstr, Tape};
+use fimrs::model::tape::Tape;
 use fimrs::{ForceFrame, Model, RigidBody6};
 use std::hint::black_box;
 
@@ -13,29 +13,7 @@ fn load(name: &str) -> Tape {
         "{}/benches/data/{name}.tape.json",
         env!("CARGO_MANIFEST_DIR")
     );
-    let v: serde_json::Value =
-        serde_json::from_str(&std::fs::read_to_string(path).unwrap()).unwrap();
-    let ints = |a: &serde_json::Value| -> Vec<usize> {
-        a.as_array()
-            .unwrap()
-            .iter()
-            .map(|x| x.as_u64().unwrap() as usize)
-            .collect()
-    };
-    let sizes = ints(&v["sizes"]);
-    let raw: Vec<RawInstr> = v["instructions"]
-        .as_array()
-        .unwrap()
-        .iter()
-        .map(|i| RawInstr {
-            op: i[0].as_str().unwrap().to_string(),
-            inputs: ints(&i[1]),
-            outputs: ints(&i[2]),
-            constant: i[3].as_f64().unwrap(),
-        })
-        .collect();
-    let n_out = v["n_out"].as_u64().unwrap() as usize;
-    Tape::from_casadi([sizes[0], sizes[1], sizes[2]], n_out, &raw).unwrap()
+    Tape::from_json(&std::fs::read_to_string(path).unwrap()).unwrap()
 }
 
 fn bench(c: &mut Criterion) {

@@ -3,41 +3,15 @@
 //! same forward derivatives and the same vector-Jacobian product.
 
 use fimrs::jet::Jet;
-use fimrs::model::tape::{RawInstr, Tape};
+use fimrs::model::tape::Tape;
 use fimrs::{ForceFrame, Model, Planar3, RigidBody6};
 
-pub fn load(name: &str) -> Tape {
+fn load(name: &str) -> Tape {
     let path = format!(
         "{}/benches/data/{name}.tape.json",
         env!("CARGO_MANIFEST_DIR")
     );
-    let v: serde_json::Value =
-        serde_json::from_str(&std::fs::read_to_string(path).unwrap()).unwrap();
-    let ints = |a: &serde_json::Value| -> Vec<usize> {
-        a.as_array()
-            .unwrap()
-            .iter()
-            .map(|x| x.as_u64().unwrap() as usize)
-            .collect()
-    };
-    let sizes = ints(&v["sizes"]);
-    let raw: Vec<RawInstr> = v["instructions"]
-        .as_array()
-        .unwrap()
-        .iter()
-        .map(|i| RawInstr {
-            op: i[0].as_str().unwrap().to_string(),
-            inputs: ints(&i[1]),
-            outputs: ints(&i[2]),
-            constant: i[3].as_f64().unwrap(),
-        })
-        .collect();
-    Tape::from_casadi(
-        [sizes[0], sizes[1], sizes[2]],
-        v["n_out"].as_u64().unwrap() as usize,
-        &raw,
-    )
-    .unwrap()
+    Tape::from_json(&std::fs::read_to_string(path).unwrap()).unwrap()
 }
 
 fn point(n: usize, seed: f64) -> Vec<f64> {

@@ -322,6 +322,48 @@ impl Tape {
         })
     }
 
+    /// Read a tape saved as JSON: `{"sizes": [nx, nu, nθ], "n_out": n,
+    /// "instructions": [[op, inputs, outputs, constant], ...]}` (the format of
+    /// `benches/make_tape_fixtures.py`), so that a model runs without casadi.
+    pub fn from_json(text: &str) -> Result<Self> {
+        let bad = |why: String| FimError::value("tape JSON", "sizes, n_out and instructions", why);
+        let v: serde_json::Value = serde_json::from_str(text).map_err(|e| bad(e.to_string()))?;
+        let ints = |a: &serde_json::Value, what: &str| -> Result<Vec<usize>> {
+            a.as_array()
+                .ok_or_else(|| bad(format!("{what} is not a list")))?
+                .iter()
+                .map(|x| x.as_u64().map(|n| n as usize))
+                .collect::<Option<Vec<usize>>>()
+                .ok_or_else(|| bad(format!("{what} holds a non-integer")))
+        };
+        let sizes = ints(&v["sizes"], "sizes")?;
+        let [nx, nu, np] = sizes[..] else {
+            return Err(bad(format!("sizes has {} entries", sizes.len())));
+        };
+        let n_out = v["n_out"]
+            .as_u64()
+            .ok_or_else(|| bad("no integer n_out".into()))? as usize;
+        let list = v["instructions"]
+            .as_array()
+            .ok_or_else(|| bad("no instruction list".into()))?;
+        let raw = list
+            .iter()
+            .enumerate()
+            .map(|(k, i)| {
+                Ok(RawInstr {
+                    op: i[0]
+                        .as_str()
+                        .ok_or_else(|| bad(format!("instruction {k} has no op")))?
+                        .into(),
+                    inputs: ints(&i[1], "inputs")?,
+                    outputs: ints(&i[2], "outputs")?,
+                    constant: i[3].as_f64().unwrap_or(0.0),
+                })
+            })
+            .collect::<Result<Vec<_>>>()?;
+        Self::from_casadi([nx, nu, np], n_out, &raw)
+    }
+
     /// Argument sizes `[nx, nu, nθ]`.
     pub fn sizes(&self) -> [usize; 3] {
         self.sizes
@@ -619,6 +661,35 @@ mod tests {
         for (j, gj) in g.iter().enumerate() {
             let want = lambda[0] * yd[0].eps[j] + lambda[1] * yd[1].eps[j];
             assert!((gj - want).abs() < 1e-14, "{j}: {gj} vs {want}");
+        }
+    }
+
+    #[test]
+    fn a_tape_round_trips_through_json_and_bad_json_is_a_clear_error() {
+        let text = r#"{"sizes": [1, 1, 1], "n_out": 1, "instructions": [
+            ["INPUT", [0, 0], [0], 0.0], ["INPUT", [2, 0], [1], 0.0],
+            ["MUL", [0, 1], [0], 0.0], ["OUTPUT", [0], [0, 0], 0.0]]}"#;
+        let t = Tape::from_json(text).unwrap();
+        let mut out = [0.0];
+        t.eval([&[3.0], &[0.0], &[2.5]], &mut out, &mut Vec::new());
+        assert_eq!(out[0], 7.5);
+        for (bad, why) in [
+            ("{", "EOF"),
+            (
+                r#"{"sizes": [1, 1], "n_out": 1, "instructions": []}"#,
+                "sizes has 2 entries",
+            ),
+            (
+                r#"{"sizes": [1, 1, 1], "instructions": []}"#,
+                "no integer n_out",
+            ),
+            (
+                r#"{"sizes": [1, 1, 1], "n_out": 1, "instructions": [[1, [], [], 0]]}"#,
+                "has no op",
+            ),
+        ] {
+            let e = Tape::from_json(bad).unwrap_err().to_string();
+            assert!(e.contains("tape JSON") && e.contains(why), "{e}");
         }
     }
 
