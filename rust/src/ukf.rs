@@ -484,18 +484,23 @@ impl<M: PhysicalParameters, const N: usize, const NY: usize> Ukf<M, N, NY> {
     /// start of the interval (`[r, q]` for RigidBody6, `[px, py, ψ]` for
     /// Planar3; a quaternion within the tolerance of unit norm is normalized).
     pub fn predict(&mut self, u: &[f64], dt: f64, pose: &[f64]) -> Result<()> {
+        self.predict_polled(u, dt, pose, &mut Poll::new())
+    }
+
+    /// [`Ukf::predict`] counting its work on a caller's interrupt poll (a
+    /// batch polls across its steps, so it stops within one polling period).
+    fn predict_polled(&mut self, u: &[f64], dt: f64, pose: &[f64], poll: &mut Poll) -> Result<()> {
         M::check_input("u", u)?;
         check_dt(dt, self.substeps)?;
         let x0 = self.pose_state(pose)?;
         let w = self.weights;
         let c = w.scale().sqrt();
         let mut chi = [SVector::<f64, N>::zeros(); MAX_SIGMA];
-        let mut poll = Poll::new();
-        chi[0] = self.process(&self.z, &x0, u, dt, &mut poll)?;
+        chi[0] = self.process(&self.z, &x0, u, dt, poll)?;
         for j in 0..N {
             let d = self.l.column(j) * c;
-            chi[1 + j] = self.process(&(self.z + d), &x0, u, dt, &mut poll)?;
-            chi[1 + N + j] = self.process(&(self.z - d), &x0, u, dt, &mut poll)?;
+            chi[1 + j] = self.process(&(self.z + d), &x0, u, dt, poll)?;
+            chi[1 + N + j] = self.process(&(self.z - d), &x0, u, dt, poll)?;
         }
         // The unscented transform in its centred form (see `MerweWeights`): with
         // dᵢ = χᵢ − χ₀ and e = Wᵢ Σ dᵢ, mean = χ₀ + e and P = Wᵢ Σ dᵢdᵢᵀ + (β − α²) eeᵀ.
@@ -709,10 +714,11 @@ impl<M: PhysicalParameters, const N: usize, const NY: usize> Ukf<M, N, NY> {
         for k in 0..steps {
             poll.tick()?;
             let dtk = if dt.len() == 1 { dt[0] } else { dt[k] };
-            f.predict(
+            f.predict_polled(
                 &u[k * M::NU..(k + 1) * M::NU],
                 dtk,
                 &poses[k * np..(k + 1) * np],
+                &mut poll,
             )
             .map_err(|e| at_step(e, k))?;
             let inn = f
