@@ -149,6 +149,20 @@ def build_estimator(scenario: Scenario) -> Estimator:
     return UKF(model, np.asarray(e.theta0), scenario.P_theta0, **kwargs)
 
 
+#: The planning-rate arrays of a result (one row per plan).
+_PLAN_ARRAYS = (
+    "t_plan",
+    "u_plan",
+    "gamma",
+    "cost",
+    "tracking_cost",
+    "info_cost",
+    "solve_time",
+    "iterations",
+    "theta_planner",
+)
+
+
 @dataclass
 class SimResult:
     """Every time series of one closed-loop run, its summary metrics, and how it was made.
@@ -201,15 +215,7 @@ class SimResult:
         "theta_hat",
         "theta_std",
         "nis",
-        "t_plan",
-        "u_plan",
-        "gamma",
-        "cost",
-        "tracking_cost",
-        "info_cost",
-        "solve_time",
-        "iterations",
-        "theta_planner",
+        *_PLAN_ARRAYS,
     )
     #: Arrays saved when present; results written before they existed load without them.
     _OPTIONAL_ARRAYS = ("gated", "dropped", "consistent", "u_applied")
@@ -436,19 +442,8 @@ def run_loop(
     return _result(sc, model, ser, rec, options={**(options or {}), "update": update, "seed": seed})
 
 
-_PLAN_SERIES = (
-    "t_plan",
-    "u_plan",
-    "gamma",
-    "cost",
-    "tracking_cost",
-    "info_cost",
-    "solve_time",
-    "iterations",
-    "status",
-    "theta_planner",
-    "consistent",
-)
+#: Every series recorded per plan: the saved arrays, the statuses, the consistency verdicts.
+_PLAN_SERIES = (*_PLAN_ARRAYS, "status", "consistent")
 
 
 def _plan(

@@ -534,7 +534,10 @@ impl<M: PhysicalParameters, const N: usize, const NY: usize> Ukf<M, N, NY> {
         check_len("y", y, NY)?;
         check_finite("y", y)?;
         let nu = SVector::<f64, NY>::from_column_slice(y) - self.z.fixed_rows::<NY>(0);
-        let (nis, log_likelihood) = self.innovation_statistics(&self.p, &nu)?;
+        let chol = self.innovation_factor(&self.p)?;
+        let nis = nu.dot(&chol.solve(&nu));
+        let log_likelihood =
+            -0.5 * (nis + NY as f64 * (2.0 * std::f64::consts::PI).ln() + chol.ln_determinant());
         let exceeded = self.gate.is_some_and(|(_, t)| nis > t);
         let reacquired = exceeded && self.reacquire.is_some_and(|r| self.run_gated + 1 >= r);
         let mut innovation = Innovation {
@@ -549,14 +552,16 @@ impl<M: PhysicalParameters, const N: usize, const NY: usize> Ukf<M, N, NY> {
             self.run_gated += 1;
         } else {
             // Re-acquisition: scale the velocity rows and columns by √(NIS/ny).
-            let p = if reacquired {
+            let (p, chol) = if reacquired {
                 let mut d = SVector::<f64, N>::repeat(1.0);
                 d.fixed_rows_mut::<NY>(0).fill((nis / NY as f64).sqrt());
-                self.p.component_mul(&(d * d.transpose()))
+                let p = self.p.component_mul(&(d * d.transpose()));
+                let chol = self.innovation_factor(&p)?;
+                (p, chol)
             } else {
-                self.p
+                (self.p, chol)
             };
-            let (z, p, l, projected) = self.corrected(&p, &nu)?;
+            let (z, p, l, projected) = self.corrected(&p, &chol, &nu)?;
             innovation.projected = projected;
             self.z = z;
             self.p = p;
@@ -571,32 +576,28 @@ impl<M: PhysicalParameters, const N: usize, const NY: usize> Ukf<M, N, NY> {
         Ok(innovation)
     }
 
-    /// NIS and log-likelihood of innovation `nu` under covariance `p`.
-    fn innovation_statistics(
+    /// Cholesky factor of the innovation covariance `S = P_vv + R` of `p`.
+    fn innovation_factor(
         &self,
         p: &SMatrix<f64, N, N>,
-        nu: &SVector<f64, NY>,
-    ) -> Result<(f64, f64)> {
+    ) -> Result<nalgebra::Cholesky<f64, nalgebra::Const<NY>>> {
         let s = p.fixed_view::<NY, NY>(0, 0) + self.r;
-        let chol = s.cholesky().ok_or_else(|| {
+        s.cholesky().ok_or_else(|| {
             FimError::numerical(
                 "UKF update",
                 "the innovation covariance S = P_vv + R is not positive definite; \
                  the filter state is unchanged",
             )
-        })?;
-        let nis = nu.dot(&chol.solve(nu));
-        let log_likelihood =
-            -0.5 * (nis + NY as f64 * (2.0 * std::f64::consts::PI).ln() + chol.ln_determinant());
-        Ok((nis, log_likelihood))
+        })
     }
 
-    /// The Kalman correction of `(z, p)` by innovation `nu` (Joseph form),
-    /// projected and checked; nothing is committed.
+    /// The Kalman correction of `(z, p)` by innovation `nu` (Joseph form, `chol`
+    /// the factor of its `S`), projected and checked; nothing is committed.
     #[allow(clippy::type_complexity)]
     fn corrected(
         &self,
         p: &SMatrix<f64, N, N>,
+        chol: &nalgebra::Cholesky<f64, nalgebra::Const<NY>>,
         nu: &SVector<f64, NY>,
     ) -> Result<(
         SVector<f64, N>,
@@ -604,13 +605,6 @@ impl<M: PhysicalParameters, const N: usize, const NY: usize> Ukf<M, N, NY> {
         SMatrix<f64, N, N>,
         bool,
     )> {
-        let s = p.fixed_view::<NY, NY>(0, 0) + self.r;
-        let chol = s.cholesky().ok_or_else(|| {
-            FimError::numerical(
-                "UKF update",
-                "the innovation covariance is not positive definite; the filter state is unchanged",
-            )
-        })?;
         let pxz: SMatrix<f64, N, NY> = p.fixed_columns::<NY>(0).into_owned();
         let k = chol.solve(&pxz.transpose()).transpose();
         let mut z = self.z + k * nu;
