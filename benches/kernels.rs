@@ -38,7 +38,7 @@ fn setup() -> (RigidBody6, Vec<f64>, Vec<f64>, Vec<f64>, InfoSpec) {
         prior[i * 5] = 1.0;
     }
     let spec = InfoSpec::new(
-        RigidBody6::MEASURED,
+        RigidBody6::default().measured(),
         4,
         N,
         &sigma,

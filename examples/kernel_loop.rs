@@ -23,7 +23,7 @@ fn main() {
         .map(|i| if i % 5 == 0 { 1.0 } else { 0.0 })
         .collect();
     let spec = InfoSpec::new(
-        RigidBody6::MEASURED,
+        RigidBody6::default().measured(),
         4,
         n,
         &sigma,

@@ -24,8 +24,8 @@ fn rb_state() -> Vec<f64> {
     ]
 }
 
-fn spec<M: Model>(n: usize, acc: Accumulate, scaled_masked: bool) -> InfoSpec {
-    let (m, p) = (M::MEASURED.len(), M::NP);
+fn spec<M: Model>(model: &M, n: usize, acc: Accumulate, scaled_masked: bool) -> InfoSpec {
+    let (m, p) = (model.measured().len(), model.np());
     let mut sigma = vec![0.0; m * m];
     for i in 0..m {
         sigma[i * (m + 1)] = 1e-3 * (1.0 + i as f64);
@@ -40,7 +40,7 @@ fn spec<M: Model>(n: usize, acc: Accumulate, scaled_masked: bool) -> InfoSpec {
     let scale: Vec<f64> = (0..p).map(|i| 0.1 + 0.05 * i as f64).collect();
     let mask: Vec<bool> = (0..p).map(|i| i != 0).collect();
     InfoSpec::new(
-        M::MEASURED,
+        model.measured(),
         p,
         n,
         &sigma,
@@ -54,8 +54,8 @@ fn spec<M: Model>(n: usize, acc: Accumulate, scaled_masked: bool) -> InfoSpec {
     .unwrap()
 }
 
-fn inputs<M: Model>(n: usize) -> Vec<f64> {
-    (0..n * M::NU)
+fn inputs<M: Model>(model: &M, n: usize) -> Vec<f64> {
+    (0..n * model.nu())
         .map(|i| 0.3 * ((i as f64) * 0.77 + 0.2).sin())
         .collect()
 }
@@ -69,12 +69,12 @@ fn rel(a: &[f64], b: &[f64]) -> f64 {
 }
 
 fn check<M: Model>(model: &M, x0: &[f64], theta: &[f64]) {
-    let (n, dt, nu) = (7, 0.9, M::NU);
+    let (n, dt, nu) = (7, 0.9, model.nu());
     for acc in [Accumulate::Sum, Accumulate::Terminal] {
         for sm in [false, true] {
             for substeps in [1, 2] {
-                let sp = spec::<M>(n, acc, sm);
-                let u = inputs::<M>(n);
+                let sp = spec(model, n, acc, sm);
+                let u = inputs(model, n);
                 let gn = model
                     .info_gauss_newton(x0, &u, theta, dt, substeps, &sp)
                     .unwrap();
@@ -82,7 +82,10 @@ fn check<M: Model>(model: &M, x0: &[f64], theta: &[f64]) {
                     .info_cost(x0, &u, theta, dt, substeps, &sp, true)
                     .unwrap();
                 let g = g.unwrap();
-                let ctx = format!("{} {acc:?} scaled/masked {sm} substeps {substeps}", M::NAME);
+                let ctx = format!(
+                    "{} {acc:?} scaled/masked {sm} substeps {substeps}",
+                    model.name()
+                );
                 assert!((gn.value - v).abs() < 1e-12 * v.abs(), "value {ctx}");
                 assert!(rel(&gn.gradient, &g) < 1e-10, "gradient {ctx}");
                 // Jacobian against central differences of the residuals
@@ -124,7 +127,7 @@ fn residuals_reproduce_the_information_cost_and_its_gradient() {
 
 #[test]
 fn only_the_a_criterion_has_these_residuals() {
-    let mut sp = spec::<Planar3>(3, Accumulate::Sum, false);
+    let mut sp = spec(&Planar3, 3, Accumulate::Sum, false);
     sp.criterion = Criterion::D;
     let err = Planar3
         .info_gauss_newton(&[0.0; 6], &[0.1; 9], &[9.7, 10.0], 1.0, 1, &sp)

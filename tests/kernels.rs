@@ -28,7 +28,7 @@ fn rb_state() -> Vec<f64> {
 
 /// λᵀ J of `f` from a 23-direction dual Jacobian, against the model's `vjp`.
 fn check_vjp<M: Model, const D: usize>(model: &M, x: &[f64], u: &[f64], th: &[f64]) {
-    let (nx, nu, np) = (M::NX, M::NU, M::NP);
+    let (nx, nu, np) = (model.nx(), model.nu(), model.np());
     let seed = |re: f64, i: usize| DualSVec64::<D>::from_re(re).derivative(i);
     let xd: Vec<_> = (0..nx).map(|i| seed(x[i], i)).collect();
     let ud: Vec<_> = (0..nu).map(|i| seed(u[i], nx + i)).collect();
@@ -58,7 +58,7 @@ fn check_vjp<M: Model, const D: usize>(model: &M, x: &[f64], u: &[f64], th: &[f6
     // f must not depend on the states the rollout treats as cyclic
     for i in 0..nx {
         let g = out[i].eps.unwrap_generic(Const::<D>, U1);
-        for &c in M::CYCLIC {
+        for &c in model.cyclic() {
             assert_eq!(g[c], 0.0, "f[{i}] depends on cyclic state {c}");
         }
     }
@@ -87,22 +87,22 @@ fn info_gradient_fd<M: Model>(
     crit: Criterion,
     acc: Accumulate,
 ) {
-    let nu = M::NU;
+    let nu = model.nu();
     let u: Vec<f64> = (0..n * nu)
         .map(|i| 0.2 * ((i as f64) * 0.7).sin())
         .collect();
-    let m = M::MEASURED.len();
+    let m = model.measured().len();
     let mut sigma = vec![0.0; m * m];
     for i in 0..m {
         sigma[i * m + i] = 1e-2;
     }
-    let np = M::NP;
+    let np = model.np();
     let mut prior = vec![0.0; np * np];
     for i in 0..np {
         prior[i * np + i] = 0.5;
     }
     let spec = InfoSpec::new(
-        M::MEASURED,
+        model.measured(),
         np,
         n,
         &sigma,
@@ -168,7 +168,7 @@ fn info_gradient_matches_finite_differences() {
 /// The compressed (coloured) Jet rollout against a full num-dual Jacobian of the
 /// RK4 step, for both force frames, Planar3 and several substep counts.
 fn check_rollout<M: Model, const D: usize>(model: &M, x0: &[f64], th: &[f64]) {
-    let (nx, nu, np) = (M::NX, M::NU, M::NP);
+    let (nx, nu, np) = (model.nx(), model.nu(), model.np());
     let n = 5;
     let u: Vec<f64> = (0..n * nu)
         .map(|i| 0.3 * ((i as f64) * 1.3).cos())

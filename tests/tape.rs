@@ -21,9 +21,9 @@ fn point(n: usize, seed: f64) -> Vec<f64> {
 }
 
 fn check<M: Model>(model: &M, tape: &Tape) {
-    let (nx, nu, np) = (M::NX, M::NU, M::NP);
+    let (nx, nu, np) = (model.nx(), model.nu(), model.np());
     let mut x = point(nx, 0.0);
-    if let Some(q) = M::QUATERNION {
+    if let Some(q) = model.quaternion() {
         let n: f64 = x[q..q + 4].iter().map(|v| v * v).sum::<f64>().sqrt();
         x[q..q + 4].iter_mut().for_each(|v| *v /= n);
     }

@@ -117,9 +117,9 @@ fn chi2_quantiles_match_tables() {
 /// `η = log θ` round trip.
 fn check_parametrization(theta: &[f64]) {
     let mut eta = vec![0.0; theta.len()];
-    to_eta(theta, &mut eta);
+    to_eta(&RigidBody6::default(), theta, &mut eta);
     let mut back = vec![0.0; theta.len()];
-    to_theta(&eta, &mut back);
+    to_theta(&RigidBody6::default(), &eta, &mut back);
     for i in 0..theta.len() {
         assert!((back[i] - theta[i]).abs() < 1e-13 * theta[i]);
         assert_eq!(eta[i], theta[i].ln());
@@ -132,11 +132,20 @@ fn parametrization_and_projection_keep_parameters_physical() {
     check_parametrization(&[9.7, 10.0]);
     // Non-physical θ are rejected with the violated inequality named; a flat
     // body (equality) is physical.
-    let e = RigidBody6::check_physical("theta0", &[1.0, 1.0, 1.0, 2.5]).unwrap_err();
+    let e = RigidBody6::default()
+        .check_physical("theta0", &[1.0, 1.0, 1.0, 2.5])
+        .unwrap_err();
     assert!(e.to_string().contains("Ixx + Iyy >= Izz"), "{e}");
-    assert!(RigidBody6::check_physical("theta0", &[1.0, 1.0, 1.0, 2.0]).is_ok());
-    assert!(RigidBody6::check_physical("theta0", &[-1.0, 1.0, 1.0, 1.0]).is_err());
-    assert_eq!(RigidBody6::project(&TRUTH, &diag(&[1.0; 4])), None);
+    assert!(RigidBody6::default()
+        .check_physical("theta0", &[1.0, 1.0, 1.0, 2.0])
+        .is_ok());
+    assert!(RigidBody6::default()
+        .check_physical("theta0", &[-1.0, 1.0, 1.0, 1.0])
+        .is_err());
+    assert_eq!(
+        RigidBody6::default().project(&TRUTH, &diag(&[1.0; 4])),
+        None
+    );
     // Projection: onto the boundary, positive, and along P a (the metric's normal).
     let mut rng = Rng(7);
     let mut projected = 0;
@@ -145,14 +154,17 @@ fn parametrization_and_projection_keep_parameters_physical() {
         let b = DMatrix::from_fn(4, 4, |_, _| rng.normal());
         let p = &b * b.transpose() + DMatrix::identity(4, 4) * 0.1;
         let prow: Vec<f64> = p.transpose().iter().copied().collect();
-        let Some(out) = RigidBody6::project(&th, &prow) else {
-            RigidBody6::check_physical("theta", &th).unwrap();
+        let Some(out) = RigidBody6::default().project(&th, &prow) else {
+            RigidBody6::default().check_physical("theta", &th).unwrap();
             continue;
         };
         projected += 1;
-        RigidBody6::check_physical("projected", &out[..4]).unwrap();
-        let a = RigidBody6::CONSTRAINTS
-            .iter()
+        RigidBody6::default()
+            .check_physical("projected", &out[..4])
+            .unwrap();
+        let rb = RigidBody6::default();
+        let a = (0..3)
+            .map(|k| rb.constraint(k).1)
             .find(|a| a.iter().zip(&th).map(|(x, y)| x * y).sum::<f64>() < 0.0)
             .unwrap();
         let on_boundary: f64 = a.iter().zip(&out[..4]).map(|(x, y)| x * y).sum();
@@ -211,7 +223,7 @@ fn predict_is_exact_on_a_linear_step() {
         &opts,
     )
     .unwrap();
-    let (z0, p0) = (*f.filter_mean(), *f.filter_cov());
+    let (z0, p0) = (f.filter_mean().clone(), f.filter_cov().clone());
     f.predict(&[0.0; 3], 0.5, &[1.0, 2.0, 0.3]).unwrap();
     // Q in filter coordinates: the θ block divided by θ² (d log θ = dθ / θ).
     let qz = [1e-4, 2e-4, 3e-4, 1e-2 / 100.0, 4e-2 / 4.0];
@@ -286,7 +298,9 @@ fn estimates_stay_physical_from_a_poor_start_with_weak_excitation() {
         x = fimrs::step(&model, &x, &u, &truth, dt, 2, true).unwrap();
         let y: Vec<f64> = (7..13).map(|i| x[i] + 0.02 * rng.normal()).collect();
         f.update(&y).unwrap();
-        RigidBody6::check_physical("estimate", &f.theta()).unwrap();
+        RigidBody6::default()
+            .check_physical("estimate", &f.theta())
+            .unwrap();
         let p = DMatrix::from_row_slice(4, 4, &f.p_theta());
         assert!(p.cholesky().is_some());
     }
@@ -496,13 +510,13 @@ fn monte_carlo_nees_and_nis_are_consistent() {
     for _ in 0..runs {
         let mut f = RigidBody6Ukf::new(model, &theta0, &p_theta0, &r, &opts).unwrap();
         // Truth ~ the filter's prior, in the filter's coordinates.
-        let l = f.filter_cov().cholesky().unwrap().unpack();
+        let l = f.filter_cov().clone().cholesky().unwrap().unpack();
         let (zt, th) = loop {
             let xi: Vec<f64> = (0..n).map(|_| rng.normal()).collect();
-            let zt = f.filter_mean() + l * nalgebra::SVector::<f64, 10>::from_column_slice(&xi);
+            let zt = f.filter_mean() + &l * nalgebra::DVector::from_column_slice(&xi);
             let mut th = [0.0; 4];
-            to_theta(&zt.as_slice()[6..], &mut th);
-            if RigidBody6::check_physical("truth", &th).is_ok() {
+            to_theta(&RigidBody6::default(), &zt.as_slice()[6..], &mut th);
+            if RigidBody6::default().check_physical("truth", &th).is_ok() {
                 break (zt, th);
             }
         };

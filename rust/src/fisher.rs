@@ -25,7 +25,7 @@ use crate::sensitivity::check_horizon;
 use nalgebra::{DMatrix, SMatrix, SVector};
 
 /// Largest `measurements x parameters` product (stack buffers of the FIM kernel).
-pub(crate) const MAXMP: usize = 64;
+pub(crate) const MAXMP: usize = 256;
 
 /// Scalar optimality criterion of a FIM.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
@@ -409,8 +409,8 @@ fn info_cost_impl<M: Model, const P: usize>(
     spec: &InfoSpec,
     with_gradient: bool,
 ) -> Result<(f64, Option<Vec<f64>>)> {
-    assert_eq!(P, M::NP, "dual dimension must be the parameter count");
-    let n = check_horizon::<M>(x0, u, theta, dt, substeps)?;
+    assert_eq!(P, model.np(), "dual dimension must be the parameter count");
+    let n = check_horizon(model, x0, u, theta, dt, substeps)?;
     if spec.weights.len() != n {
         return Err(FimError::shape(
             "weights",
@@ -418,7 +418,7 @@ fn info_cost_impl<M: Model, const P: usize>(
             spec.weights.len(),
         ));
     }
-    let (nx, nu) = (M::NX, M::NU);
+    let (nx, nu) = (model.nx(), model.nu());
     type D<const P: usize> = Jet<P>;
     let zero = D::<P>::constant(0.0);
     // Forward: x_k and φ_k together (θ-directional duals), stages recorded.

@@ -111,23 +111,61 @@ fn generic(a: f64, b: f64, i: usize) -> f64 {
     a + b * (i as f64 + 1.0).sqrt()
 }
 
+/// Outer columns per probe of [`step_pattern`] (the probe's dual width).
+const PROBE: usize = 8;
+
 /// Step pattern at two generic points, with `φ` generic on `phi_nz` (or zero),
-/// outer seeds on all non-cyclic states and inputs (uncoloured).
+/// outer seeds on all non-cyclic states and inputs (uncoloured), probed
+/// [`PROBE`] outer columns at a time. A model that asks for a dense pattern
+/// gets every entry.
 fn step_pattern<M: Model, const P: usize, const CM: usize>(
     model: &M,
     dt: f64,
     substeps: usize,
     phi_nz: Option<&[[bool; P]; MAXN]>,
 ) -> StepPattern<P, CM> {
-    let noncyclic: Vec<usize> = (0..M::NX).filter(|i| !M::CYCLIC.contains(i)).collect();
+    let (nx, nu, np) = (model.nx(), model.nu(), model.np());
+    let noncyclic: Vec<usize> = (0..nx).filter(|i| !model.cyclic().contains(i)).collect();
+    let ncol = noncyclic.len() + nu;
     let mut pat = StepPattern {
         b: [[false; CM]; MAXN],
         a: [[false; P]; MAXN],
         ab: [[[false; P]; CM]; MAXN],
     };
+    if model.dense_pattern() {
+        for i in 0..nx {
+            pat.a[i] = [true; P];
+            for c in 0..ncol {
+                pat.b[i][c] = true;
+                pat.ab[i][c] = [true; P];
+            }
+        }
+        return pat;
+    }
+    for c0 in (0..ncol.max(1)).step_by(PROBE) {
+        probe_columns(model, dt, substeps, phi_nz, &noncyclic, c0, &mut pat);
+    }
+    debug_assert_eq!(np, P);
+    pat
+}
+
+/// Probe outer columns `c0 .. c0 + PROBE` of [`step_pattern`].
+fn probe_columns<M: Model, const P: usize, const CM: usize>(
+    model: &M,
+    dt: f64,
+    substeps: usize,
+    phi_nz: Option<&[[bool; P]; MAXN]>,
+    noncyclic: &[usize],
+    c0: usize,
+    pat: &mut StepPattern<P, CM>,
+) {
+    type H<const P: usize> = Hyper<P, PROBE>;
+    let (nx, nu) = (model.nx(), model.nu());
+    let ncol = noncyclic.len() + nu;
+    let lane = |c: usize| (c >= c0 && c < c0 + PROBE).then(|| c - c0);
     for (s, t) in [(0.37, 0.113), (-0.61, 0.071)] {
-        let mut x = [Hyper::<P, CM>::constant(0.0); MAXN];
-        for i in 0..M::NX {
+        let mut x = [H::<P>::constant(0.0); MAXN];
+        for i in 0..nx {
             x[i].re = generic(s, t, i);
             if let Some(nz) = phi_nz {
                 for p in 0..P {
@@ -138,42 +176,46 @@ fn step_pattern<M: Model, const P: usize, const CM: usize>(
             }
         }
         for (c, &i) in noncyclic.iter().enumerate() {
-            x[i].b[c] = 1.0;
+            if let Some(l) = lane(c) {
+                x[i].b[l] = 1.0;
+            }
         }
-        let mut u = [Hyper::<P, CM>::constant(0.0); MAXN];
-        for j in 0..M::NU {
+        let mut u = [H::<P>::constant(0.0); MAXN];
+        for j in 0..nu {
             u[j].re = generic(s, t, 20 + j);
-            u[j].b[noncyclic.len() + j] = 1.0;
+            if let Some(l) = lane(noncyclic.len() + j) {
+                u[j].b[l] = 1.0;
+            }
         }
-        let mut th = [Hyper::<P, CM>::constant(0.0); MAXN];
-        for p in 0..M::NP {
+        let mut th = [H::<P>::constant(0.0); MAXN];
+        for p in 0..P {
             th[p].re = 1.5 + 0.5 * generic(s, t, 40 + p).abs();
             th[p].a[p] = 1.0;
         }
-        let mut y = [Hyper::<P, CM>::constant(0.0); MAXN];
+        let mut y = [H::<P>::constant(0.0); MAXN];
         rk4(
             model,
-            &x[..M::NX],
-            &u[..M::NU],
+            &x[..nx],
+            &u[..nu],
             &th[..P],
             dt,
             substeps,
-            &mut y[..M::NX],
+            &mut y[..nx],
             None,
         );
-        for i in 0..M::NX {
+        for i in 0..nx {
             for p in 0..P {
                 pat.a[i][p] |= y[i].a[p] != 0.0;
             }
-            for c in 0..noncyclic.len() + M::NU {
-                pat.b[i][c] |= y[i].b[c] != 0.0;
+            for c in c0..ncol.min(c0 + PROBE) {
+                let l = c - c0;
+                pat.b[i][c] |= y[i].b[l] != 0.0;
                 for p in 0..P {
-                    pat.ab[i][c][p] |= y[i].ab[c][p] != 0.0;
+                    pat.ab[i][c][p] |= y[i].ab[l][p] != 0.0;
                 }
             }
         }
     }
-    pat
 }
 
 /// Smallest superset of `set` closed under "row `i` of `A` depends on state `l`".
@@ -198,8 +240,8 @@ fn closure(set: &mut [bool; MAXN], depends: impl Fn(usize, usize) -> bool, nx: u
 
 impl Structure {
     fn of<M: Model, const P: usize, const CM: usize>(model: &M, dt: f64, substeps: usize) -> Self {
-        let nx = M::NX;
-        let noncyclic: Vec<usize> = (0..nx).filter(|i| !M::CYCLIC.contains(i)).collect();
+        let nx = model.nx();
+        let noncyclic: Vec<usize> = (0..nx).filter(|i| !model.cyclic().contains(i)).collect();
         let col = |l: usize| noncyclic.iter().position(|&s| s == l);
         let first = step_pattern::<M, P, CM>(model, dt, substeps, None);
         let a_dep = |i: usize, l: usize| col(l).is_some_and(|c| first.b[i][c]);
@@ -224,7 +266,7 @@ impl Structure {
             }
         }
         let mut rows = [false; MAXN];
-        M::MEASURED.iter().for_each(|&i| rows[i] = true);
+        model.measured().iter().for_each(|&i| rows[i] = true);
         closure(&mut rows, a_dep, nx);
         let phis: Vec<(usize, usize)> = (0..nx)
             .flat_map(|i| (0..P).map(move |p| (i, p)))
@@ -238,19 +280,20 @@ impl Structure {
         }
         closure(&mut xset, a_dep, nx);
         let xs: Vec<usize> = (0..nx).filter(|&i| xset[i]).collect();
-        Self::colour_and_terms::<M, P, CM>(&full, &noncyclic, &rows, xs, phis)
+        Self::colour_and_terms::<M, P, CM>(model, &full, &noncyclic, &rows, xs, phis)
     }
 
     /// Colour the outer columns that are read (states in `R ∪ X`, inputs) and
     /// list the terms of the tangent recursion.
     fn colour_and_terms<M: Model, const P: usize, const CM: usize>(
+        model: &M,
         pat: &StepPattern<P, CM>,
         noncyclic: &[usize],
         rows: &[bool; MAXN],
         xs: Vec<usize>,
         phis: Vec<(usize, usize)>,
     ) -> Self {
-        let nx = M::NX;
+        let (nx, nu) = (model.nx(), model.nu());
         let nc = noncyclic.len();
         let read_x: Vec<usize> = (0..nx).filter(|&i| rows[i] || xs.contains(&i)).collect();
         // read rows of outer column c: x rows in R ∪ X, sensitivity entries in `phis`
@@ -264,7 +307,7 @@ impl Structure {
         };
         let seeded: Vec<usize> = (0..nc)
             .filter(|&c| read_x.contains(&noncyclic[c]))
-            .chain(nc..nc + M::NU)
+            .chain(nc..nc + nu)
             .collect();
         let mut lane_of = [usize::MAX; CM];
         let mut used: Vec<Vec<usize>> = Vec::new();
@@ -288,7 +331,7 @@ impl Structure {
             }
         }
         let mut input_lane = [0; MAXN];
-        input_lane[..M::NU].copy_from_slice(&lane_of[nc..nc + M::NU]);
+        input_lane[..nu].copy_from_slice(&lane_of[nc..nc + nu]);
         let nxs = xs.len();
         let tx = |s: usize| xs.iter().position(|&v| v == s);
         let tphi = |i: usize, p: usize| phis.iter().position(|&e| e == (i, p)).map(|t| nxs + t);
@@ -331,7 +374,7 @@ impl Structure {
             }
         }
         let mut e_terms = Vec::new();
-        for j in 0..M::NU {
+        for j in 0..nu {
             let (c, lane) = (nc + j, input_lane[j]);
             for &s in &xs {
                 if pat.b[s][c] {
@@ -344,7 +387,8 @@ impl Structure {
                 }
             }
         }
-        let measured_phis = M::MEASURED
+        let measured_phis = model
+            .measured()
             .iter()
             .enumerate()
             .flat_map(|(q, &i)| (0..P).map(move |p| (q, i, p)))
@@ -510,11 +554,10 @@ pub fn info_gauss_newton<M: Model, const P: usize, const CM: usize>(
     substeps: usize,
     spec: &InfoSpec,
 ) -> Result<GaussNewton> {
-    assert_eq!(P, M::NP, "inner dimension must be the parameter count");
-    assert_eq!(
-        CM,
-        M::NX - M::CYCLIC.len() + M::NU,
-        "CM must be nx - |CYCLIC| + nu"
+    assert_eq!(P, model.np(), "inner dimension must be the parameter count");
+    assert!(
+        CM >= model.nx() - model.cyclic().len() + model.nu(),
+        "CM must be at least nx - |cyclic| + nu"
     );
     if spec.criterion != Criterion::A {
         return Err(FimError::value(
@@ -523,7 +566,7 @@ pub fn info_gauss_newton<M: Model, const P: usize, const CM: usize>(
             format!("{:?}", spec.criterion),
         ));
     }
-    let n = check_horizon::<M>(x0, u, theta, dt, substeps)?;
+    let n = check_horizon(model, x0, u, theta, dt, substeps)?;
     if spec.weights.len() != n {
         return Err(FimError::shape(
             "weights",
@@ -630,7 +673,7 @@ fn gn_impl<M: Model, const P: usize, const C: usize>(
     substeps: usize,
     spec: &InfoSpec,
 ) -> Result<GaussNewton> {
-    let (nx, nu) = (M::NX, M::NU);
+    let (nx, nu) = (model.nx(), model.nu());
     let n = u.len() / nu;
     let ncol = n * nu;
     let nt = st.xs.len() + st.phis.len();

@@ -50,7 +50,7 @@ fn rk4_steps<M: Model, T: Scalar>(
     out: &mut [T],
     mut stages: Option<&mut Stages<T>>,
 ) {
-    let n = M::NX;
+    let n = model.nx();
     let mut xs = [T::zero(); MAXN];
     xs[..n].copy_from_slice(&x[..n]);
     let mut k = [[T::zero(); MAXN]; 4];
@@ -97,7 +97,7 @@ pub fn rk4_interruptible<M: Model>(
         rk4(model, x, u, theta, dt, substeps, out, None);
         return poll.tick();
     }
-    let n = M::NX;
+    let n = model.nx();
     let h = dt / substeps as f64;
     let mut xs = [0.0; MAXN];
     xs[..n].copy_from_slice(&x[..n]);
@@ -129,7 +129,7 @@ pub fn rk4_vjp<M: Model, T: Scalar>(
     gu: &mut [T],
     gtheta: &mut [T],
 ) {
-    let n = M::NX;
+    let n = model.nx();
     let h = dt / substeps as f64;
     let w = [h / 6.0, h / 3.0, h / 3.0, h / 6.0];
     let back = [0.0, 0.5 * h, 0.5 * h, h];
@@ -170,15 +170,15 @@ pub fn step<M: Model>(
     substeps: usize,
     renormalize: bool,
 ) -> Result<Vec<f64>> {
-    M::check_state("x", x)?;
-    M::check_input("u", u)?;
-    M::check_theta(theta)?;
+    model.check_state("x", x)?;
+    model.check_input("u", u)?;
+    model.check_theta(theta)?;
     check_dt(dt, substeps)?;
     let mut x0 = x.to_vec();
     if renormalize {
-        M::normalize(&mut x0);
+        model.normalize(&mut x0);
     }
-    let mut out = vec![0.0; M::NX];
+    let mut out = vec![0.0; model.nx()];
     rk4_interruptible(
         model,
         &x0,
@@ -189,27 +189,38 @@ pub fn step<M: Model>(
         &mut out,
         &mut Poll::new(),
     )?;
-    check_trajectory(&out, M::NX)?;
+    check_trajectory(&out, model.nx())?;
     if renormalize {
-        M::normalize(&mut out);
+        model.normalize(&mut out);
     }
     Ok(out)
 }
 
+/// What a non-finite value of the dynamics most likely means: a NaN is an
+/// expression evaluated outside its domain, an infinity an overflow.
+pub fn non_finite_hint(v: f64) -> &'static str {
+    if v.is_nan() {
+        "f is not defined there (a square root or logarithm of a negative number, 0/0?) \
+         or inputs or rates far beyond the model's scale"
+    } else {
+        "inputs or rates far beyond the model's scale?"
+    }
+}
+
 /// A propagation that overflowed (e.g. inputs or rates far beyond the model's
-/// scale) is a numerical error, never silently non-finite output: reports the
-/// first interval whose state is not finite.
+/// scale) or left the domain of `f` is a numerical error, never silently
+/// non-finite output: reports the first interval whose state is not finite.
 pub fn check_trajectory(x: &[f64], nx: usize) -> Result<()> {
     match x.iter().position(|v| !v.is_finite()) {
         None => Ok(()),
         Some(i) => Err(crate::error::FimError::numerical(
             "propagation",
             format!(
-                "the state became non-finite ({}) at node {} (component {}): inputs or rates \
-                 far beyond the model's scale?",
+                "the state became non-finite ({}) at node {} (component {}): {}",
                 x[i],
                 i / nx,
-                i % nx
+                i % nx,
+                non_finite_hint(x[i])
             ),
         )),
     }

@@ -37,24 +37,26 @@ pub struct Rollout {
 
 /// Validate `x0`, `U` (flat, `N x nu`), `θ`, `dt`; returns `N`.
 pub fn check_horizon<M: Model>(
+    model: &M,
     x0: &[f64],
     u: &[f64],
     theta: &[f64],
     dt: f64,
     substeps: usize,
 ) -> Result<usize> {
-    M::check_state("x0", x0)?;
-    M::check_theta(theta)?;
+    model.check_state("x0", x0)?;
+    model.check_theta(theta)?;
     check_dt(dt, substeps)?;
-    if u.len() % M::NU != 0 || u.is_empty() {
+    let nu = model.nu();
+    if u.len() % nu != 0 || u.is_empty() {
         return Err(FimError::shape(
             "U",
-            format!("shape (N, {}) with N >= 1", M::NU),
+            format!("shape (N, {nu}) with N >= 1"),
             format!("{} values", u.len()),
         ));
     }
     crate::error::check_finite("U", u)?;
-    Ok(u.len() / M::NU)
+    Ok(u.len() / nu)
 }
 
 /// Plain RK4 propagation over a horizon (no derivatives, no re-normalization):
@@ -67,8 +69,8 @@ pub fn propagate<M: Model>(
     dt: f64,
     substeps: usize,
 ) -> Result<Vec<f64>> {
-    let n = check_horizon::<M>(x0, u, theta, dt, substeps)?;
-    let nx = M::NX;
+    let n = check_horizon(model, x0, u, theta, dt, substeps)?;
+    let (nx, nu) = (model.nx(), model.nu());
     let mut x = vec![0.0; (n + 1) * nx];
     x[..nx].copy_from_slice(x0);
     let mut poll = Poll::new();
@@ -77,7 +79,7 @@ pub fn propagate<M: Model>(
         rk4_interruptible(
             model,
             &head[k * nx..],
-            &u[k * M::NU..(k + 1) * M::NU],
+            &u[k * nu..(k + 1) * nu],
             theta,
             dt,
             substeps,
@@ -87,6 +89,12 @@ pub fn propagate<M: Model>(
     }
     crate::integrate::check_trajectory(&x, nx)?;
     Ok(x)
+}
+
+/// Number of seeded columns of the one-interval Jacobian `[A B Θ]`:
+/// `nx − |cyclic| + nu + nθ`.
+pub fn seeded_columns<M: Model>(model: &M) -> usize {
+    model.nx() - model.cyclic().len() + model.nu() + model.np()
 }
 
 /// Seeded columns of the one-interval Jacobian `[A B Θ]`: the non-cyclic states,
@@ -100,11 +108,11 @@ struct Columns {
 }
 
 impl Columns {
-    fn of<M: Model>() -> Self {
+    fn of<M: Model>(model: &M) -> Self {
         let mut state = [None; MAXN];
         let mut next = 0;
-        for (i, s) in state.iter_mut().enumerate().take(M::NX) {
-            if !M::CYCLIC.contains(&i) {
+        for (i, s) in state.iter_mut().enumerate().take(model.nx()) {
+            if !model.cyclic().contains(&i) {
                 *s = Some(next);
                 next += 1;
             }
@@ -112,7 +120,7 @@ impl Columns {
         Self {
             state,
             du: next,
-            dp: next + M::NU,
+            dp: next + model.nu(),
         }
     }
 }
@@ -120,32 +128,30 @@ impl Columns {
 /// Structural sparsity of `[A B Θ]` (seeded columns): union of the patterns at
 /// two generic points, so that no structural non-zero is missed by accident.
 fn pattern<M: Model, const D: usize>(model: &M, dt: f64, substeps: usize) -> [[bool; D]; MAXN] {
-    let cols = Columns::of::<M>();
+    let cols = Columns::of(model);
+    let (nx, nu, np) = (model.nx(), model.nu(), model.np());
     let mut pat = [[false; D]; MAXN];
+    if model.dense_pattern() {
+        for row in pat.iter_mut().take(nx) {
+            row[..cols.dp + np].iter_mut().for_each(|p| *p = true);
+        }
+        return pat;
+    }
     for (a, b) in [(0.37, 0.113), (-0.61, 0.071)] {
         let v = |i: usize| a + b * (i as f64 + 1.0).sqrt();
         let mut x = [Jet::<D>::constant(0.0); MAXN];
-        for i in 0..M::NX {
+        for i in 0..nx {
             x[i] = cols.state[i].map_or(Jet::constant(v(i)), |c| Jet::variable(v(i), c));
         }
-        let u: Vec<Jet<D>> = (0..M::NU)
+        let u: Vec<Jet<D>> = (0..nu)
             .map(|j| Jet::variable(v(20 + j), cols.du + j))
             .collect();
-        let th: Vec<Jet<D>> = (0..M::NP)
+        let th: Vec<Jet<D>> = (0..np)
             .map(|l| Jet::variable(1.5 + 0.5 * v(40 + l).abs(), cols.dp + l))
             .collect();
         let mut y = [Jet::<D>::constant(0.0); MAXN];
-        rk4(
-            model,
-            &x[..M::NX],
-            &u,
-            &th,
-            dt,
-            substeps,
-            &mut y[..M::NX],
-            None,
-        );
-        for i in 0..M::NX {
+        rk4(model, &x[..nx], &u, &th, dt, substeps, &mut y[..nx], None);
+        for i in 0..nx {
             for c in 0..D {
                 pat[i][c] |= y[i].eps[c] != 0.0;
             }
@@ -226,11 +232,13 @@ fn cached_colouring<M: Model, const D: usize>(
             pat
         }
     };
-    let (lane, lanes) = colouring(&pat, M::NX);
+    let (lane, lanes) = colouring(&pat, model.nx());
     (pat, lane, lanes)
 }
 
-/// Rollout with derivatives. `D` must equal `nx − |CYCLIC| + nu + nθ` of the model.
+/// Rollout with derivatives. `D` must be at least `nx − |cyclic| + nu + nθ` of
+/// the model (the built-in models use exactly that; a model with run-time
+/// dimensions the next of a few widths).
 ///
 /// The Jacobian of each interval is computed in compressed form: columns with
 /// disjoint rows (e.g. the three velocity axes with inertial forces) share a
@@ -246,12 +254,11 @@ pub fn rollout<M: Model, const D: usize>(
     dt: f64,
     substeps: usize,
 ) -> Result<Rollout> {
-    assert_eq!(
-        D,
-        M::NX - M::CYCLIC.len() + M::NU + M::NP,
-        "dual dimension must be nx - |CYCLIC| + nu + np"
+    assert!(
+        D >= seeded_columns(model),
+        "dual dimension must be at least nx - |cyclic| + nu + np"
     );
-    check_horizon::<M>(x0, u, theta, dt, substeps)?;
+    check_horizon(model, x0, u, theta, dt, substeps)?;
     let (pat, lane, lanes) = cached_colouring::<M, D>(model, dt, substeps);
     macro_rules! with_lanes {
         ($c:literal) => {
@@ -265,6 +272,7 @@ pub fn rollout<M: Model, const D: usize>(
         5..=8 => with_lanes!(8),
         9..=13 => with_lanes!(13),
         14..=18 => with_lanes!(18),
+        19..=32 if D > 32 => with_lanes!(32),
         _ => crate::simd::dispatch!(rollout_impl::<M, D, D>(
             model, &pat, &lane, x0, u, theta, dt, substeps
         )),
@@ -283,8 +291,8 @@ fn rollout_impl<M: Model, const D: usize, const C: usize>(
     dt: f64,
     substeps: usize,
 ) -> Result<Rollout> {
-    let (nx, nu, np) = (M::NX, M::NU, M::NP);
-    let cols = Columns::of::<M>();
+    let (nx, nu, np) = (model.nx(), model.nu(), model.np());
+    let cols = Columns::of(model);
     let (du, dp) = (cols.du, cols.dp);
     let n = u.len() / nu;
     let mut out = Rollout {

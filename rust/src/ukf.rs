@@ -76,13 +76,13 @@ pub use sigma::{MerweWeights, DEFAULT_ALPHA, DEFAULT_BETA, DEFAULT_KAPPA};
 use crate::error::{check_finite, check_len, check_psd, check_spd, FimError, Result};
 use crate::integrate::{check_dt, rk4_interruptible};
 use crate::interrupt::Poll;
-use crate::model::{quaternion, Planar3, RigidBody6, MAXN, QUATERNION_TOLERANCE};
-use nalgebra::{DMatrix, SMatrix, SVector};
+use crate::model::{quaternion, Model, Planar3, RigidBody6, MAXN, QUATERNION_TOLERANCE};
+use nalgebra::{DMatrix, DVector, Dyn};
 
 /// The UKF of the 6DoF free flyer: `z = [v, ω, η]` (10), `y = [v, ω]` (6).
-pub type RigidBody6Ukf = Ukf<RigidBody6, 10, 6>;
+pub type RigidBody6Ukf = Ukf<RigidBody6>;
 /// The UKF of the planar free flyer: `z = [vx, vy, ωz, η]` (5), `y` (3).
-pub type Planar3Ukf = Ukf<Planar3, 5, 3>;
+pub type Planar3Ukf = Ukf<Planar3>;
 
 /// Default velocity process noise as a fraction of `R` (per predict call).
 ///
@@ -110,7 +110,11 @@ pub const DEFAULT_REACQUIRE: usize = 10;
 /// leaves the filter unchanged rather than leaving `θ ≈ 1e-258` behind.
 pub const MAX_PARAMETER_FACTOR: f64 = 1e8;
 
-const MAX_SIGMA: usize = 2 * MAXN + 1;
+/// No single accepted update may move a parameter of either sign (one the
+/// filter estimates in plain coordinates) by more than this many of its
+/// standard deviations before the update; like [`MAX_PARAMETER_FACTOR`] for
+/// the log parameters, only a gross outlier with the gate disabled can.
+pub const MAX_PARAMETER_SIGMAS: f64 = 1e4;
 
 /// Optional settings of [`Ukf::new`]; `Default` gives the documented defaults.
 #[derive(Clone, Debug, PartialEq)]
@@ -189,18 +193,23 @@ pub struct History {
     pub accepted: Vec<bool>,
 }
 
-/// Unscented Kalman filter on `z = [v, η]` for model `M`, with `N = ny + nθ`
-/// filter states and `NY` measured velocities (checked at compile time).
+/// Unscented Kalman filter on `z = [v, η]` for model `M`, with `n = ny + nθ`
+/// filter states and `ny` measured velocities (the model's run-time dimensions).
 #[derive(Clone, Debug)]
-pub struct Ukf<M: PhysicalParameters, const N: usize, const NY: usize> {
+pub struct Ukf<M: PhysicalParameters> {
     model: M,
-    z: SVector<f64, N>,
-    p: SMatrix<f64, N, N>,
+    /// `ny`, `nθ`, `n = ny + nθ`, number of pose states.
+    ny: usize,
+    np: usize,
+    n: usize,
+    npose: usize,
+    z: DVector<f64>,
+    p: DMatrix<f64>,
     /// Lower Cholesky factor of `p` (the sigma points of the next predict).
-    l: SMatrix<f64, N, N>,
+    l: DMatrix<f64>,
     /// Process noise of `[v, θ]` (physical coordinates).
-    q: SMatrix<f64, N, N>,
-    r: SMatrix<f64, NY, NY>,
+    q: DMatrix<f64>,
+    r: DMatrix<f64>,
     weights: MerweWeights,
     substeps: usize,
     /// `(probability, NIS threshold)`.
@@ -214,7 +223,7 @@ pub struct Ukf<M: PhysicalParameters, const N: usize, const NY: usize> {
     run_gated: usize,
     reacquire: Option<usize>,
     monitor: Monitor,
-    pose_idx: [usize; MAXN],
+    pose_idx: Vec<usize>,
 }
 
 /// Prefix the `what` of an error with the batch step it happened at.
@@ -261,10 +270,7 @@ fn at_step(e: FimError, k: usize) -> FimError {
     }
 }
 
-impl<M: PhysicalParameters, const N: usize, const NY: usize> Ukf<M, N, NY> {
-    const NP: usize = N - NY;
-    const NPOSE: usize = M::NX - NY;
-
+impl<M: PhysicalParameters> Ukf<M> {
     /// A filter with prior `θ ~ (theta0, p_theta0)` (physical coordinates,
     /// row-major `nθ × nθ`), measurement noise `r` (row-major `ny × ny`) and
     /// the options in `opts`.
@@ -275,105 +281,68 @@ impl<M: PhysicalParameters, const N: usize, const NY: usize> Ukf<M, N, NY> {
         r: &[f64],
         opts: &UkfOptions,
     ) -> Result<Self> {
-        const {
-            assert!(
-                NY == M::MEASURED.len(),
-                "NY must be the number of measured states"
-            );
-            assert!(N == NY + M::NP, "N must be ny + ntheta");
-            assert!(N <= MAXN, "filter dimension exceeds MAXN");
-        }
-        let np = Self::NP;
-        M::check_physical("theta0", theta0)?;
+        let (ny, np) = (model.measured().len(), model.np());
+        let n = ny + np;
+        model.check_physical("theta0", theta0)?;
         let p_theta = check_spd("P_theta0", p_theta0, np)?;
-        let r = check_spd("R", r, NY)?;
-        let weights = MerweWeights::new(N, opts.alpha, opts.beta, opts.kappa)?;
-        if opts.substeps == 0 {
-            return Err(FimError::value("substeps", "at least 1", opts.substeps));
-        }
-        if opts.nis_window == 0 {
-            return Err(FimError::value("nis_window", "at least 1", opts.nis_window));
-        }
-        if opts.reacquire == Some(0) {
-            return Err(FimError::value(
-                "reacquire",
-                "at least 1 consecutive gated measurement, or None",
-                0,
-            ));
-        }
+        let r = check_spd("R", r, ny)?;
+        let weights = MerweWeights::new(n, opts.alpha, opts.beta, opts.kappa)?;
+        Self::check_options(opts)?;
         let v0 = match &opts.velocity0 {
             Some(v) => {
-                check_len("velocity0", v, NY)?;
+                check_len("velocity0", v, ny)?;
                 check_finite("velocity0", v)?;
                 v.clone()
             }
-            None => vec![0.0; NY],
+            None => vec![0.0; ny],
         };
         let p_v0 = match &opts.p_velocity0 {
-            Some(p) => check_spd("P_velocity0", p, NY)?,
+            Some(p) => check_spd("P_velocity0", p, ny)?,
             None => r.clone(),
         };
         let q = match &opts.q {
-            Some(q) => SMatrix::<f64, N, N>::from_iterator(check_psd("Q", q, N)?.iter().copied()),
+            Some(q) => check_psd("Q", q, n)?,
             None => {
-                let mut q = SMatrix::<f64, N, N>::zeros();
-                for i in 0..NY {
-                    for j in 0..NY {
-                        q[(i, j)] = DEFAULT_Q_VELOCITY * r[(i, j)];
-                    }
-                }
+                let mut q = DMatrix::zeros(n, n);
+                q.view_mut((0, 0), (ny, ny))
+                    .copy_from(&(&r * DEFAULT_Q_VELOCITY));
                 for i in 0..np {
-                    q[(NY + i, NY + i)] = (DEFAULT_Q_THETA_RELATIVE * theta0[i]).powi(2);
+                    let scale = if model.is_positive(i) {
+                        theta0[i]
+                    } else {
+                        p_theta[(i, i)].sqrt()
+                    };
+                    q[(ny + i, ny + i)] = (DEFAULT_Q_THETA_RELATIVE * scale).powi(2);
                 }
                 q
             }
         };
         let gate = match opts.gate {
-            Some(g) => {
-                if !(g.is_finite() && g > 0.0 && g < 1.0) {
-                    return Err(FimError::value(
-                        "gate",
-                        "a chi-square probability in (0, 1), e.g. 0.999, or None",
-                        g,
-                    ));
-                }
-                Some((g, chi2_quantile(g, NY)?))
-            }
+            Some(g) => Some((g, chi2_quantile(g, ny)?)),
             None => None,
         };
 
-        // Prior in filter coordinates: η₀ = log θ₀, P_η the log-normal match.
-        let mut eta = [0.0; MAXN];
-        to_eta(theta0, &mut eta[..np]);
-        let p_eta = log_normal_prior(theta0, &p_theta)?;
-
-        let mut z = SVector::<f64, N>::zeros();
-        let mut p = SMatrix::<f64, N, N>::zeros();
-        for i in 0..NY {
-            z[i] = v0[i];
-            for k in 0..NY {
-                p[(i, k)] = p_v0[(i, k)];
-            }
-        }
-        for i in 0..np {
-            z[NY + i] = eta[i];
-            for k in 0..np {
-                p[(NY + i, NY + k)] = p_eta[(i, k)];
-            }
-        }
+        // Prior in filter coordinates: η₀ = g⁻¹(θ₀), P_η the log-normal match.
+        let mut z = DVector::zeros(n);
+        z.rows_mut(0, ny).copy_from_slice(&v0);
+        to_eta(&model, theta0, &mut z.as_mut_slice()[ny..]);
+        let mut p = DMatrix::zeros(n, n);
+        p.view_mut((0, 0), (ny, ny)).copy_from(&p_v0);
+        p.view_mut((ny, ny), (np, np))
+            .copy_from(&log_normal_prior(&model, theta0, &p_theta)?);
         let (z, p, l) = Self::finalize(z, p, "UKF prior")?;
-
-        let mut pose_idx = [0; MAXN];
-        for (k, i) in (0..M::NX).filter(|i| !M::MEASURED.contains(i)).enumerate() {
-            pose_idx[k] = i;
-        }
+        let pose_idx = model.pose_indices();
         Ok(Self {
+            ny,
+            np,
+            n,
+            npose: pose_idx.len(),
             model,
             z,
             p,
             l,
             q,
-            r: SMatrix::<f64, NY, NY>::from_iterator(r.iter().copied()),
+            r,
             weights,
             substeps: opts.substeps,
             gate,
@@ -389,25 +358,50 @@ impl<M: PhysicalParameters, const N: usize, const NY: usize> Ukf<M, N, NY> {
         })
     }
 
+    /// Validate the scalar options.
+    fn check_options(opts: &UkfOptions) -> Result<()> {
+        if opts.substeps == 0 {
+            return Err(FimError::value("substeps", "at least 1", opts.substeps));
+        }
+        if opts.nis_window == 0 {
+            return Err(FimError::value("nis_window", "at least 1", opts.nis_window));
+        }
+        if opts.reacquire == Some(0) {
+            return Err(FimError::value(
+                "reacquire",
+                "at least 1 consecutive gated measurement, or None",
+                0,
+            ));
+        }
+        if let Some(g) = opts.gate {
+            if !(g.is_finite() && g > 0.0 && g < 1.0) {
+                return Err(FimError::value(
+                    "gate",
+                    "a chi-square probability in (0, 1), e.g. 0.999, or None",
+                    g,
+                ));
+            }
+        }
+        Ok(())
+    }
+
     /// Symmetrize, check finiteness and factorize; the triple to commit.
     fn finalize(
-        z: SVector<f64, N>,
-        p: SMatrix<f64, N, N>,
+        z: DVector<f64>,
+        p: DMatrix<f64>,
         what: &str,
-    ) -> Result<(SVector<f64, N>, SMatrix<f64, N, N>, SMatrix<f64, N, N>)> {
+    ) -> Result<(DVector<f64>, DMatrix<f64>, DMatrix<f64>)> {
         if z.iter().chain(p.iter()).any(|a| !a.is_finite()) {
             return Err(FimError::numerical(
                 what,
                 "the mean or covariance is not finite (the dynamics overflowed?)",
             ));
         }
-        let p = (p + p.transpose()) * 0.5;
-        match p.cholesky() {
+        let p = (&p + p.transpose()) * 0.5;
+        match p.clone().cholesky() {
             Some(c) => Ok((z, p, c.unpack())),
             None => {
-                let ev = DMatrix::from_iterator(N, N, p.iter().copied())
-                    .symmetric_eigenvalues()
-                    .min();
+                let ev = p.symmetric_eigenvalues().min();
                 Err(FimError::numerical(
                     what,
                     format!(
@@ -421,19 +415,16 @@ impl<M: PhysicalParameters, const N: usize, const NY: usize> Ukf<M, N, NY> {
 
     /// Validate a pose and scatter it into a full state (velocities zero).
     fn pose_state(&self, pose: &[f64]) -> Result<[f64; MAXN]> {
-        check_len("pose", pose, Self::NPOSE)?;
+        check_len("pose", pose, self.npose)?;
         check_finite("pose", pose)?;
         let mut x = [0.0; MAXN];
-        for (k, &i) in self.pose_idx[..Self::NPOSE].iter().enumerate() {
+        for (k, &i) in self.pose_idx.iter().enumerate() {
             x[i] = pose[k];
         }
-        if let Some(iq) = M::QUATERNION {
+        if let Some(iq) = self.model.quaternion() {
             let n = quaternion::norm(&x[iq..iq + 4]);
             if (n - 1.0).abs() > QUATERNION_TOLERANCE {
-                let kq = self.pose_idx[..Self::NPOSE]
-                    .iter()
-                    .position(|&i| i == iq)
-                    .unwrap_or(iq);
+                let kq = self.pose_idx.iter().position(|&i| i == iq).unwrap_or(iq);
                 return Err(FimError::value(
                     format!("pose: quaternion pose[{kq}..{}]", kq + 4),
                     format!("unit norm (within {QUATERNION_TOLERANCE:e})"),
@@ -445,23 +436,25 @@ impl<M: PhysicalParameters, const N: usize, const NY: usize> Ukf<M, N, NY> {
         Ok(x)
     }
 
-    /// The process map of one sigma point: RK4 from `(pose, v)` with `θ = g(η)`.
+    /// The process map of one sigma point: RK4 from `(pose, v)` with `θ = g(η)`,
+    /// written into `next`.
     #[inline]
     fn process(
         &self,
-        s: &SVector<f64, N>,
+        s: &[f64],
         x0: &[f64; MAXN],
         u: &[f64],
         dt: f64,
         poll: &mut Poll,
-    ) -> Result<SVector<f64, N>> {
-        let (nx, np) = (M::NX, Self::NP);
+        next: &mut [f64],
+    ) -> Result<()> {
+        let (nx, ny, np) = (self.model.nx(), self.ny, self.np);
         let mut x = *x0;
-        for (k, &i) in M::MEASURED.iter().enumerate() {
+        for (k, &i) in self.model.measured().iter().enumerate() {
             x[i] = s[k];
         }
         let mut theta = [0.0; MAXN];
-        to_theta(&s.as_slice()[NY..], &mut theta[..np]);
+        to_theta(&self.model, &s[ny..], &mut theta[..np]);
         let mut out = [0.0; MAXN];
         rk4_interruptible(
             &self.model,
@@ -473,11 +466,11 @@ impl<M: PhysicalParameters, const N: usize, const NY: usize> Ukf<M, N, NY> {
             &mut out[..nx],
             poll,
         )?;
-        let mut next = *s;
-        for (k, &i) in M::MEASURED.iter().enumerate() {
+        next.copy_from_slice(s);
+        for (k, &i) in self.model.measured().iter().enumerate() {
             next[k] = out[i];
         }
-        Ok(next)
+        Ok(())
     }
 
     /// Time update over `dt` with input `u` (held constant) and the pose at the
@@ -490,35 +483,37 @@ impl<M: PhysicalParameters, const N: usize, const NY: usize> Ukf<M, N, NY> {
     /// [`Ukf::predict`] counting its work on a caller's interrupt poll (a
     /// batch polls across its steps, so it stops within one polling period).
     fn predict_polled(&mut self, u: &[f64], dt: f64, pose: &[f64], poll: &mut Poll) -> Result<()> {
-        M::check_input("u", u)?;
+        self.model.check_input("u", u)?;
         check_dt(dt, self.substeps)?;
         let x0 = self.pose_state(pose)?;
+        let n = self.n;
         let w = self.weights;
         let c = w.scale().sqrt();
-        let mut chi = [SVector::<f64, N>::zeros(); MAX_SIGMA];
-        chi[0] = self.process(&self.z, &x0, u, dt, poll)?;
-        for j in 0..N {
-            let d = self.l.column(j) * c;
-            chi[1 + j] = self.process(&(self.z + d), &x0, u, dt, poll)?;
-            chi[1 + N + j] = self.process(&(self.z - d), &x0, u, dt, poll)?;
+        // Columns: χ₀, then χ₀ ± c Lⱼ.
+        let mut chi = DMatrix::<f64>::zeros(n, 2 * n + 1);
+        let mut sigma = vec![0.0; n];
+        sigma.copy_from_slice(self.z.as_slice());
+        self.process(&sigma, &x0, u, dt, poll, chi.column_mut(0).as_mut_slice())?;
+        for j in 0..n {
+            for sign in [1.0, -1.0] {
+                for i in 0..n {
+                    sigma[i] = self.z[i] + sign * c * self.l[(i, j)];
+                }
+                let col = if sign > 0.0 { 1 + j } else { 1 + n + j };
+                self.process(&sigma, &x0, u, dt, poll, chi.column_mut(col).as_mut_slice())?;
+            }
         }
         // The unscented transform in its centred form (see `MerweWeights`): with
         // dᵢ = χᵢ − χ₀ and e = Wᵢ Σ dᵢ, mean = χ₀ + e and P = Wᵢ Σ dᵢdᵢᵀ + (β − α²) eeᵀ.
-        let chi0 = chi[0];
-        for s in &mut chi[1..2 * N + 1] {
-            *s -= chi0;
+        let chi0 = chi.column(0).into_owned();
+        let mut d = chi.columns(1, 2 * n).into_owned();
+        for mut col in d.column_iter_mut() {
+            col -= &chi0;
         }
-        let d = &chi[1..2 * N + 1];
-        let mut e = SVector::<f64, N>::zeros();
-        for di in d {
-            e += di;
-        }
-        e *= w.wi;
+        let e = d.column_sum() * w.wi;
         let t = self.to_physical();
-        let mut p = self.q.component_div(&(t * t.transpose()));
-        for di in d {
-            p.ger(w.wi, di, di, 1.0);
-        }
+        let mut p = self.q.component_div(&(&t * t.transpose()));
+        p.gemm(w.wi, &d, &d.transpose(), 1.0);
         p.ger(w.beta - w.alpha * w.alpha, &e, &e, 1.0);
         let (z, p, l) = Self::finalize(chi0 + e, p, "UKF predict")?;
         self.z = z;
@@ -527,17 +522,18 @@ impl<M: PhysicalParameters, const N: usize, const NY: usize> Ukf<M, N, NY> {
         Ok(())
     }
 
-    /// Measurement update with measured velocities `y` (in `M::MEASURED`
-    /// order). Returns the innovation statistics; if the gate rejects `y` the
-    /// state is unchanged and `accepted` is `false`.
+    /// Measurement update with measured velocities `y` (in the model's
+    /// `measured` order). Returns the innovation statistics; if the gate
+    /// rejects `y` the state is unchanged and `accepted` is `false`.
     pub fn update(&mut self, y: &[f64]) -> Result<Innovation> {
-        check_len("y", y, NY)?;
+        let ny = self.ny;
+        check_len("y", y, ny)?;
         check_finite("y", y)?;
-        let nu = SVector::<f64, NY>::from_column_slice(y) - self.z.fixed_rows::<NY>(0);
+        let nu = DVector::from_column_slice(y) - self.z.rows(0, ny);
         let chol = self.innovation_factor(&self.p)?;
         let nis = nu.dot(&chol.solve(&nu));
         let log_likelihood =
-            -0.5 * (nis + NY as f64 * (2.0 * std::f64::consts::PI).ln() + chol.ln_determinant());
+            -0.5 * (nis + ny as f64 * (2.0 * std::f64::consts::PI).ln() + chol.ln_determinant());
         let exceeded = self.gate.is_some_and(|(_, t)| nis > t);
         let reacquired = exceeded && self.reacquire.is_some_and(|r| self.run_gated + 1 >= r);
         let mut innovation = Innovation {
@@ -553,13 +549,13 @@ impl<M: PhysicalParameters, const N: usize, const NY: usize> Ukf<M, N, NY> {
         } else {
             // Re-acquisition: scale the velocity rows and columns by √(NIS/ny).
             let (p, chol) = if reacquired {
-                let mut d = SVector::<f64, N>::repeat(1.0);
-                d.fixed_rows_mut::<NY>(0).fill((nis / NY as f64).sqrt());
-                let p = self.p.component_mul(&(d * d.transpose()));
+                let mut d = DVector::repeat(self.n, 1.0);
+                d.rows_mut(0, ny).fill((nis / ny as f64).sqrt());
+                let p = self.p.component_mul(&(&d * d.transpose()));
                 let chol = self.innovation_factor(&p)?;
                 (p, chol)
             } else {
-                (self.p, chol)
+                (self.p.clone(), chol)
             };
             let (z, p, l, projected) = self.corrected(&p, &chol, &nu)?;
             innovation.projected = projected;
@@ -577,11 +573,9 @@ impl<M: PhysicalParameters, const N: usize, const NY: usize> Ukf<M, N, NY> {
     }
 
     /// Cholesky factor of the innovation covariance `S = P_vv + R` of `p`.
-    fn innovation_factor(
-        &self,
-        p: &SMatrix<f64, N, N>,
-    ) -> Result<nalgebra::Cholesky<f64, nalgebra::Const<NY>>> {
-        let s = p.fixed_view::<NY, NY>(0, 0) + self.r;
+    fn innovation_factor(&self, p: &DMatrix<f64>) -> Result<nalgebra::Cholesky<f64, Dyn>> {
+        let ny = self.ny;
+        let s = p.view((0, 0), (ny, ny)) + &self.r;
         s.cholesky().ok_or_else(|| {
             FimError::numerical(
                 "UKF update",
@@ -596,43 +590,52 @@ impl<M: PhysicalParameters, const N: usize, const NY: usize> Ukf<M, N, NY> {
     #[allow(clippy::type_complexity)]
     fn corrected(
         &self,
-        p: &SMatrix<f64, N, N>,
-        chol: &nalgebra::Cholesky<f64, nalgebra::Const<NY>>,
-        nu: &SVector<f64, NY>,
-    ) -> Result<(
-        SVector<f64, N>,
-        SMatrix<f64, N, N>,
-        SMatrix<f64, N, N>,
-        bool,
-    )> {
-        let pxz: SMatrix<f64, N, NY> = p.fixed_columns::<NY>(0).into_owned();
+        p: &DMatrix<f64>,
+        chol: &nalgebra::Cholesky<f64, Dyn>,
+        nu: &DVector<f64>,
+    ) -> Result<(DVector<f64>, DMatrix<f64>, DMatrix<f64>, bool)> {
+        let ny = self.ny;
+        let pxz = p.columns(0, ny).into_owned();
         let k = chol.solve(&pxz.transpose()).transpose();
-        let mut z = self.z + k * nu;
-        let mut a = SMatrix::<f64, N, N>::identity();
-        let mut a_v = a.fixed_columns_mut::<NY>(0);
-        a_v -= k;
-        let p = a * p * a.transpose() + k * self.r * k.transpose();
-        self.check_parameter_step(&z)?;
-        let projected = Self::project(&mut z, &p);
+        let mut z = &self.z + &k * nu;
+        let mut a = DMatrix::identity(self.n, self.n);
+        let mut a_v = a.columns_mut(0, ny);
+        a_v -= &k;
+        let p = &a * p * a.transpose() + &k * &self.r * k.transpose();
+        self.check_parameter_step(&z, p.as_slice())?;
+        let projected = self.project(&mut z, &p);
         let (z, p, l) = Self::finalize(z, p, "UKF update")?;
         Ok((z, p, l, projected))
     }
 
-    /// Refuse an update that would change a parameter by more than
-    /// [`MAX_PARAMETER_FACTOR`].
-    fn check_parameter_step(&self, z: &SVector<f64, N>) -> Result<()> {
+    /// Refuse an update that would change a positive parameter by more than
+    /// [`MAX_PARAMETER_FACTOR`], or move a parameter of either sign by more
+    /// than [`MAX_PARAMETER_SIGMAS`] of its standard deviation before the update.
+    fn check_parameter_step(&self, z: &DVector<f64>, _p: &[f64]) -> Result<()> {
         let limit = MAX_PARAMETER_FACTOR.ln();
-        for i in 0..Self::NP {
-            let step = z[NY + i] - self.z[NY + i];
-            if step.is_nan() || step.abs() > limit {
+        for i in 0..self.np {
+            let k = self.ny + i;
+            let step = z[k] - self.z[k];
+            let (too_far, by) = if self.model.is_positive(i) {
+                (
+                    step.abs() > limit,
+                    format!("by a factor of {:.3e}", step.exp()),
+                )
+            } else {
+                let sigma = self.p[(k, k)].sqrt();
+                (
+                    step.abs() > MAX_PARAMETER_SIGMAS * sigma,
+                    format!("by {:.3e} standard deviations", step / sigma),
+                )
+            };
+            if step.is_nan() || too_far {
                 return Err(FimError::numerical(
                     "UKF update",
                     format!(
-                        "the measurement would change {} by a factor of {:.3e} in one update \
+                        "the measurement would change {} {by} in one update \
                          (an outlier far outside the noise model; enable the innovation gate); \
                          the filter state is unchanged",
-                        M::PARAM_NAMES[i],
-                        step.exp()
+                        self.model.param_name(i),
                     ),
                 ));
             }
@@ -640,21 +643,55 @@ impl<M: PhysicalParameters, const N: usize, const NY: usize> Ukf<M, N, NY> {
         Ok(())
     }
 
-    /// Project the parameter part of `z` onto a violated triangle inequality
-    /// (see [`PhysicalParameters::project`]); `true` if it moved.
-    fn project(z: &mut SVector<f64, N>, p: &SMatrix<f64, N, N>) -> bool {
-        let np = Self::NP;
+    /// The parameter covariance `P_θ` of filter coordinates `(z, p)`, row-major
+    /// (the inverse of the prior's map, see [`log_normal_prior`]).
+    fn physical_parameter_cov(&self, z: &DVector<f64>, p: &DMatrix<f64>) -> Vec<f64> {
+        let (ny, np) = (self.ny, self.np);
         let mut theta = [0.0; MAXN];
-        to_theta(&z.as_slice()[NY..], &mut theta[..np]);
-        let mut p_theta = [0.0; MAXN * MAXN];
+        to_theta(&self.model, &z.as_slice()[ny..], &mut theta[..np]);
+        let mut out = vec![0.0; np * np];
         for i in 0..np {
             for k in 0..np {
-                p_theta[i * np + k] = theta[i] * p[(NY + i, NY + k)] * theta[k];
+                let pe = p[(ny + i, ny + k)];
+                out[i * np + k] = match (self.model.is_positive(i), self.model.is_positive(k)) {
+                    (true, true) => theta[i] * theta[k] * pe.exp_m1(),
+                    (true, false) => theta[i] * pe,
+                    (false, true) => pe * theta[k],
+                    (false, false) => pe,
+                };
             }
         }
-        match M::project(&theta[..np], &p_theta[..np * np]) {
+        out
+    }
+
+    /// Project the parameter part of `z` onto a violated constraint (see
+    /// [`PhysicalParameters::project`]); `true` if it moved.
+    fn project(&self, z: &mut DVector<f64>, p: &DMatrix<f64>) -> bool {
+        let (ny, np) = (self.ny, self.np);
+        if self.model.n_constraints() == 0 {
+            return false;
+        }
+        let mut theta = [0.0; MAXN];
+        to_theta(&self.model, &z.as_slice()[ny..], &mut theta[..np]);
+        let mut p_theta = [0.0; MAXN * MAXN];
+        for i in 0..np {
+            let ti = if self.model.is_positive(i) {
+                theta[i]
+            } else {
+                1.0
+            };
+            for k in 0..np {
+                let tk = if self.model.is_positive(k) {
+                    theta[k]
+                } else {
+                    1.0
+                };
+                p_theta[i * np + k] = ti * p[(ny + i, ny + k)] * tk;
+            }
+        }
+        match self.model.project(&theta[..np], &p_theta[..np * np]) {
             Some(t) => {
-                to_eta(&t[..np], &mut z.as_mut_slice()[NY..]);
+                to_eta(&self.model, &t[..np], &mut z.as_mut_slice()[ny..]);
                 true
             }
             None => false,
@@ -684,9 +721,10 @@ impl<M: PhysicalParameters, const N: usize, const NY: usize> Ukf<M, N, NY> {
             }
             check_finite(what, v)
         };
-        shape("U", u, M::NU)?;
-        shape("poses", poses, Self::NPOSE)?;
-        shape("Y", y, NY)?;
+        let (n, ny, nu, npose) = (self.n, self.ny, self.model.nu(), self.npose);
+        shape("U", u, nu)?;
+        shape("poses", poses, npose)?;
+        shape("Y", y, ny)?;
         if dt.len() != 1 && dt.len() != steps {
             return Err(FimError::shape(
                 "dt",
@@ -697,26 +735,25 @@ impl<M: PhysicalParameters, const N: usize, const NY: usize> Ukf<M, N, NY> {
         let mut f = self.clone();
         let mut h = History {
             steps,
-            x: Vec::with_capacity(steps * N),
-            p: Vec::with_capacity(steps * N * N),
+            x: Vec::with_capacity(steps * n),
+            p: Vec::with_capacity(steps * n * n),
             nis: Vec::with_capacity(steps),
             log_likelihood: Vec::with_capacity(steps),
             accepted: Vec::with_capacity(steps),
         };
-        let np = Self::NPOSE;
         let mut poll = Poll::new();
         for k in 0..steps {
             poll.tick()?;
             let dtk = if dt.len() == 1 { dt[0] } else { dt[k] };
             f.predict_polled(
-                &u[k * M::NU..(k + 1) * M::NU],
+                &u[k * nu..(k + 1) * nu],
                 dtk,
-                &poses[k * np..(k + 1) * np],
+                &poses[k * npose..(k + 1) * npose],
                 &mut poll,
             )
             .map_err(|e| at_step(e, k))?;
             let inn = f
-                .update(&y[k * NY..(k + 1) * NY])
+                .update(&y[k * ny..(k + 1) * ny])
                 .map_err(|e| at_step(e, k))?;
             h.x.extend_from_slice(f.x().as_slice());
             h.p.extend(f.p().transpose().iter());
@@ -728,31 +765,43 @@ impl<M: PhysicalParameters, const N: usize, const NY: usize> Ukf<M, N, NY> {
         Ok(h)
     }
 
-    /// The diagonal of `T = ∂[v, θ]/∂[v, η] = diag(I, θ)` at the current mean.
-    fn to_physical(&self) -> SVector<f64, N> {
-        let mut d = SVector::<f64, N>::repeat(1.0);
-        to_theta(&self.z.as_slice()[NY..], &mut d.as_mut_slice()[NY..]);
+    /// The diagonal of `T = ∂[v, θ]/∂[v, η]` at the current mean: `1` for the
+    /// velocities and the plain parameters, `θ_i` for the log ones.
+    fn to_physical(&self) -> DVector<f64> {
+        let mut d = DVector::repeat(self.n, 1.0);
+        for i in 0..self.np {
+            if self.model.is_positive(i) {
+                d[self.ny + i] = self.z[self.ny + i].exp();
+            }
+        }
         d
     }
 
     /// Joint mean in physical coordinates, `[v, θ]` with `θ = g(η̂)`.
-    pub fn x(&self) -> SVector<f64, N> {
-        let mut x = self.z;
-        to_theta(&self.z.as_slice()[NY..], &mut x.as_mut_slice()[NY..]);
+    pub fn x(&self) -> DVector<f64> {
+        let mut x = self.z.clone();
+        let ny = self.ny;
+        to_theta(
+            &self.model,
+            &self.z.as_slice()[ny..],
+            &mut x.as_mut_slice()[ny..],
+        );
         x
     }
 
-    /// Joint covariance in physical coordinates: `T P Tᵀ` with `T = diag(I, θ)`
-    /// (the delta method), except the parameter block, which is the log-normal
-    /// covariance `θ_i θ_j (exp P_η,ij − 1)` (the inverse of the prior's map, so
-    /// that a fresh filter reports exactly its prior; equal to the delta method
-    /// to first order, and positive semi-definite).
-    pub fn p(&self) -> SMatrix<f64, N, N> {
+    /// Joint covariance in physical coordinates: `T P Tᵀ` (the delta method),
+    /// except the parameter block, which inverts the prior's map: between log
+    /// parameters the log-normal covariance `θ_i θ_j (exp P_η,ij − 1)` (so that a
+    /// fresh filter reports exactly its prior; equal to the delta method to first
+    /// order, and positive semi-definite).
+    pub fn p(&self) -> DMatrix<f64> {
         let d = self.to_physical();
-        let mut p = self.p.component_mul(&(d * d.transpose()));
-        for i in NY..N {
-            for k in NY..N {
-                p[(i, k)] = d[i] * d[k] * self.p[(i, k)].exp_m1();
+        let mut p = self.p.component_mul(&(&d * d.transpose()));
+        let (ny, np) = (self.ny, self.np);
+        let pt = self.physical_parameter_cov(&self.z, &self.p);
+        for i in 0..np {
+            for k in 0..np {
+                p[(ny + i, ny + k)] = pt[i * np + k];
             }
         }
         p
@@ -760,37 +809,35 @@ impl<M: PhysicalParameters, const N: usize, const NY: usize> Ukf<M, N, NY> {
 
     /// Parameter estimate `θ̂ = g(η̂)` (always physical).
     pub fn theta(&self) -> Vec<f64> {
-        self.x().as_slice()[NY..].to_vec()
+        self.x().as_slice()[self.ny..].to_vec()
     }
 
     /// Marginal parameter covariance `P_θ`, row-major `nθ × nθ`.
     pub fn p_theta(&self) -> Vec<f64> {
-        let p = self.p();
-        let np = Self::NP;
-        (0..np * np)
-            .map(|i| p[(NY + i / np, NY + i % np)])
-            .collect()
+        self.physical_parameter_cov(&self.z, &self.p)
     }
 
     /// Mean the filter propagates, `[v, η]`.
-    pub fn filter_mean(&self) -> &SVector<f64, N> {
+    pub fn filter_mean(&self) -> &DVector<f64> {
         &self.z
     }
 
     /// Covariance the filter propagates (of `[v, η]`).
-    pub fn filter_cov(&self) -> &SMatrix<f64, N, N> {
+    pub fn filter_cov(&self) -> &DMatrix<f64> {
         &self.p
     }
 
     /// Normalized estimation error squared of a true joint state `[v, θ]`
     /// (physical), computed in filter coordinates where the filter's Gaussian lives.
     pub fn nees(&self, x_true: &[f64]) -> Result<f64> {
-        check_len("x_true", x_true, N)?;
+        let ny = self.ny;
+        check_len("x_true", x_true, self.n)?;
         check_finite("x_true", x_true)?;
-        M::check_physical("x_true parameters", &x_true[NY..])?;
-        let mut z = SVector::<f64, N>::from_column_slice(x_true);
-        to_eta(&x_true[NY..], &mut z.as_mut_slice()[NY..]);
-        let e = z - self.z;
+        self.model
+            .check_physical("x_true parameters", &x_true[ny..])?;
+        let mut z = DVector::from_column_slice(x_true);
+        to_eta(&self.model, &x_true[ny..], &mut z.as_mut_slice()[ny..]);
+        let e = z - &self.z;
         let w = self
             .l
             .solve_lower_triangular(&e)
@@ -802,16 +849,28 @@ impl<M: PhysicalParameters, const N: usize, const NY: usize> Ukf<M, N, NY> {
     pub fn model(&self) -> &M {
         &self.model
     }
+    /// Filter dimension `n = ny + nθ`.
+    pub fn n(&self) -> usize {
+        self.n
+    }
+    /// Number of measured velocities.
+    pub fn ny(&self) -> usize {
+        self.ny
+    }
+    /// Number of pose states the filter is given.
+    pub fn npose(&self) -> usize {
+        self.npose
+    }
     /// Sigma-point weights.
     pub fn weights(&self) -> &MerweWeights {
         &self.weights
     }
     /// Process noise of `[v, θ]` (physical coordinates).
-    pub fn q(&self) -> &SMatrix<f64, N, N> {
+    pub fn q(&self) -> &DMatrix<f64> {
         &self.q
     }
     /// Measurement noise covariance.
-    pub fn r(&self) -> &SMatrix<f64, NY, NY> {
+    pub fn r(&self) -> &DMatrix<f64> {
         &self.r
     }
     /// RK4 substeps per predict.
@@ -830,7 +889,7 @@ impl<M: PhysicalParameters, const N: usize, const NY: usize> Ukf<M, N, NY> {
     pub fn n_gated(&self) -> usize {
         self.n_gated
     }
-    /// Number of updates whose mean was projected onto a triangle inequality.
+    /// Number of updates whose mean was projected onto a constraint.
     pub fn n_projected(&self) -> usize {
         self.n_projected
     }
@@ -848,7 +907,7 @@ impl<M: PhysicalParameters, const N: usize, const NY: usize> Ukf<M, N, NY> {
     }
     /// The consistency monitor's verdict on its window.
     pub fn consistency(&self) -> Consistency {
-        self.monitor.verdict(NY, self.gate.map(|g| g.0))
+        self.monitor.verdict(self.ny, self.gate.map(|g| g.0))
     }
     /// The consistency monitor's window length.
     pub fn nis_window(&self) -> usize {
@@ -856,31 +915,47 @@ impl<M: PhysicalParameters, const N: usize, const NY: usize> Ukf<M, N, NY> {
     }
 }
 
-/// The covariance of `η = log θ` whose log-normal `θ` has covariance `P_θ`
-/// about the median `θ₀`: `P_η,ij = log(1 + P_θ,ij / (θ₀,i θ₀,j))`.
+/// The covariance of the filter's parameter coordinates `η` whose `θ` has
+/// covariance `P_θ` about `θ₀`. Between two log parameters the log-normal
+/// match about the median `θ₀`: `P_η,ij = log(1 + P_θ,ij / (θ₀,i θ₀,j))`;
+/// between a log and a plain parameter the delta method `P_θ,ij / θ₀,i`;
+/// between plain parameters `P_θ,ij`.
 ///
-/// The delta method (`P_θ,ij / (θ₀,i θ₀,j)`) is its first-order term and
-/// agrees for narrow priors, but it maps a wide one (σ = 30 kg about 12 kg) to
-/// a log spread of 2.5, whose sigma points are bodies of 5 g and 33 t; the
-/// log-normal map gives 1.4 and keeps the first predict well posed even for
+/// The delta method (`P_θ,ij / (θ₀,i θ₀,j)`) is the log-normal map's first-order
+/// term and agrees for narrow priors, but it maps a wide one (σ = 30 kg about
+/// 12 kg) to a log spread of 2.5, whose sigma points are bodies of 5 g and 33 t;
+/// the log-normal map gives 1.4 and keeps the first predict well posed even for
 /// σ = 1000 θ₀.
-fn log_normal_prior(theta0: &[f64], p_theta: &DMatrix<f64>) -> Result<DMatrix<f64>> {
+fn log_normal_prior<M: Model>(
+    model: &M,
+    theta0: &[f64],
+    p_theta: &DMatrix<f64>,
+) -> Result<DMatrix<f64>> {
     let np = theta0.len();
     let mut p_eta = DMatrix::zeros(np, np);
     for i in 0..np {
         for k in 0..np {
-            let c = p_theta[(i, k)] / (theta0[i] * theta0[k]);
-            if c <= -1.0 {
-                return Err(FimError::value(
-                    format!("P_theta0[{i}, {k}]"),
-                    format!(
-                        "a covariance above -theta0[{i}] * theta0[{k}] = {} (a log-normal prior)",
-                        -theta0[i] * theta0[k]
-                    ),
-                    p_theta[(i, k)],
-                ));
-            }
-            p_eta[(i, k)] = c.ln_1p();
+            let pik = p_theta[(i, k)];
+            p_eta[(i, k)] = match (model.is_positive(i), model.is_positive(k)) {
+                (true, true) => {
+                    let c = pik / (theta0[i] * theta0[k]);
+                    if c <= -1.0 {
+                        return Err(FimError::value(
+                            format!("P_theta0[{i}, {k}]"),
+                            format!(
+                                "a covariance above -theta0[{i}] * theta0[{k}] = {} \
+                                 (a log-normal prior)",
+                                -theta0[i] * theta0[k]
+                            ),
+                            pik,
+                        ));
+                    }
+                    c.ln_1p()
+                }
+                (true, false) => pik / theta0[i],
+                (false, true) => pik / theta0[k],
+                (false, false) => pik,
+            };
         }
     }
     if p_eta.clone().cholesky().is_none() {

@@ -11,11 +11,13 @@ pub mod quaternion;
 pub mod rigid_body6;
 pub mod scalar;
 pub mod tape;
+pub mod tape_model;
 
 use crate::error::{check_finite, check_len, FimError, Result};
 
 pub use planar3::Planar3;
 pub use rigid_body6::{ForceFrame, RigidBody6};
+pub use tape_model::TapeModel;
 
 /// Implements the const-generic kernels of [`Model`] for a model whose dual
 /// dimensions are `nx − |CYCLIC| + nu + nθ = $d` and `nθ = $p`.
@@ -71,8 +73,75 @@ macro_rules! dual_kernels {
 }
 pub(crate) use dual_kernels;
 
-/// Largest state, input or parameter dimension of any model (stack buffers).
-pub const MAXN: usize = 16;
+/// Implements the description methods of [`Model`] from constants (the
+/// built-in models).
+macro_rules! static_description {
+    (
+        name: $name:literal,
+        states: [$($s:literal),* $(,)?],
+        inputs: [$($i:literal),* $(,)?],
+        params: [$($p:literal),* $(,)?],
+        measured: [$($m:literal),* $(,)?],
+        quaternion: $q:expr,
+        angles: [$($a:literal),* $(,)?],
+        positions: [$($r:literal),* $(,)?],
+        cyclic: [$($c:literal),* $(,)?] $(,)?
+    ) => {
+        #[inline(always)]
+        fn nx(&self) -> usize {
+            [$($s),*].len()
+        }
+        #[inline(always)]
+        fn nu(&self) -> usize {
+            [$($i),*].len()
+        }
+        #[inline(always)]
+        fn np(&self) -> usize {
+            [$($p),*].len()
+        }
+        fn name(&self) -> &str {
+            $name
+        }
+        fn state_name(&self, i: usize) -> &str {
+            [$($s),*][i]
+        }
+        fn input_name(&self, j: usize) -> &str {
+            [$($i),*][j]
+        }
+        fn param_name(&self, l: usize) -> &str {
+            [$($p),*][l]
+        }
+        #[inline(always)]
+        fn measured(&self) -> &[usize] {
+            &[$($m),*]
+        }
+        #[inline(always)]
+        fn quaternion(&self) -> Option<usize> {
+            $q
+        }
+        #[inline(always)]
+        fn angles(&self) -> &[usize] {
+            &[$($a),*]
+        }
+        #[inline(always)]
+        fn positions(&self) -> &[usize] {
+            &[$($r),*]
+        }
+        #[inline(always)]
+        fn cyclic(&self) -> &[usize] {
+            &[$($c),*]
+        }
+    };
+}
+pub(crate) use static_description;
+
+/// Largest state or input dimension of any model (stack buffers).
+pub const MAXN: usize = 32;
+/// Largest parameter dimension of any model.
+pub const MAXP: usize = 16;
+/// Largest number of seeded derivative directions of one interval,
+/// `nx − |cyclic| + nu + nθ`.
+pub const MAXD: usize = 64;
 
 pub use scalar::Scalar;
 
@@ -82,30 +151,49 @@ pub use scalar::Scalar;
 /// rejected. The differentiated maps (`f`, `rollout`) use the state as given.
 pub const QUATERNION_TOLERANCE: f64 = 1e-3;
 
-/// A rigid-body dynamics model with uncertain parameters `θ`.
+/// A dynamics model with uncertain parameters `θ`.
+///
+/// The dimensions and the description are run-time values (a model read from a
+/// casadi expression has them); the built-in models return constants, which
+/// the compiler folds into their monomorphized kernels.
 pub trait Model: Clone + Send + Sync + 'static {
-    /// State dimension.
-    const NX: usize;
-    /// Input dimension.
-    const NU: usize;
-    /// Parameter dimension.
-    const NP: usize;
+    /// State dimension (at most [`MAXN`]).
+    fn nx(&self) -> usize;
+    /// Input dimension (at most [`MAXN`]).
+    fn nu(&self) -> usize;
+    /// Parameter dimension (at most [`MAXP`]).
+    fn np(&self) -> usize;
     /// Model name as exposed to Python.
-    const NAME: &'static str;
-    const STATE_NAMES: &'static [&'static str];
-    const INPUT_NAMES: &'static [&'static str];
-    const PARAM_NAMES: &'static [&'static str];
+    fn name(&self) -> &str;
+    /// Name of state `i`.
+    fn state_name(&self, i: usize) -> &str;
+    /// Name of input `j`.
+    fn input_name(&self, j: usize) -> &str;
+    /// Name of parameter `l`.
+    fn param_name(&self, l: usize) -> &str;
     /// Indices of the states that are measured (the velocities).
-    const MEASURED: &'static [usize];
+    fn measured(&self) -> &[usize];
     /// Index of the first of four quaternion components `(x, y, z, w)`, if any.
-    const QUATERNION: Option<usize>;
+    fn quaternion(&self) -> Option<usize>;
     /// States that are angles, whose error wraps at ±π (e.g. a planar heading).
-    const ANGLES: &'static [usize];
+    fn angles(&self) -> &[usize];
     /// The position states (the ones keep-out spheres act on), in axis order.
-    const POSITIONS: &'static [usize];
+    fn positions(&self) -> &[usize];
     /// States that `f` does not depend on (positions of a free flyer): their
     /// columns of `A_k` are unit vectors, so the rollout does not seed them.
-    const CYCLIC: &'static [usize];
+    fn cyclic(&self) -> &[usize];
+    /// Whether parameter `l` must be strictly positive (a mass, a length, an
+    /// inertia: estimated in log coordinates). All of them by default.
+    fn is_positive(&self, _l: usize) -> bool {
+        true
+    }
+    /// Whether the derivative sparsity must be taken as dense. Generic-point
+    /// probing finds the structural pattern of an analytic `f` exactly; a model
+    /// whose `f` selects between branches (`min`, `max`, comparisons) may have
+    /// derivatives that vanish at the probe and not elsewhere, so it says so.
+    fn dense_pattern(&self) -> bool {
+        false
+    }
 
     /// Continuous dynamics `ẋ = f(x, u, θ)`.
     fn f<T: Scalar>(&self, x: &[T], u: &[T], theta: &[T], xdot: &mut [T]);
@@ -166,20 +254,20 @@ pub trait Model: Clone + Send + Sync + 'static {
     }
 
     /// Indices of the non-measured (pose) states, in order.
-    fn pose_indices() -> Vec<usize> {
-        (0..Self::NX)
-            .filter(|i| !Self::MEASURED.contains(i))
+    fn pose_indices(&self) -> Vec<usize> {
+        (0..self.nx())
+            .filter(|i| !self.measured().contains(i))
             .collect()
     }
 
-    /// Validate parameters: finite and strictly positive (mass, inertias).
-    fn check_theta(theta: &[f64]) -> Result<()> {
-        check_len("theta", theta, Self::NP)?;
+    /// Validate parameters: finite, and strictly positive where the model says so.
+    fn check_theta(&self, theta: &[f64]) -> Result<()> {
+        check_len("theta", theta, self.np())?;
         check_finite("theta", theta)?;
         for (i, &t) in theta.iter().enumerate() {
-            if t <= 0.0 {
+            if t <= 0.0 && self.is_positive(i) {
                 return Err(FimError::value(
-                    format!("theta[{i}] ({})", Self::PARAM_NAMES[i]),
+                    format!("theta[{i}] ({})", self.param_name(i)),
                     "a strictly positive value",
                     t,
                 ));
@@ -189,16 +277,16 @@ pub trait Model: Clone + Send + Sync + 'static {
     }
 
     /// Validate an input vector.
-    fn check_input(what: &str, u: &[f64]) -> Result<()> {
-        check_len(what, u, Self::NU)?;
+    fn check_input(&self, what: &str, u: &[f64]) -> Result<()> {
+        check_len(what, u, self.nu())?;
         check_finite(what, u)
     }
 
     /// Validate a state: length, finite, quaternion within tolerance of unit norm.
-    fn check_state(what: &str, x: &[f64]) -> Result<()> {
-        check_len(what, x, Self::NX)?;
+    fn check_state(&self, what: &str, x: &[f64]) -> Result<()> {
+        check_len(what, x, self.nx())?;
         check_finite(what, x)?;
-        if let Some(iq) = Self::QUATERNION {
+        if let Some(iq) = self.quaternion() {
             let n = quaternion::norm(&x[iq..iq + 4]);
             if (n - 1.0).abs() > QUATERNION_TOLERANCE {
                 return Err(FimError::value(
@@ -212,8 +300,8 @@ pub trait Model: Clone + Send + Sync + 'static {
     }
 
     /// Re-normalize the quaternion of a state in place (no-op without one).
-    fn normalize(x: &mut [f64]) {
-        if let Some(iq) = Self::QUATERNION {
+    fn normalize(&self, x: &mut [f64]) {
+        if let Some(iq) = self.quaternion() {
             let n = quaternion::norm(&x[iq..iq + 4]);
             x[iq..iq + 4].iter_mut().for_each(|a| *a /= n);
         }

@@ -10,19 +10,17 @@ use super::{Model, Scalar};
 pub struct Planar3;
 
 impl Model for Planar3 {
-    const NX: usize = 6;
-    const NU: usize = 3;
-    const NP: usize = 2;
-    const NAME: &'static str = "Planar3";
-    const STATE_NAMES: &'static [&'static str] = &["px", "py", "psi", "vx", "vy", "wz"];
-    const INPUT_NAMES: &'static [&'static str] = &["Fx", "Fy", "tz"];
-    const PARAM_NAMES: &'static [&'static str] = &["m", "Izz"];
-    const MEASURED: &'static [usize] = &[3, 4, 5];
-    const QUATERNION: Option<usize> = None;
-
-    const CYCLIC: &'static [usize] = &[0, 1, 2];
-    const ANGLES: &'static [usize] = &[2];
-    const POSITIONS: &'static [usize] = &[0, 1];
+    super::static_description! {
+        name: "Planar3",
+        states: ["px", "py", "psi", "vx", "vy", "wz"],
+        inputs: ["Fx", "Fy", "tz"],
+        params: ["m", "Izz"],
+        measured: [3, 4, 5],
+        quaternion: None,
+        angles: [2],
+        positions: [0, 1],
+        cyclic: [0, 1, 2],
+    }
 
     super::dual_kernels!(8, 2);
 

@@ -38,21 +38,17 @@ impl Default for RigidBody6 {
 }
 
 impl Model for RigidBody6 {
-    const NX: usize = 13;
-    const NU: usize = 6;
-    const NP: usize = 4;
-    const NAME: &'static str = "RigidBody6";
-    const STATE_NAMES: &'static [&'static str] = &[
-        "rx", "ry", "rz", "qx", "qy", "qz", "qw", "vx", "vy", "vz", "wx", "wy", "wz",
-    ];
-    const INPUT_NAMES: &'static [&'static str] = &["Fx", "Fy", "Fz", "tx", "ty", "tz"];
-    const PARAM_NAMES: &'static [&'static str] = &["m", "Ixx", "Iyy", "Izz"];
-    const MEASURED: &'static [usize] = &[7, 8, 9, 10, 11, 12];
-    const QUATERNION: Option<usize> = Some(3);
-
-    const CYCLIC: &'static [usize] = &[0, 1, 2];
-    const ANGLES: &'static [usize] = &[];
-    const POSITIONS: &'static [usize] = &[0, 1, 2];
+    super::static_description! {
+        name: "RigidBody6",
+        states: ["rx", "ry", "rz", "qx", "qy", "qz", "qw", "vx", "vy", "vz", "wx", "wy", "wz"],
+        inputs: ["Fx", "Fy", "Fz", "tx", "ty", "tz"],
+        params: ["m", "Ixx", "Iyy", "Izz"],
+        measured: [7, 8, 9, 10, 11, 12],
+        quaternion: Some(3),
+        angles: [],
+        positions: [0, 1, 2],
+        cyclic: [0, 1, 2],
+    }
 
     super::dual_kernels!(20, 4);
 

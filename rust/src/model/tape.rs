@@ -380,6 +380,41 @@ impl Tape {
         self.instr.is_empty()
     }
 
+    /// Which entries of each argument reach an output (structurally).
+    pub fn used_inputs(&self) -> [Vec<bool>; 3] {
+        let mut live = vec![false; self.instr.len()];
+        self.outputs.iter().flatten().for_each(|&s| live[s] = true);
+        let mut used = self.sizes.map(|n| vec![false; n]);
+        for i in (0..self.instr.len()).rev() {
+            if !live[i] {
+                continue;
+            }
+            match self.instr[i] {
+                Instr::Const(_) => {}
+                Instr::Input { arg, nz } => used[arg][nz] = true,
+                Instr::Unary(_, a) => live[a] = true,
+                Instr::Binary(_, a, b) => {
+                    live[a] = true;
+                    live[b] = true;
+                }
+            }
+        }
+        used
+    }
+
+    /// Whether the tape selects between branches (`fmin`, `fmax`, comparisons,
+    /// `if_else`): its derivatives may then vanish at a point and not nearby.
+    pub fn has_branches(&self) -> bool {
+        use Binary::*;
+        self.instr.iter().any(|i| match i {
+            Instr::Binary(op, _, _) => {
+                matches!(op, Fmin | Fmax | IfElseZero | Lt | Le | Eq | Ne | And | Or)
+            }
+            Instr::Unary(op, _) => matches!(op, Unary::Not),
+            _ => false,
+        })
+    }
+
     /// Forward sweep: every slot's value into `work` (cleared first).
     pub fn forward<T: Scalar>(&self, args: [&[T]; 3], work: &mut Vec<T>) {
         work.resize(self.instr.len(), T::zero());

@@ -20,6 +20,7 @@ fn _core(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add("QUATERNION_TOLERANCE", crate::model::QUATERNION_TOLERANCE)?;
     m.add_class::<models::PyRigidBody6>()?;
     m.add_class::<models::PyPlanar3>()?;
+    m.add_class::<models::PyTapeModel>()?;
     m.add_class::<models::PyRollout>()?;
     m.add_function(wrap_pyfunction!(fisher::fisher_information, m)?)?;
     m.add_function(wrap_pyfunction!(fisher::info_cost, m)?)?;

@@ -1,8 +1,10 @@
 //! Python classes for the models and their rollouts.
 
 use super::convert::{array, read, vector, FimrsError, IntoPyResult, Substeps};
+use super::tape::PyTape;
 use crate::integrate;
-use crate::model::{ForceFrame, Model, Planar3, RigidBody6};
+use crate::model::tape_model::Description;
+use crate::model::{ForceFrame, Model, Planar3, RigidBody6, TapeModel};
 use crate::sensitivity::{propagate, Rollout};
 use crate::ukf::PhysicalParameters;
 use numpy::PyArrayDyn;
@@ -10,10 +12,11 @@ use pyo3::prelude::*;
 use pyo3::types::PyTuple;
 
 /// A concrete model behind the Python classes.
-#[derive(Clone, Copy, Debug)]
+#[derive(Clone, Debug)]
 pub enum AnyModel {
     RigidBody6(RigidBody6),
     Planar3(Planar3),
+    Tape(TapeModel),
 }
 
 /// Run `$body` with `$m` bound to the concrete model and `$M` to its type.
@@ -31,6 +34,11 @@ macro_rules! dispatch {
                 type $M = $crate::model::Planar3;
                 $body
             }
+            $crate::python::models::AnyModel::Tape($m) => {
+                #[allow(dead_code)]
+                type $M = $crate::model::TapeModel;
+                $body
+            }
         }
     };
 }
@@ -46,22 +54,26 @@ impl AnyModel {
         if let Ok(m) = obj.cast::<PyPlanar3>() {
             return Ok(AnyModel::Planar3(m.get().0));
         }
+        if let Ok(m) = obj.cast::<PyTapeModel>() {
+            return Ok(AnyModel::Tape(m.get().model.clone()));
+        }
         let ty = obj
             .get_type()
             .name()
             .map(|n| n.to_string())
             .unwrap_or_default();
         Err(FimrsError::new_err(format!(
-            "model: expected fimrs.RigidBody6 or fimrs.Planar3, got {ty}"
+            "model: expected a fimrs model (fimrs.RigidBody6, fimrs.Planar3, \
+             fimrs.CasadiModel or another fimrs._core.TapeModel), got {ty}"
         )))
     }
 
     pub fn dims(&self) -> (usize, usize, usize) {
-        dispatch!(self, |_m: M| (M::NX, M::NU, M::NP))
+        dispatch!(self, |m: M| (m.nx(), m.nu(), m.np()))
     }
 
-    pub fn measured(&self) -> &'static [usize] {
-        dispatch!(self, |_m: M| M::MEASURED)
+    pub fn measured(&self) -> &[usize] {
+        dispatch!(self, |m: M| m.measured())
     }
 }
 
@@ -149,84 +161,94 @@ impl PyRollout {
     }
 }
 
-/// Shared methods of the model classes (the same signatures on each).
+/// Shared methods of the model classes (the same signatures on each); `$m` is
+/// the field holding the Rust model.
 macro_rules! model_methods {
-    ($py_ty:ident, $variant:ident) => {
+    ($py_ty:ident, $m:tt) => {
         #[pymethods]
         impl $py_ty {
             /// State dimension.
             #[getter]
             fn nx(&self) -> usize {
-                <$variant as Model>::NX
+                self.$m.nx()
             }
             /// Input dimension.
             #[getter]
             fn nu(&self) -> usize {
-                <$variant as Model>::NU
+                self.$m.nu()
             }
             /// Parameter dimension.
             #[getter]
             fn ntheta(&self) -> usize {
-                <$variant as Model>::NP
+                self.$m.np()
             }
             #[getter]
-            fn state_names(&self) -> Vec<&'static str> {
-                <$variant as Model>::STATE_NAMES.to_vec()
+            fn state_names(&self) -> Vec<String> {
+                (0..self.$m.nx())
+                    .map(|i| self.$m.state_name(i).to_string())
+                    .collect()
             }
             #[getter]
-            fn input_names(&self) -> Vec<&'static str> {
-                <$variant as Model>::INPUT_NAMES.to_vec()
+            fn input_names(&self) -> Vec<String> {
+                (0..self.$m.nu())
+                    .map(|i| self.$m.input_name(i).to_string())
+                    .collect()
             }
             #[getter]
-            fn param_names(&self) -> Vec<&'static str> {
-                <$variant as Model>::PARAM_NAMES.to_vec()
+            fn param_names(&self) -> Vec<String> {
+                (0..self.$m.np())
+                    .map(|i| self.$m.param_name(i).to_string())
+                    .collect()
             }
             /// Indices of the measured (velocity) states: the rows of `C`.
             #[getter]
             fn measured(&self) -> Vec<usize> {
-                <$variant as Model>::MEASURED.to_vec()
+                self.$m.measured().to_vec()
             }
             /// Indices of the pose (non-measured) states.
             #[getter]
             fn pose_indices(&self) -> Vec<usize> {
-                <$variant as Model>::pose_indices()
+                self.$m.pose_indices()
             }
             /// Index of the first of the four components ``(x, y, z, w)`` of the
             /// state's unit quaternion, or None.
             #[getter]
             fn quaternion(&self) -> Option<usize> {
-                <$variant as Model>::QUATERNION
+                self.$m.quaternion()
             }
             /// Indices of the states that are angles (their error wraps at ±π).
             #[getter]
             fn angles(&self) -> Vec<usize> {
-                <$variant as Model>::ANGLES.to_vec()
+                self.$m.angles().to_vec()
             }
             /// Indices of the position states (keep-out spheres act on them).
             #[getter]
             fn positions(&self) -> Vec<usize> {
-                <$variant as Model>::POSITIONS.to_vec()
+                self.$m.positions().to_vec()
             }
             /// Indices of the parameters that must be positive (estimated in log
             /// coordinates): all of them for masses and inertias.
             #[getter]
             fn positive(&self) -> Vec<usize> {
-                (0..<$variant as Model>::NP).collect()
+                (0..self.$m.np())
+                    .filter(|&i| self.$m.is_positive(i))
+                    .collect()
             }
             /// Linear physical constraints ``a @ theta >= 0`` beyond positivity, as
             /// ``(name, a)`` pairs (the triangle inequalities of principal inertias).
             #[getter]
-            fn constraints(&self) -> Vec<(&'static str, Vec<f64>)> {
-                <$variant as PhysicalParameters>::CONSTRAINT_NAMES
-                    .iter()
-                    .zip(<$variant as PhysicalParameters>::CONSTRAINTS)
-                    .map(|(n, a)| (*n, a.to_vec()))
+            fn constraints(&self) -> Vec<(String, Vec<f64>)> {
+                (0..self.$m.n_constraints())
+                    .map(|k| {
+                        let (n, a) = self.$m.constraint(k);
+                        (n.to_string(), a.to_vec())
+                    })
                     .collect()
             }
-            /// The model's name (``"RigidBody6"``, ``"Planar3"``).
+            /// The model's name (``"RigidBody6"``, ``"Planar3"``, a user model's).
             #[getter]
-            fn name(&self) -> &'static str {
-                <$variant as Model>::NAME
+            fn name(&self) -> String {
+                self.$m.name().to_string()
             }
 
             /// Continuous dynamics `f(x, u, θ)`, shape `(nx,)`.
@@ -237,26 +259,28 @@ macro_rules! model_methods {
                 u: &Bound<'py, PyAny>,
                 theta: &Bound<'py, PyAny>,
             ) -> PyResult<Bound<'py, PyArrayDyn<f64>>> {
-                type M = $variant;
-                let x = vector(x, "x", M::NX)?;
-                let u = vector(u, "u", M::NU)?;
-                let th = vector(theta, "theta", M::NP)?;
-                M::check_state("x", &x).py()?;
-                M::check_theta(&th).py()?;
-                let mut out = vec![0.0; M::NX];
-                self.0.f(&x, &u, &th, &mut out);
+                let m = &self.$m;
+                let x = vector(x, "x", m.nx())?;
+                let u = vector(u, "u", m.nu())?;
+                let th = vector(theta, "theta", m.np())?;
+                m.check_state("x", &x).py()?;
+                m.check_input("u", &u).py()?;
+                m.check_theta(&th).py()?;
+                let mut out = vec![0.0; m.nx()];
+                m.f(&x, &u, &th, &mut out);
                 if let Some(i) = out.iter().position(|v| !v.is_finite()) {
                     return Err(crate::error::FimError::numerical(
                         "f",
                         format!(
-                            "xdot[{i}] ({}) is {}: rates or inputs far beyond the model's scale",
-                            M::STATE_NAMES[i],
-                            out[i]
+                            "xdot[{i}] ({}) is {}: {}",
+                            m.state_name(i),
+                            out[i],
+                            crate::integrate::non_finite_hint(out[i])
                         ),
                     ))
                     .py();
                 }
-                Ok(array(py, out, &[M::NX]))
+                Ok(array(py, out, &[m.nx()]))
             }
 
             /// One RK4 interval of length ``dt`` for simulation.
@@ -289,13 +313,12 @@ macro_rules! model_methods {
                 substeps: Substeps,
                 renormalize: bool,
             ) -> PyResult<Bound<'py, PyArrayDyn<f64>>> {
-                type M = $variant;
-                let x = vector(x, "x", M::NX)?;
-                let u = vector(u, "u", M::NU)?;
-                let th = vector(theta, "theta", M::NP)?;
-                let out =
-                    integrate::step(&self.0, &x, &u, &th, dt, substeps.0, renormalize).py()?;
-                Ok(array(py, out, &[M::NX]))
+                let m = &self.$m;
+                let x = vector(x, "x", m.nx())?;
+                let u = vector(u, "u", m.nu())?;
+                let th = vector(theta, "theta", m.np())?;
+                let out = integrate::step(m, &x, &u, &th, dt, substeps.0, renormalize).py()?;
+                Ok(array(py, out, &[m.nx()]))
             }
 
             /// Plain RK4 propagation over a horizon: states `(N+1, nx)`.
@@ -311,15 +334,15 @@ macro_rules! model_methods {
                 dt: f64,
                 substeps: Substeps,
             ) -> PyResult<Bound<'py, PyArrayDyn<f64>>> {
-                type M = $variant;
-                let x0 = vector(x0, "x0", M::NX)?;
-                let (u, shape) = read(U, "U", &[None, Some(M::NU)])?;
-                let th = vector(theta, "theta", M::NP)?;
-                let m = self.0;
+                let m = self.$m.clone();
+                let x0 = vector(x0, "x0", m.nx())?;
+                let (u, shape) = read(U, "U", &[None, Some(m.nu())])?;
+                let th = vector(theta, "theta", m.np())?;
+                let nx = m.nx();
                 let x = py
                     .detach(|| propagate(&m, &x0, &u, &th, dt, substeps.0))
                     .py()?;
-                Ok(array(py, x, &[shape[0] + 1, M::NX]))
+                Ok(array(py, x, &[shape[0] + 1, nx]))
             }
 
             /// Rollout with the exact derivatives of the discrete RK4 map.
@@ -355,16 +378,31 @@ macro_rules! model_methods {
                 dt: f64,
                 substeps: Substeps,
             ) -> PyResult<PyRollout> {
-                type M = $variant;
-                let x0 = vector(x0, "x0", M::NX)?;
-                let (u, _) = read(U, "U", &[None, Some(M::NU)])?;
-                let th = vector(theta, "theta", M::NP)?;
-                let m = self.0;
+                let m = self.$m.clone();
+                let x0 = vector(x0, "x0", m.nx())?;
+                let (u, _) = read(U, "U", &[None, Some(m.nu())])?;
+                let th = vector(theta, "theta", m.np())?;
                 let r = py.detach(|| m.rollout(&x0, &u, &th, dt, substeps.0)).py()?;
-                Ok(PyRollout::new(py, r, AnyModel::$variant(m), dt, substeps.0))
+                Ok(PyRollout::new(py, r, m.into(), dt, substeps.0))
             }
         }
     };
+}
+
+impl From<RigidBody6> for AnyModel {
+    fn from(m: RigidBody6) -> Self {
+        AnyModel::RigidBody6(m)
+    }
+}
+impl From<Planar3> for AnyModel {
+    fn from(m: Planar3) -> Self {
+        AnyModel::Planar3(m)
+    }
+}
+impl From<TapeModel> for AnyModel {
+    fn from(m: TapeModel) -> Self {
+        AnyModel::Tape(m)
+    }
 }
 
 /// The paper's 6DoF free flyer: state `[r, q(x,y,z,w), v, ω]`, input `[F, τ]`,
@@ -420,7 +458,7 @@ impl PyRigidBody6 {
         PyTuple::new(py, [slf.get_type().into_any(), args.into_any()])
     }
 }
-model_methods!(PyRigidBody6, RigidBody6);
+model_methods!(PyRigidBody6, 0);
 
 /// The paper's 3DoF planar free flyer: state `[px, py, ψ, vx, vy, ωz]`, input
 /// `[Fx, Fy, τz]`, parameters `[m, Izz]`.
@@ -451,4 +489,138 @@ impl PyPlanar3 {
         )
     }
 }
-model_methods!(PyPlanar3, Planar3);
+model_methods!(PyPlanar3, 0);
+
+/// A model whose dynamics ``xdot = f(x, u, theta)`` are a :class:`Tape` (read
+/// from a casadi expression), run by the same Rust kernels as the built-in
+/// models: ``f``, ``step``, ``propagate``, ``rollout`` (exact derivatives),
+/// ``fisher_information``, ``info_cost`` (exact adjoint gradient: the tape's
+/// reverse sweep), ``info_gauss_newton``, the :class:`UKF` and the NMPC.
+///
+/// :class:`fimrs.CasadiModel` builds one from casadi symbols; this class takes
+/// a tape that is already built.
+///
+/// Parameters
+/// ----------
+/// tape : Tape
+///     Sizes ``(nx, nu, ntheta)`` and ``nx`` outputs.
+/// measured : sequence of int
+///     Indices of the measured states (the velocities: one linear velocity per
+///     position axis first, then the angular ones).
+/// quaternion : int or None
+///     First of four consecutive states ``(x, y, z, w)`` of a unit quaternion.
+/// angles : sequence of int
+///     States whose error wraps at ±π.
+/// positions : sequence of int
+///     The position states (keep-out spheres act on them), in axis order.
+/// positive : sequence of int or None
+///     The parameters that must be positive (estimated in log coordinates);
+///     None: all of them.
+/// constraints : sequence of (str, sequence of float)
+///     Linear physical constraints ``a @ theta >= 0`` beyond positivity.
+/// name : str
+/// state_names, input_names, param_names : sequence of str or None
+///     Default ``x0, x1, ...``, ``u0, ...``, ``theta0, ...``.
+///
+/// Notes
+/// -----
+/// Limits: ``nx <= 32``, ``nu <= 32``, ``ntheta <= 16``, and ``nx`` less the
+/// states ``f`` does not depend on, plus ``nu + ntheta``, at most 64 (32 without
+/// ``ntheta`` for the Gauss-Newton curvature).
+#[pyclass(name = "TapeModel", module = "fimrs._core", frozen, subclass)]
+pub struct PyTapeModel {
+    pub model: TapeModel,
+    tape: Py<PyTape>,
+}
+
+fn default_names(given: Option<Vec<String>>, prefix: &str, n: usize) -> Vec<String> {
+    given.unwrap_or_else(|| (0..n).map(|i| format!("{prefix}{i}")).collect())
+}
+
+#[pymethods]
+impl PyTapeModel {
+    #[new]
+    #[pyo3(signature = (
+        tape, measured, quaternion=None, angles=Vec::new(), positions=Vec::new(), positive=None,
+        constraints=Vec::new(), name="TapeModel".to_string(), state_names=None, input_names=None,
+        param_names=None
+    ))]
+    #[allow(clippy::too_many_arguments)]
+    fn py_new(
+        tape: Bound<'_, PyTape>,
+        measured: Vec<usize>,
+        quaternion: Option<usize>,
+        angles: Vec<usize>,
+        positions: Vec<usize>,
+        positive: Option<Vec<usize>>,
+        constraints: Vec<(String, Vec<f64>)>,
+        name: String,
+        state_names: Option<Vec<String>>,
+        input_names: Option<Vec<String>>,
+        param_names: Option<Vec<String>>,
+    ) -> PyResult<Self> {
+        let t = tape.get().tape.clone();
+        let [nx, nu, np] = t.sizes();
+        let desc = Description {
+            name,
+            state_names: default_names(state_names, "x", nx),
+            input_names: default_names(input_names, "u", nu),
+            param_names: default_names(param_names, "theta", np),
+            measured,
+            quaternion,
+            angles,
+            positions,
+            positive: positive.unwrap_or_else(|| (0..np).collect()),
+            constraints,
+        };
+        Ok(Self {
+            model: TapeModel::new(t, desc).py()?,
+            tape: tape.unbind(),
+        })
+    }
+
+    /// The tape of ``f``.
+    #[getter]
+    fn tape(&self, py: Python<'_>) -> Py<PyTape> {
+        self.tape.clone_ref(py)
+    }
+
+    /// States ``f`` does not depend on (their columns of ``A`` are unit vectors).
+    #[getter]
+    fn cyclic(&self) -> Vec<usize> {
+        self.model.cyclic().to_vec()
+    }
+
+    fn __repr__(&self) -> String {
+        let m = &self.model;
+        format!(
+            "TapeModel(name={:?}, nx={}, nu={}, ntheta={})",
+            m.name(),
+            m.nx(),
+            m.nu(),
+            m.np()
+        )
+    }
+
+    /// Pickles as a plain ``TapeModel`` with the same tape and description.
+    fn __reduce__<'py>(&self, py: Python<'py>) -> PyResult<Bound<'py, PyTuple>> {
+        let d = self.model.description();
+        let args = (
+            self.tape.clone_ref(py),
+            d.measured.clone(),
+            d.quaternion,
+            d.angles.clone(),
+            d.positions.clone(),
+            d.positive.clone(),
+            d.constraints.clone(),
+            d.name.clone(),
+            d.state_names.clone(),
+            d.input_names.clone(),
+            d.param_names.clone(),
+        )
+            .into_pyobject(py)?;
+        let cls = py.get_type::<PyTapeModel>();
+        PyTuple::new(py, [cls.into_any(), args.into_any()])
+    }
+}
+model_methods!(PyTapeModel, model);

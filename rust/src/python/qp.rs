@@ -3,6 +3,7 @@
 
 use super::convert::{array, read, scalar_or_vector, square, vector, FimrsError, IntoPyResult};
 use super::models::AnyModel;
+use crate::model::Model;
 use crate::qp::{
     BlockData, Blocks, ErrorKind, Linearization, Objective, Patterns, QpData, QpSettings, QpStage,
     StageDims, StageOutcome,
@@ -471,10 +472,7 @@ impl PyQpStage {
         radii: Option<&Bound<'_, PyAny>>,
     ) -> PyResult<()> {
         let d = self.inner.dims();
-        let (kind, pos) = match AnyModel::from_py(model)? {
-            AnyModel::RigidBody6(_) => (ErrorKind::RigidBody6, vec![0, 1, 2]),
-            AnyModel::Planar3(_) => (ErrorKind::Planar3, vec![0, 1]),
-        };
+        let (kind, pos) = error_kind(&AnyModel::from_py(model)?)?;
         let (nx, ne) = kind.dims();
         let (centers, radii) = match (given(centers), given(radii)) {
             (Some(c), Some(r)) => (
@@ -681,4 +679,32 @@ impl PyQpStage {
             b.soft
         )
     }
+}
+
+/// The error-state maths of a model and its position indices: a model without
+/// a quaternion is its own error state (angles wrapped); one with the
+/// RigidBody6 layout uses the attitude tangent space.
+fn error_kind(any: &AnyModel) -> PyResult<(ErrorKind, Vec<usize>)> {
+    crate::dispatch!(any, |m: M| {
+        let pos = m.positions().to_vec();
+        match m.quaternion() {
+            None => Ok((
+                ErrorKind::Plain {
+                    nx: m.nx(),
+                    angles: m.angles().iter().map(|&i| 1u64 << i).sum(),
+                },
+                pos,
+            )),
+            Some(3)
+                if m.nx() == 13 && pos == [0, 1, 2] && m.measured() == [7, 8, 9, 10, 11, 12] =>
+            {
+                Ok((ErrorKind::RigidBody6, pos))
+            }
+            Some(q) => Err(FimrsError::new_err(format!(
+                "model: the Rust QP assembly supports models without a quaternion and the \
+                 RigidBody6 state layout [r, q, v, w]; got a quaternion at x[{q}] of {} states",
+                m.nx()
+            ))),
+        }
+    })
 }

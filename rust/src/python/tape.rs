@@ -24,7 +24,9 @@ use pyo3::prelude::*;
 ///     operation's name without ``OP_``.
 #[pyclass(name = "Tape", module = "fimrs._core", frozen)]
 pub struct PyTape {
-    tape: Tape,
+    pub tape: Tape,
+    /// The instructions as given (pickling rebuilds from them).
+    raw: Vec<Raw>,
 }
 
 type Raw = (String, Vec<usize>, Vec<usize>, f64);
@@ -54,16 +56,28 @@ impl PyTape {
         instructions: Vec<Raw>,
     ) -> PyResult<Self> {
         let raw: Vec<RawInstr> = instructions
-            .into_iter()
+            .iter()
             .map(|(op, inputs, outputs, constant)| RawInstr {
-                op,
-                inputs,
-                outputs,
-                constant,
+                op: op.clone(),
+                inputs: inputs.clone(),
+                outputs: outputs.clone(),
+                constant: *constant,
             })
             .collect();
         let tape = Tape::from_casadi([sizes.0, sizes.1, sizes.2], n_out, &raw).py()?;
-        Ok(Self { tape })
+        Ok(Self {
+            tape,
+            raw: instructions,
+        })
+    }
+
+    /// Pickles as its sizes and instruction list.
+    fn __reduce__<'py>(slf: &Bound<'py, Self>) -> PyResult<Bound<'py, pyo3::types::PyTuple>> {
+        let py = slf.py();
+        let me = slf.get();
+        let [a, b, c] = me.tape.sizes();
+        let args = ((a, b, c), me.tape.n_out(), me.raw.clone()).into_pyobject(py)?;
+        pyo3::types::PyTuple::new(py, [slf.get_type().into_any(), args.into_any()])
     }
 
     /// ``(nx, nu, ntheta)``.

@@ -3,22 +3,22 @@
 use super::convert::{array, read, square, vector, IntoPyResult, Substeps};
 use super::models::AnyModel;
 use crate::model::Model;
+use crate::model::TapeModel;
 use crate::model::MAXN;
 use crate::ukf::{
-    Consistency, History, Planar3Ukf, RigidBody6Ukf, UkfOptions, ALARM, DEFAULT_ALPHA,
+    Consistency, History, Planar3Ukf, RigidBody6Ukf, Ukf, UkfOptions, ALARM, DEFAULT_ALPHA,
     DEFAULT_GATE, DEFAULT_REACQUIRE, DEFAULT_WINDOW,
 };
 use numpy::{PyArray1, PyArrayDyn, PyArrayMethods};
 use pyo3::prelude::*;
 use pyo3::types::PyDict;
 
-/// The core filter behind a `fimrs.UKF`. Both variants stay inline: one is
-/// allocated per Python object and the hot path should not chase a pointer.
+/// The core filter behind a `fimrs.UKF`.
 #[derive(Clone)]
-#[allow(clippy::large_enum_variant)]
 enum AnyUkf {
     RigidBody6(RigidBody6Ukf),
     Planar3(Planar3Ukf),
+    Tape(Ukf<TapeModel>),
 }
 
 /// Run `$body` with `$f` bound to the concrete filter.
@@ -27,6 +27,7 @@ macro_rules! with_ukf {
         match $any {
             AnyUkf::RigidBody6($f) => $body,
             AnyUkf::Planar3($f) => $body,
+            AnyUkf::Tape($f) => $body,
         }
     };
 }
@@ -135,18 +136,21 @@ fn dims(any: &AnyModel) -> (usize, usize, usize, usize) {
 
 impl PyUkf {
     fn dims(&self) -> (usize, usize, usize, usize) {
-        match &self.inner {
-            AnyUkf::RigidBody6(_) => dims(&AnyModel::RigidBody6(Default::default())),
-            AnyUkf::Planar3(_) => dims(&AnyModel::Planar3(Default::default())),
-        }
+        with_ukf!(&self.inner, |f| (
+            f.model().nu(),
+            f.npose(),
+            f.ny(),
+            f.n() - f.ny()
+        ))
     }
 }
 
-fn matrix<'py, const R: usize, const C: usize>(
-    py: Python<'py>,
-    m: &nalgebra::SMatrix<f64, R, C>,
-) -> Bound<'py, PyArrayDyn<f64>> {
-    array(py, m.transpose().iter().copied().collect(), &[R, C])
+fn matrix<'py>(py: Python<'py>, m: &nalgebra::DMatrix<f64>) -> Bound<'py, PyArrayDyn<f64>> {
+    array(
+        py,
+        m.transpose().iter().copied().collect(),
+        &[m.nrows(), m.ncols()],
+    )
 }
 
 /// Read a length-`out.len()` float vector into `out`. Contiguous float64
@@ -237,6 +241,7 @@ impl PyUkf {
             AnyModel::Planar3(m) => {
                 AnyUkf::Planar3(Planar3Ukf::new(m, &theta0, &p_theta0, &r, &opts).py()?)
             }
+            AnyModel::Tape(m) => AnyUkf::Tape(Ukf::new(m, &theta0, &p_theta0, &r, &opts).py()?),
         };
         Ok(Self {
             inner,
@@ -592,10 +597,7 @@ impl PyUkf {
     }
 
     fn __repr__(&self) -> String {
-        let (name, theta) = match &self.inner {
-            AnyUkf::RigidBody6(f) => (crate::model::RigidBody6::NAME, f.theta()),
-            AnyUkf::Planar3(f) => (crate::model::Planar3::NAME, f.theta()),
-        };
+        let (name, theta) = with_ukf!(&self.inner, |f| (f.model().name().to_string(), f.theta()));
         format!("UKF(model={name}, theta={theta:?})")
     }
 }

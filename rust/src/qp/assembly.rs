@@ -6,8 +6,8 @@
 //! uses 12 values `[δr, δϑ, δv, δω]` with the attitude perturbed on the
 //! right, `δq = G(q) δϑ`, `G(q) = ½ L(q)[:, :3]`; its error to the goal is
 //! `[r − r_g, s·vec(q_g* ⊗ q), v − v_g, ω − ω_g]` with the sign `s` that makes
-//! the scalar part non-negative. Planar3 is its own error state, with the
-//! heading error wrapped to `(−π, π]`.
+//! the scalar part non-negative. A model without a quaternion (Planar3) is its
+//! own error state, with the errors of its angle states wrapped to `(−π, π]`.
 
 use super::data::{BlockData, QpData, StageDims};
 use crate::error::{FimError, Result};
@@ -17,8 +17,9 @@ use crate::error::{FimError, Result};
 pub enum ErrorKind {
     /// 13 states, 12 error states, attitude quaternion at `3..7`.
     RigidBody6,
-    /// 6 states, its own error state, heading at `2`.
-    Planar3,
+    /// Its own error state (`nx` states, e.g. Planar3), with the states in
+    /// the bit mask `angles` wrapped to `(−π, π]`.
+    Plain { nx: usize, angles: u64 },
 }
 
 impl ErrorKind {
@@ -26,7 +27,7 @@ impl ErrorKind {
     pub fn dims(self) -> (usize, usize) {
         match self {
             ErrorKind::RigidBody6 => (13, 12),
-            ErrorKind::Planar3 => (6, 6),
+            ErrorKind::Plain { nx, .. } => (nx, nx),
         }
     }
 }
@@ -194,9 +195,13 @@ fn error(kind: ErrorKind, x: &[f64], goal: &[f64], e: &mut [f64], jac: &mut [f64
     jac.fill(0.0);
     (0..ne).for_each(|i| jac[i * ne + i] = 1.0);
     match kind {
-        ErrorKind::Planar3 => {
-            (0..6).for_each(|i| e[i] = x[i] - goal[i]);
-            e[2] = e[2].sin().atan2(e[2].cos());
+        ErrorKind::Plain { nx, angles } => {
+            for i in 0..nx {
+                e[i] = x[i] - goal[i];
+                if angles >> i & 1 == 1 {
+                    e[i] = e[i].sin().atan2(e[i].cos());
+                }
+            }
         }
         ErrorKind::RigidBody6 => {
             let qg = &goal[3..7];
@@ -338,7 +343,7 @@ pub fn assemble(
         let a = &lin.a[k * nx * nx..(k + 1) * nx * nx];
         let b = &lin.b[k * nx * nu..(k + 1) * nx * nu];
         match obj.kind {
-            ErrorKind::Planar3 => {
+            ErrorKind::Plain { .. } => {
                 at.copy_from_slice(a);
                 bt.copy_from_slice(b);
             }
@@ -405,7 +410,11 @@ mod tests {
     fn planar_heading_error_wraps() {
         let (mut e, mut jac) = ([0.0; 6], [0.0; 36]);
         let x = [1.0, 2.0, 1.5 * std::f64::consts::PI, 0.1, 0.2, 0.3];
-        error(ErrorKind::Planar3, &x, &[0.0; 6], &mut e, &mut jac);
+        let planar = ErrorKind::Plain {
+            nx: 6,
+            angles: 1 << 2,
+        };
+        error(planar, &x, &[0.0; 6], &mut e, &mut jac);
         assert!((e[2] + 0.5 * std::f64::consts::PI).abs() < 1e-12);
         assert_eq!((e[0], e[5]), (1.0, 0.3));
         assert!((0..6).all(|i| jac[i * 6 + i] == 1.0) && jac.iter().sum::<f64>() == 6.0);

@@ -32,34 +32,45 @@
 //! unexcited axes deal with the rest.
 
 use crate::error::{check_finite, check_len, FimError, Result};
-use crate::model::{Model, Planar3, RigidBody6, MAXN};
+use crate::model::{Model, Planar3, RigidBody6, MAXP};
 
 /// A model whose parameters the UKF estimates as physically consistent values.
+///
+/// Parameters the model calls positive ([`Model::is_positive`]) are estimated
+/// in log coordinates; the others (an offset, a coefficient of either sign) in
+/// plain coordinates. `constraints` are linear, `aᵀθ ≥ 0`, beyond positivity.
 pub trait PhysicalParameters: Model {
-    /// Linear constraints `aᵀθ ≥ 0` beyond positivity, each of length `nθ`.
-    const CONSTRAINTS: &'static [&'static [f64]];
-    /// Names of the constraints (error messages).
-    const CONSTRAINT_NAMES: &'static [&'static str];
+    /// Number of linear constraints `aᵀθ ≥ 0` beyond positivity.
+    fn n_constraints(&self) -> usize;
+    /// Constraint `k`: its name (error messages) and `a`, of length `nθ`.
+    fn constraint(&self, k: usize) -> (&str, &[f64]);
+    /// What the constrained parameters are and what kind of constraint they
+    /// obey, for error messages.
+    fn constraint_text(&self) -> (&str, &str) {
+        ("physical parameters", "constraint")
+    }
 
-    /// Check that `θ` is physical: finite, strictly positive, constraints hold.
-    fn check_physical(what: &str, theta: &[f64]) -> Result<()> {
-        check_len(what, theta, Self::NP)?;
+    /// Check that `θ` is physical: finite, positive where required, constraints hold.
+    fn check_physical(&self, what: &str, theta: &[f64]) -> Result<()> {
+        check_len(what, theta, self.np())?;
         check_finite(what, theta)?;
         for (i, &t) in theta.iter().enumerate() {
-            if t <= 0.0 {
+            if t <= 0.0 && self.is_positive(i) {
                 return Err(FimError::value(
-                    format!("{what}[{i}] ({})", Self::PARAM_NAMES[i]),
+                    format!("{what}[{i}] ({})", self.param_name(i)),
                     "a strictly positive value",
                     t,
                 ));
             }
         }
-        for (a, name) in Self::CONSTRAINTS.iter().zip(Self::CONSTRAINT_NAMES) {
+        for k in 0..self.n_constraints() {
+            let (name, a) = self.constraint(k);
             let v = dot(a, theta);
             if v < 0.0 {
+                let text = self.constraint_text();
                 return Err(FimError::value(
                     what,
-                    format!("principal inertias with {name} (triangle inequality)"),
+                    format!("{} with {name} ({})", text.0, text.1),
                     format!("{name} violated by {}", -v),
                 ));
             }
@@ -67,12 +78,34 @@ pub trait PhysicalParameters: Model {
         Ok(())
     }
 
-    /// Project `θ̂` onto the violated constraint, if any, in the metric of
+    /// Project `θ̂` onto the violated constraints, if any, in the metric of
     /// `P_θ` (row-major); returns `None` when `θ̂` is physical.
-    fn project(theta: &[f64], p_theta: &[f64]) -> Option<[f64; MAXN]> {
-        let n = Self::NP;
-        let a = Self::CONSTRAINTS.iter().find(|a| dot(a, theta) < 0.0)?;
-        let mut pa = [0.0; MAXN];
+    ///
+    /// One closed-form step per violated constraint, repeated (cyclic
+    /// projections) until all hold: for the triangle inequalities of principal
+    /// inertias one step suffices, since at most one can fail at a time and on
+    /// the boundary of one the others hold strictly.
+    fn project(&self, theta: &[f64], p_theta: &[f64]) -> Option<[f64; MAXP]> {
+        let n = self.np();
+        let violated =
+            |t: &[f64]| (0..self.n_constraints()).find(|&k| dot(self.constraint(k).1, t) < 0.0);
+        let mut out = [0.0; MAXP];
+        out[..n].copy_from_slice(theta);
+        let mut k = violated(theta)?;
+        for _ in 0..4 * self.n_constraints().max(1) {
+            out = self.project_one(&out[..n], p_theta, self.constraint(k).1);
+            match violated(&out[..n]) {
+                Some(next) => k = next,
+                None => return Some(out),
+            }
+        }
+        Some(out)
+    }
+
+    /// One projection of `θ` onto `aᵀθ = 0` (a hair inside).
+    fn project_one(&self, theta: &[f64], p_theta: &[f64], a: &[f64]) -> [f64; MAXP] {
+        let n = self.np();
+        let mut pa = [0.0; MAXP];
         for i in 0..n {
             pa[i] = (0..n).map(|k| p_theta[i * n + k] * a[k]).sum();
         }
@@ -80,36 +113,38 @@ pub trait PhysicalParameters: Model {
         // Aim a hair inside, so that rounding cannot leave aᵀθ* < 0.
         let target = 1e-12 * theta.iter().map(|t| t.abs()).sum::<f64>();
         let step = (target - dot(a, theta)) / apa;
-        let mut out = [0.0; MAXN];
+        let mut out = [0.0; MAXP];
         for i in 0..n {
             out[i] = theta[i] + pa[i] * step;
         }
         let ok = apa > 0.0
-            && out[..n].iter().all(|&t| t > 0.0 && t.is_finite())
-            && Self::CONSTRAINTS.iter().all(|c| dot(c, &out[..n]) >= 0.0);
+            && (0..n).all(|i| out[i].is_finite() && (out[i] > 0.0 || !self.is_positive(i)))
+            && dot(a, &out[..n]) >= 0.0;
         if !ok {
             // Degenerate metric: move only the coordinate the constraint bounds
             // from above (coefficient −1) onto the boundary; it stays positive.
             out[..n].copy_from_slice(theta);
-            let k = a.iter().position(|&c| c < 0.0)?;
-            let bound: f64 = (0..n).filter(|&j| j != k).map(|j| a[j] * theta[j]).sum();
-            out[k] = bound * (1.0 - 1e-12);
+            if let Some(k) = a.iter().position(|&c| c < 0.0) {
+                let bound: f64 = (0..n).filter(|&j| j != k).map(|j| a[j] * theta[j]).sum();
+                out[k] = bound / -a[k] * (1.0 - 1e-12);
+            }
         }
-        Some(out)
+        out
     }
 }
 
-/// `η = log θ` (the filter's coordinates).
-pub fn to_eta(theta: &[f64], eta: &mut [f64]) {
-    for (e, t) in eta.iter_mut().zip(theta) {
-        *e = t.ln();
+/// The filter's coordinates: `η_i = log θ_i` for a positive parameter, `θ_i`
+/// otherwise.
+pub fn to_eta<M: Model>(model: &M, theta: &[f64], eta: &mut [f64]) {
+    for (i, (e, t)) in eta.iter_mut().zip(theta).enumerate() {
+        *e = if model.is_positive(i) { t.ln() } else { *t };
     }
 }
 
-/// `θ = exp η`.
-pub fn to_theta(eta: &[f64], theta: &mut [f64]) {
-    for (t, e) in theta.iter_mut().zip(eta) {
-        *t = e.exp();
+/// The inverse of [`to_eta`]: `θ_i = exp η_i` or `η_i`.
+pub fn to_theta<M: Model>(model: &M, eta: &[f64], theta: &mut [f64]) {
+    for (i, (t, e)) in theta.iter_mut().zip(eta).enumerate() {
+        *t = if model.is_positive(i) { e.exp() } else { *e };
     }
 }
 
@@ -117,17 +152,29 @@ fn dot(a: &[f64], b: &[f64]) -> f64 {
     a.iter().zip(b).map(|(x, y)| x * y).sum()
 }
 
+const TRIANGLE: [(&str, [f64; 4]); 3] = [
+    ("Ixx + Iyy >= Izz", [0.0, 1.0, 1.0, -1.0]),
+    ("Ixx + Izz >= Iyy", [0.0, 1.0, -1.0, 1.0]),
+    ("Iyy + Izz >= Ixx", [0.0, -1.0, 1.0, 1.0]),
+];
+
 impl PhysicalParameters for RigidBody6 {
-    const CONSTRAINTS: &'static [&'static [f64]] = &[
-        &[0.0, 1.0, 1.0, -1.0],
-        &[0.0, 1.0, -1.0, 1.0],
-        &[0.0, -1.0, 1.0, 1.0],
-    ];
-    const CONSTRAINT_NAMES: &'static [&'static str] =
-        &["Ixx + Iyy >= Izz", "Ixx + Izz >= Iyy", "Iyy + Izz >= Ixx"];
+    fn n_constraints(&self) -> usize {
+        TRIANGLE.len()
+    }
+    fn constraint(&self, k: usize) -> (&str, &[f64]) {
+        (TRIANGLE[k].0, &TRIANGLE[k].1)
+    }
+    fn constraint_text(&self) -> (&str, &str) {
+        ("principal inertias", "triangle inequality")
+    }
 }
 
 impl PhysicalParameters for Planar3 {
-    const CONSTRAINTS: &'static [&'static [f64]] = &[];
-    const CONSTRAINT_NAMES: &'static [&'static str] = &[];
+    fn n_constraints(&self) -> usize {
+        0
+    }
+    fn constraint(&self, _k: usize) -> (&str, &[f64]) {
+        unreachable!("Planar3 has no constraints")
+    }
 }
