@@ -12,6 +12,8 @@ Identification and Trajectory Optimization: Real-time Planning for Information
 Gain", ASTRA 2019.
 """
 
+from typing import TYPE_CHECKING
+
 from fimrs import gamma, models, reference
 from fimrs._core import (
     QUATERNION_TOLERANCE,
@@ -32,10 +34,14 @@ from fimrs.nmpc import NMPC, Plan
 from fimrs.scenario import Scenario, load_scenario
 from fimrs.sim import SimResult, simulate
 
+if TYPE_CHECKING:
+    from fimrs.casadi_model import CasadiModel
+
 __all__ = [
     # models
     "RigidBody6",
     "Planar3",
+    "CasadiModel",
     "Rollout",
     "models",
     "ModelDescription",
@@ -66,9 +72,12 @@ __all__ = [
 
 
 def __getattr__(name: str):
-    # matplotlib is heavy: ``fimrs.plots`` is imported on first use only.
-    if name == "plots":
-        import importlib
+    # matplotlib and casadi are heavy: ``fimrs.plots`` and ``fimrs.CasadiModel`` are
+    # imported on first use only.
+    import importlib
 
+    if name == "plots":
         return importlib.import_module("fimrs.plots")
+    if name == "CasadiModel":
+        return importlib.import_module("fimrs.casadi_model").CasadiModel
     raise AttributeError(f"module 'fimrs' has no attribute {name!r}")

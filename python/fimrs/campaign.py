@@ -81,9 +81,11 @@ def _draw_guess(sc: Scenario, seed: int) -> Scenario:
     """A physical initial guess drawn from the scenario's prior (redrawn until physical)."""
     rng = np.random.default_rng([seed, 7919])
     th0, sd = np.asarray(sc.estimator.theta0), np.asarray(sc.estimator.theta_std0)
+    model = sc.model.describe()
+    positive = list(model.positive)  # the others may take either sign: no 10% floor
     for _ in range(1000):
         th = th0 + sd * rng.standard_normal(th0.size)
-        if np.all(th > 0.1 * th0) and nonphysical_theta(sc.model.describe(), th) is None:
+        if np.all(th[positive] > 0.1 * th0[positive]) and nonphysical_theta(model, th) is None:
             return sc.updated({"estimator": {"theta0": th.tolist()}})
     raise ScenarioError("could not draw a physical initial guess from the prior")
 

@@ -13,6 +13,11 @@ with a quaternion, RigidBody6) or a heading in degrees (a model with one angle s
 Planar3), and the linear and angular velocities, so that the files read like the paper's
 text, not like quaternions. Any model also accepts the plain state vector
 (``state = [...]``, ``nx`` numbers, a unit quaternion where the model has one).
+
+``[model]`` names a built-in model (``kind = "RigidBody6"``) or a model of your own:
+``kind = "python"``, ``path = "robot.py"`` (relative to the scenario file),
+``factory = "make_model"`` and an optional ``options = {...}`` table of keyword arguments;
+the factory returns a model object (e.g. a :class:`fimrs.CasadiModel`).
 """
 
 from __future__ import annotations
@@ -217,7 +222,7 @@ def nonphysical_theta(model: ModelDescription, theta: Sequence[float]) -> str | 
 def _theta(
     d: Mapping[str, Any], where: str, key: str, model: ModelDescription
 ) -> tuple[float, ...]:
-    v = _vector(d, where, key, model.ntheta, positive=True)
+    v = _vector(d, where, key, model.ntheta)
     why = nonphysical_theta(model, v)
     if why is not None:
         raise _err(where, key, f"expected {why}, got {list(v)}")
@@ -246,6 +251,12 @@ def _criterion(d: Mapping[str, Any], where: str, key: str) -> str:
     if v.upper() not in CRITERIA:
         raise _err(where, key, f"expected one of 'A', 'D', 'E' (either case), got {v!r}")
     return v.upper()
+
+
+def _info_scale(d: Mapping[str, Any], where: str, key: str, n: int) -> str | tuple[float, ...]:
+    if isinstance(d.get(key), list):
+        return _vector(d, where, key, n, positive=True)
+    return _string(d, where, key, "nominal", ("nominal", "none"))
 
 
 def _info_mask(d: Mapping[str, Any], where: str, key: str, n: int) -> tuple[bool, ...] | None:
@@ -282,6 +293,12 @@ def _merge(base: dict[str, Any], changes: Mapping[str, Any]) -> dict[str, Any]:
 # --------------------------------------------------------------------------- sections
 
 
+#: The ``[model] kind`` of a model defined by a Python file (``path``, ``factory``).
+PYTHON_KIND = "python"
+#: The ``[model]`` keys of a model defined by a Python file.
+_PYTHON_KEYS = ("path", "factory", "options")
+
+
 @dataclass(frozen=True)
 class ModelSpec:
     """Which dynamics model the truth, estimator and planner share.
@@ -290,21 +307,49 @@ class ModelSpec:
     ----------
     kind : str
         The name of a built-in model (:data:`fimrs.models.MODEL_KINDS`: RigidBody6,
-        Planar3).
+        Planar3), or ``"python"`` for a model made by a function in a Python file.
     force_frame : {"inertial", "body"}
         Frame in which the commanded force acts, for the models with that option.
+    path : str or None
+        For ``kind = "python"``: the Python file, absolute (in the file, relative to the
+        scenario file's directory).
+    factory : str
+        For ``kind = "python"``: the function of that file that returns the model
+        (default ``make_model``).
+    options : dict
+        For ``kind = "python"``: keyword arguments of the factory (a TOML table).
+
+    Notes
+    -----
+    A Python file's module is loaded once per process and the factory is called once per
+    ``(path, factory, options)`` (again only when the file changes): :meth:`build` and
+    :meth:`describe` return that one model object. A worker process loads the file again
+    from ``path``, so a scenario pickles as its data.
     """
 
     kind: str
     force_frame: str = "inertial"
+    path: str | None = None
+    factory: str = "make_model"
+    options: dict[str, Any] = field(default_factory=dict, hash=False)
 
     def build(self) -> Model:
-        """Construct a fresh fimrs model object."""
+        """Construct a fresh fimrs model object (the factory's model, for a Python file)."""
+        if self.path is not None:
+            return _python_model(self.path, self.factory, self.options)
         return models.build_model(self.kind, force_frame=self.force_frame)
 
     def describe(self) -> Model:
         """A shared model object of this kind, for reading its description."""
+        if self.path is not None:
+            return _python_model(self.path, self.factory, self.options)
         return models.describe(self.kind, force_frame=self.force_frame)
+
+    def keys(self) -> tuple[str, ...]:
+        """The ``[model]`` keys this model takes besides ``kind``."""
+        if self.path is not None:
+            return _PYTHON_KEYS
+        return models.model_options(self.kind)
 
     @property
     def ntheta(self) -> int:
@@ -325,6 +370,78 @@ class ModelSpec:
     def nmeasured(self) -> int:
         """Number of measured (velocity) states."""
         return len(self.describe().measured)
+
+
+# A Python file's module, by (path, modification time, size); its factory's models, by
+# (path, modification time, size, factory, options as JSON).
+_MODULES: dict[tuple[str, int, int], Any] = {}
+_PY_MODELS: dict[tuple[Any, ...], Any] = {}
+
+
+def _load_module(path: str) -> tuple[Any, tuple[str, int, int]]:
+    """The module of the Python file ``path`` (loaded once per version of the file)."""
+    import hashlib
+    import importlib.util
+
+    p = Path(path)
+    try:
+        st = p.stat()
+    except OSError:
+        raise _err("model", "path", f"no such Python file {str(p)!r}") from None
+    if not p.is_file():
+        raise _err("model", "path", f"expected a Python file, got the directory {str(p)!r}")
+    key = (str(p), st.st_mtime_ns, st.st_size)
+    if key in _MODULES:
+        return _MODULES[key], key
+    digest = hashlib.sha1(str(p).encode("utf-8")).hexdigest()[:12]
+    modname = f"_fimrs_model_{p.stem}_{digest}"
+    spec = importlib.util.spec_from_file_location(modname, p)
+    if spec is None or spec.loader is None:
+        raise _err("model", "path", f"cannot load {str(p)!r} as a Python module")
+    module = importlib.util.module_from_spec(spec)
+    sys.modules[modname] = module
+    try:
+        spec.loader.exec_module(module)
+    except Exception as exc:
+        sys.modules.pop(modname, None)
+        raise _err(
+            "model", "path", f"importing {str(p)!r} raised {type(exc).__name__}: {exc}"
+        ) from exc
+    _MODULES[key] = module
+    return module, key
+
+
+def _python_model(path: str, factory: str, options: Mapping[str, Any]) -> Model:
+    """The model that ``factory(**options)`` of the Python file ``path`` returns (cached)."""
+    import json
+
+    module, mkey = _load_module(path)
+    key = (*mkey, factory, json.dumps(options, sort_keys=True, default=repr))
+    if key in _PY_MODELS:
+        return _PY_MODELS[key]
+    fn = getattr(module, factory, None)
+    where = f"{factory}() in {path!r}"
+    if not callable(fn):
+        raise _err(
+            "model",
+            "factory",
+            f"{str(path)!r} has no function {factory!r}"
+            + ("" if fn is None else f" (it is a {type(fn).__name__})"),
+        )
+    try:
+        model = fn(**copy.deepcopy(dict(options)))
+    except Exception as exc:
+        raise _err("model", "factory", f"{where} raised {type(exc).__name__}: {exc}") from exc
+    if not models.is_model(model):
+        missing = [a for a in models._ATTRIBUTES if not hasattr(model, a)]
+        raise _err(
+            "model",
+            "factory",
+            f"{where} returned {type(model).__name__}, expected a fimrs model (the "
+            f"attributes of fimrs.models.ModelDescription; missing: {', '.join(missing)})",
+        )
+    _PY_MODELS[key] = model
+    return model
 
 
 @dataclass(frozen=True)
@@ -437,7 +554,8 @@ class EstimatorSpec:
         Measurement (and UKF) rate.
     theta0, theta_std0 : tuple of float
         Initial guess (physical, like ``[truth].theta``) and its prior standard deviation
-        (positive; wide priors are allowed).
+        (positive; wide priors are allowed). A parameter the model does not list as
+        ``positive`` may have either sign, zero included.
     velocity_noise_std, angular_velocity_noise_std : float
         Measurement noise σ of v (m/s) and ω (rad/s), within ``[1e-12, 1e6]``
         (:data:`NOISE_STD_BOUNDS`); the truth draws from it, the UKF's ``R`` and the
@@ -446,7 +564,8 @@ class EstimatorSpec:
         UKF process noise on the velocity states per measurement step, as a fraction of the
         measurement noise covariance (``Q_vv = fraction · R``).
     param_process_std : float
-        UKF random-walk σ on each parameter per measurement step, relative to theta0.
+        UKF random-walk σ on each parameter per measurement step, relative to theta0 (to
+        theta_std0 for a parameter the model does not list as ``positive``).
     alpha, beta, kappa : float or None
         Sigma-point parameters; None keeps ``fimrs.UKF``'s defaults.
     substeps : int
@@ -508,9 +627,10 @@ class PlannerSpec:
     criterion : {"A", "D", "E"}
         Either case in the file; stored in upper case.
     accumulate : {"sum", "terminal"}
-    info_scale : {"nominal", "none"}
+    info_scale : {"nominal", "none"} or tuple of float
         ``nominal`` scales the FIM by ``diag(θ̂)``, the planner's current estimate (relative
-        uncertainty); ``none`` uses it unscaled.
+        uncertainty); ``none`` uses it unscaled; a list of ``ntheta`` positive numbers
+        scales it by those (a parameter's typical size, for one that may be near zero).
     info_mask : tuple of bool or None
         Only these parameters enter the information term (at least one).
     max_iter : int or None
@@ -531,7 +651,7 @@ class PlannerSpec:
     Q_terminal: tuple[float, ...] | None = None
     criterion: str = "A"
     accumulate: str = "sum"
-    info_scale: str = "nominal"
+    info_scale: str | tuple[float, ...] = "nominal"
     info_mask: tuple[bool, ...] | None = None
     max_iter: int | None = None
     tol: float | None = None
@@ -605,21 +725,27 @@ class Scenario:
         d = _listify(dataclasses.asdict(self))
         m = self.model.describe()
         d["start"], d["goal"] = self.start.to_dict(m), self.goal.to_dict(m)
+        keys = self.model.keys()
         for k in [k for k in d["model"] if k != "kind"]:
-            if k not in models.model_options(self.model.kind):
+            if k not in keys:
                 d["model"].pop(k)
         return d
 
     @classmethod
-    def from_dict(cls, data: Mapping[str, Any], *, name: str | None = None) -> Scenario:
+    def from_dict(
+        cls, data: Mapping[str, Any], *, name: str | None = None, base: str | Path | None = None
+    ) -> Scenario:
         """Validate a nested dictionary (as read from TOML) into a Scenario.
+
+        ``base`` is the directory that a relative ``[model].path`` is relative to (the
+        scenario file's directory; default: the current directory).
 
         Raises
         ------
         ScenarioError
             On an unknown key, a missing required key, or a bad value; the message names it.
         """
-        return _parse(data, name)
+        return _parse(data, name, None if base is None else Path(base))
 
     def updated(self, changes: Mapping[str, Any]) -> Scenario:
         """A re-validated copy with nested ``changes`` merged in.
@@ -693,19 +819,50 @@ def _parse_state(d: Mapping[str, Any], where: str, model: ModelDescription) -> S
     return StateSpec(**out)
 
 
-def _parse(data: Mapping[str, Any], name: str | None) -> Scenario:
+def _parse_model(d: Mapping[str, Any], base: Path | None) -> ModelSpec:
+    """``[model]``: a built-in ``kind`` (with its options) or a Python file's factory."""
+    m = _take(d, "model", ("kind", "force_frame", *_PYTHON_KEYS))
+    kind = _string(m, "model", "kind", None, (*MODEL_KINDS, PYTHON_KIND))
+    if kind in MODEL_KINDS:
+        extra = [k for k in _PYTHON_KEYS if k in m]
+        if extra:
+            raise _err("model", extra[0], f'only for kind = "{PYTHON_KIND}", not {kind}')
+        model = ModelSpec(
+            kind=kind,
+            force_frame=_string(m, "model", "force_frame", "inertial", ("inertial", "body")),
+        )
+        if "force_frame" in m and "force_frame" not in models.model_options(kind):
+            raise _err("model", "force_frame", f"{kind} has no force frame")
+        return model
+    if "force_frame" in m:
+        raise _err(
+            "model", "force_frame", f'a model of kind = "{PYTHON_KIND}" sets it in its factory'
+        )
+    rel = _string(m, "model", "path", None)
+    path = Path(rel).expanduser()
+    if not path.is_absolute():
+        path = (base if base is not None else Path.cwd()) / path
+    options = m.get("options", {})
+    if not isinstance(options, Mapping):
+        raise _err("model", "options", f"expected a table of keyword arguments, got {options!r}")
+    factory = _string(m, "model", "factory", "make_model")
+    if not factory.isidentifier():
+        raise _err("model", "factory", f"expected a Python function name, got {factory!r}")
+    return ModelSpec(
+        kind=kind,
+        path=str(path.resolve()),
+        factory=factory,
+        options=copy.deepcopy(dict(options)),
+    )
+
+
+def _parse(data: Mapping[str, Any], name: str | None, base: Path | None = None) -> Scenario:
     top = _take(data, "scenario", _TOP)
     sname = _string(top, "", "name", name or "unnamed")
     description = _string(top, "", "description", "")
     t_final = _number(top, "", "t_final", positive=True)
 
-    m = _take(top.get("model", {}), "model", ("kind", "force_frame"))
-    model = ModelSpec(
-        kind=_string(m, "model", "kind", None, MODEL_KINDS),
-        force_frame=_string(m, "model", "force_frame", "inertial", ("inertial", "body")),
-    )
-    if "force_frame" in m and "force_frame" not in models.model_options(model.kind):
-        raise _err("model", "force_frame", f"{model.kind} has no force frame")
+    model = _parse_model(top.get("model", {}), base)
     desc = model.describe()
     nth, nu, ne = model.ntheta, model.nu, model.nerror
 
@@ -810,7 +967,7 @@ def _parse(data: Mapping[str, Any], name: str | None) -> Scenario:
         gamma=gamma,
         criterion=_criterion(p, "planner", "criterion"),
         accumulate=_string(p, "planner", "accumulate", "sum", ("sum", "terminal")),
-        info_scale=_string(p, "planner", "info_scale", "nominal", ("nominal", "none")),
+        info_scale=_info_scale(p, "planner", "info_scale", nth),
         info_mask=_info_mask(p, "planner", "info_mask", nth),
         max_iter=_integer(p, "planner", "max_iter", 0, minimum=1) if "max_iter" in p else None,
         tol=_optional_number(p, "planner", "tol", positive=True),
@@ -903,4 +1060,4 @@ def load_scenario(name_or_path: str | Path) -> Scenario:
         data = tomllib.loads(text)
     except tomllib.TOMLDecodeError as exc:
         raise ScenarioError(f"{path}: invalid TOML: {exc}") from None
-    return Scenario.from_dict(data, name=path.stem)
+    return Scenario.from_dict(data, name=path.stem, base=path.resolve().parent)

@@ -79,6 +79,13 @@ def _gamma_schedule(scenario: Scenario, info: bool) -> Any:
             return gamma.paper(g.tau, g.scale)
 
 
+def _info_scale(scale: str | tuple[float, ...]) -> Any:
+    """The planner's ``info_scale`` of the scenario's: "nominal", None or an array."""
+    if isinstance(scale, tuple):
+        return np.asarray(scale, dtype=float)
+    return "nominal" if scale == "nominal" else None
+
+
 def build_planner(scenario: Scenario, *, info: bool = True, planner: str = "rti") -> Any:
     """The scenario's NMPC: ``fimrs.NMPC`` (``"rti"``/``"sqp"``) or the casadi/IPOPT
     reference ``fimrs.reference.CasadiNMPC`` (``"ipopt"``)."""
@@ -100,7 +107,7 @@ def build_planner(scenario: Scenario, *, info: bool = True, planner: str = "rti"
         "accumulate": p.accumulate,
         "substeps": p.substeps,
         "measurements_per_step": float(scenario.measurements_per_step),
-        "info_scale": "nominal" if p.info_scale == "nominal" else None,
+        "info_scale": _info_scale(p.info_scale),
         "info_mask": None if p.info_mask is None else np.asarray(p.info_mask, dtype=bool),
     }
     if p.max_iter is not None:
@@ -118,12 +125,18 @@ def build_planner(scenario: Scenario, *, info: bool = True, planner: str = "rti"
 
 
 def _ukf_process_noise(scenario: Scenario) -> np.ndarray:
+    """The UKF's ``Q``: a fraction of the measurement noise on the velocities, and a random
+    walk on each parameter relative to ``theta0`` (to ``theta_std0`` for a parameter that
+    may take either sign, whose ``theta0`` may be zero)."""
     e = scenario.estimator
     nm = scenario.model.nmeasured
+    size = np.asarray(e.theta_std0, dtype=float).copy()
+    positive = list(scenario.model.describe().positive)
+    size[positive] = np.asarray(e.theta0)[positive]
     q = np.concatenate(
         [
             e.velocity_process_fraction * np.diag(scenario.Sigma)[:nm],
-            np.square(e.param_process_std * np.asarray(e.theta0)),
+            np.square(e.param_process_std * size),
         ]
     )
     return np.diag(q)
