@@ -13,6 +13,7 @@ __all__ = [
     "QUATERNION_TOLERANCE",
     "RigidBody6",
     "Planar3",
+    "TapeModel",
     "Rollout",
     "fisher_information",
     "info_cost",
@@ -139,6 +140,40 @@ class Planar3(_Model):
 
     def __new__(cls) -> Self: ...
 
+class TapeModel(_Model):
+    """A model whose continuous dynamics ``f(x, u, theta)`` are a :class:`Tape`.
+
+    Every kernel (RK4 and its exact derivatives, sensitivities, Fisher information, the
+    information cost and its gradient, the UKF, the NMPC's QP stage) runs the tape as it
+    runs the built-in models. Subclass it from Python (``fimrs.CasadiModel`` does) and call
+    ``super().__new__(cls, tape, measured, ...)``.
+
+    ``positive=None`` means every parameter must be positive; a parameter not in
+    ``positive`` may take either sign (the UKF estimates it in plain, not log,
+    coordinates). ``constraints`` are ``(name, a)`` pairs meaning ``a @ theta >= 0``.
+    Names default to ``x0.., u0.., theta0..``. Sizes: ``nx <= 32``, ``nu <= 32``,
+    ``ntheta <= 16``, and the states ``f`` depends on plus ``nu + ntheta`` at most 64.
+    """
+
+    def __new__(
+        cls,
+        tape: Tape,
+        measured: Sequence[int],
+        quaternion: int | None = None,
+        angles: Sequence[int] = (),
+        positions: Sequence[int] = (),
+        positive: Sequence[int] | None = None,
+        constraints: Sequence[tuple[str, Sequence[float]]] = (),
+        name: str = "TapeModel",
+        state_names: Sequence[str] | None = None,
+        input_names: Sequence[str] | None = None,
+        param_names: Sequence[str] | None = None,
+    ) -> Self: ...
+    @property
+    def tape(self) -> Tape:
+        """The tape of ``f(x, u, theta)``."""
+    def __reduce__(self) -> tuple[Any, ...]: ...
+
 def fisher_information(
     rollout: Rollout,
     Sigma: ArrayLike,
@@ -152,7 +187,7 @@ def fisher_information(
     """
 
 def info_cost(
-    model: RigidBody6 | Planar3,
+    model: _Model,
     x0: ArrayLike,
     U: ArrayLike,
     theta: ArrayLike,
@@ -171,7 +206,7 @@ def info_cost(
     """Information cost and its exact gradient ``d value / dU``, shape ``(N, nu)``."""
 
 def info_gauss_newton(
-    model: RigidBody6 | Planar3,
+    model: _Model,
     x0: ArrayLike,
     U: ArrayLike,
     theta: ArrayLike,
@@ -232,7 +267,7 @@ class UKF:
 
     def __new__(
         cls,
-        model: RigidBody6 | Planar3,
+        model: _Model,
         theta0: ArrayLike,
         P_theta0: ArrayLike,
         *,
@@ -319,7 +354,7 @@ class UKF:
     @property
     def R(self) -> NDArray[np.float64]: ...
     @property
-    def model(self) -> RigidBody6 | Planar3: ...
+    def model(self) -> _Model: ...
     @property
     def dim_x(self) -> int: ...
     @property
@@ -443,7 +478,7 @@ class QpStage:
         """
     def set_objective(
         self,
-        model: RigidBody6 | Planar3,
+        model: _Model,
         goal: ArrayLike,
         Q: ArrayLike,
         R: ArrayLike,
@@ -457,7 +492,7 @@ class QpStage:
 
         Parameters
         ----------
-        model : RigidBody6 or Planar3
+        model : RigidBody6, Planar3 or TapeModel
             The dynamics (selects the error-state coordinates).
         goal : array_like, shape (nx,)
         Q : array_like, shape (ne, ne)

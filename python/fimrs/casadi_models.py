@@ -68,21 +68,33 @@ def casadi_dynamics(model: ModelDescription) -> ca.Function:
     Parameters
     ----------
     model : ModelDescription
-        A model with a casadi twin in :data:`CASADI_DYNAMICS` (its ``name``; a
+        A model defined in casadi (a :class:`fimrs.CasadiModel`: its ``function``), or a
+        built-in model with a casadi twin in :data:`CASADI_DYNAMICS` (by its ``name``; a
         RigidBody6's ``force_frame`` is honoured).
 
     Returns
     -------
     casadi.Function
         ``f(x, u, theta) -> xdot`` with column vectors of sizes ``nx, nu, ntheta``.
+
+    Raises
+    ------
+    TypeError
+        The model has neither a casadi ``function`` nor a twin.
     """
+    own = getattr(model, "function", None)
+    if isinstance(own, ca.Function):
+        return own
     x = ca.SX.sym("x", model.nx)
     u = ca.SX.sym("u", model.nu)
     th = ca.SX.sym("theta", model.ntheta)
     twin = CASADI_DYNAMICS.get(getattr(model, "name", None))  # type: ignore[arg-type]
     if twin is None:
         known = ", ".join(f"fimrs.{k}" for k in CASADI_DYNAMICS)
-        raise TypeError(f"model: expected one of {known}, got {type(model)}")
+        raise TypeError(
+            f"model: expected one of {known} or a fimrs.CasadiModel (a model with a casadi "
+            f"`function`), got {type(model).__name__} {getattr(model, 'name', '')!r}"
+        )
     xd = twin(model, x, u, th)
     return ca.Function("f", [x, u, th], [xd], ["x", "u", "theta"], ["xdot"])
 

@@ -37,7 +37,7 @@ __all__ = ["Problem", "KeepOut", "SoftBounds", "check_criterion"]
 
 CRITERIA = ("A", "D", "E")
 ACCUMULATE = ("sum", "terminal")
-KNOWN_MODELS = ", ".join(f"fimrs.{k}" for k in MODEL_KINDS)
+KNOWN_MODELS = ", ".join(f"fimrs.{k}" for k in MODEL_KINDS) + ", fimrs.CasadiModel"
 
 
 @dataclass(frozen=True)
