@@ -426,7 +426,7 @@ def _python_model(path: str, factory: str, options: Mapping[str, Any]) -> Model:
             "model",
             "factory",
             f"{str(path)!r} has no function {factory!r}"
-            + ("" if fn is None else f" (it is a {type(fn).__name__})"),
+            + ("" if fn is None else f" (it is of type {type(fn).__name__})"),
         )
     try:
         model = fn(**copy.deepcopy(dict(options)))
