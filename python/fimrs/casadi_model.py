@@ -198,7 +198,9 @@ def _description(
             if i in seen:
                 raise fail(what, f"states that are not also {seen[i]}", f"state {i} in both")
             seen[i] = what
-    pos_th = None if positive is None else _indices(positive, "positive", ntheta, f"ntheta = {ntheta}")
+    pos_th = (
+        None if positive is None else _indices(positive, "positive", ntheta, f"ntheta = {ntheta}")
+    )
     if not isinstance(name, str) or not name:
         raise fail("name", "a non-empty string", repr(name))
     sx, su, st = defaults

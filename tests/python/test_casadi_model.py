@@ -16,9 +16,9 @@ import re
 import casadi as ca
 import numpy as np
 import pytest
-from conftest import inputs, planar_state, rb_state
 
 import fimrs
+from conftest import inputs, planar_state, rb_state
 from fimrs.casadi_model import CasadiModel
 from fimrs.casadi_models import casadi_dynamics, casadi_rk4_step
 from fimrs.tape import _op_names
@@ -247,7 +247,9 @@ def test_every_op_rollout_matches_casadis_ad_of_the_rk4_step():
     r = model.rollout(X0, U, THETA_E, 0.1, 2)
     for k in range(len(U)):
         xk = r.x[k]
-        np.testing.assert_allclose(r.x[k + 1], np.ravel(np.array(step(xk, U[k], THETA_E))), atol=1e-13)
+        np.testing.assert_allclose(
+            r.x[k + 1], np.ravel(np.array(step(xk, U[k], THETA_E))), atol=1e-13
+        )
         A, B, T = (np.array(m) for m in jac(xk, U[k], THETA_E))
         for ours, theirs in ((r.A[k], A), (r.B[k], B), (r.theta_jac[k], T)):
             assert np.max(np.abs(ours - theirs)) < 1e-10
@@ -338,12 +340,18 @@ def test_too_many_derivative_directions_is_a_clear_error():
         (dict(measured=[]), r"measured: expected at least one measured state"),
         (dict(measured=[1.0]), r"measured\[0\]: expected an index"),
         (dict(measured=[1], angles=[1]), r"angles: expected states that are not also measured"),
-        (dict(measured=[1], positions=[0], angles=[0]), r"angles: .*not also positions|positions: .*not also angles"),
+        (
+            dict(measured=[1], positions=[0], angles=[0]),
+            r"angles: .*not also positions|positions: .*not also angles",
+        ),
         (dict(measured=[1], positions=[-1]), r"positions\[0\]: expected an index in \[0, 2\)"),
         (dict(measured=[1], quaternion=0), r"quaternion: expected an index in \[0, -1\)"),
         (dict(measured=[1], positive=[1]), r"positive\[0\]: expected an index in \[0, 1\)"),
         (dict(measured=[1], positive=[0, 0]), r"positive: expected distinct indices"),
-        (dict(measured=[1], constraints=[("c", [1.0, 2.0])]), r"constraints\[0\] \(c\): expected 1 coefficients, got 2"),
+        (
+            dict(measured=[1], constraints=[("c", [1.0, 2.0])]),
+            r"constraints\[0\] \(c\): expected 1 coefficients, got 2",
+        ),
         (dict(measured=[1], constraints=[[1.0]]), r"constraints\[0\]: expected a pair"),
         (dict(measured=[1], state_names=["a"]), r"state_names: expected 2 strings"),
         (dict(measured=[1], name=""), r"name: expected a non-empty string"),
@@ -360,7 +368,9 @@ def test_a_quaternion_block_is_checked():
     xdot = ca.vertcat(x[1:], u * p)
     with pytest.raises(fimrs.FimrsError, match=r"quaternion: expected an index in \[0, 4\)"):
         CasadiModel(x, u, p, xdot, measured=[0], quaternion=4)
-    with pytest.raises(fimrs.FimrsError, match=r"quaternion: expected states that are not also measured"):
+    with pytest.raises(
+        fimrs.FimrsError, match=r"quaternion: expected states that are not also measured"
+    ):
         CasadiModel(x, u, p, xdot, measured=[0], quaternion=0)
     assert CasadiModel(x, u, p, xdot, measured=[0], quaternion=3).quaternion == 3
 
@@ -448,7 +458,9 @@ def test_a_casadi_model_pickles_as_itself(make):
         x = rb_state(1) if model.quaternion is not None else rng.normal(size=model.nx)
         u, th = rng.normal(size=model.nu), np.abs(rng.normal(size=model.ntheta)) + 1
         assert np.array_equal(again.f(x, u, th), model.f(x, u, th))
-        assert np.array_equal(np.array(again.function(x, u, th)), np.array(model.function(x, u, th)))
+        assert np.array_equal(
+            np.array(again.function(x, u, th)), np.array(model.function(x, u, th))
+        )
 
 
 def test_a_subclass_pickles_as_itself_with_its_attributes():

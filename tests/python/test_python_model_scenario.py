@@ -82,7 +82,12 @@ def test_a_relative_path_is_relative_to_the_scenario_file(tmp_path, monkeypatch)
     assert sc.model.path == str((tmp_path / "robot.py").resolve())
     assert sc.model.factory == "make_model" and sc.model.options == {}
     d = sc.to_dict()
-    assert d["model"] == {"kind": "python", "path": sc.model.path, "factory": "make_model", "options": {}}
+    assert d["model"] == {
+        "kind": "python",
+        "path": sc.model.path,
+        "factory": "make_model",
+        "options": {},
+    }
     assert Scenario.from_dict(d) == sc
 
 
@@ -91,26 +96,61 @@ def test_options_are_the_factorys_keyword_arguments(tmp_path):
         tmp_path, 'kind = "python"\npath = "robot.py"\noptions = { name = "Other" }', EXAMPLE_ROBOT
     )
     sc = load_scenario(p)
-    assert sc.build_model().name == "Other" and sc.to_dict()["model"]["options"] == {"name": "Other"}
+    assert sc.build_model().name == "Other" and sc.to_dict()["model"]["options"] == {
+        "name": "Other"
+    }
     assert sc.build_model() is not load_scenario(SCENARIO).build_model()
 
 
 @pytest.mark.parametrize(
     ("table", "match"),
     [
-        ('kind = "python"\npath = "nowhere.py"', r"\[model\]\.path: no such Python file '.*nowhere\.py'"),
+        (
+            'kind = "python"\npath = "nowhere.py"',
+            r"\[model\]\.path: no such Python file '.*nowhere\.py'",
+        ),
         ('kind = "python"', r"\[model\]\.path: missing required key"),
-        ('kind = "python"\npath = "."', r"\[model\]\.path: expected a Python file, got the directory"),
-        ('kind = "python"\npath = "robot.py"\nfactory = "make_robot"', r"\[model\]\.factory: '.*robot\.py' has no function 'make_robot'"),
-        ('kind = "python"\npath = "robot.py"\nfactory = "VALUE"', r"has no function 'VALUE' \(it is of type int\)"),
-        ('kind = "python"\npath = "robot.py"\nfactory = "not a name"', r"\[model\]\.factory: expected a Python function name"),
-        ('kind = "python"\npath = "robot.py"\nfactory = "not_a_model"', r"\[model\]\.factory: not_a_model\(\) in '.*robot\.py' returned int, expected a fimrs model .*missing: nx, nu"),
-        ('kind = "python"\npath = "robot.py"\nfactory = "broken"', r"\[model\]\.factory: broken\(\) in '.*robot\.py' raised RuntimeError: no thrusters today"),
-        ('kind = "python"\npath = "robot.py"\noptions = { colour = "red" }', r"make_model\(\) in .* raised TypeError: .*colour"),
-        ('kind = "python"\npath = "robot.py"\noptions = 3', r"\[model\]\.options: expected a table"),
-        ('kind = "python"\npath = "robot.py"\nforce_frame = "body"', r"\[model\]\.force_frame: a model of kind = \"python\" sets it"),
+        (
+            'kind = "python"\npath = "."',
+            r"\[model\]\.path: expected a Python file, got the directory",
+        ),
+        (
+            'kind = "python"\npath = "robot.py"\nfactory = "make_robot"',
+            r"\[model\]\.factory: '.*robot\.py' has no function 'make_robot'",
+        ),
+        (
+            'kind = "python"\npath = "robot.py"\nfactory = "VALUE"',
+            r"has no function 'VALUE' \(it is of type int\)",
+        ),
+        (
+            'kind = "python"\npath = "robot.py"\nfactory = "not a name"',
+            r"\[model\]\.factory: expected a Python function name",
+        ),
+        (
+            'kind = "python"\npath = "robot.py"\nfactory = "not_a_model"',
+            r"\[model\]\.factory: not_a_model\(\) in '.*robot\.py' returned int, expected a fimrs model .*missing: nx, nu",
+        ),
+        (
+            'kind = "python"\npath = "robot.py"\nfactory = "broken"',
+            r"\[model\]\.factory: broken\(\) in '.*robot\.py' raised RuntimeError: no thrusters today",
+        ),
+        (
+            'kind = "python"\npath = "robot.py"\noptions = { colour = "red" }',
+            r"make_model\(\) in .* raised TypeError: .*colour",
+        ),
+        (
+            'kind = "python"\npath = "robot.py"\noptions = 3',
+            r"\[model\]\.options: expected a table",
+        ),
+        (
+            'kind = "python"\npath = "robot.py"\nforce_frame = "body"',
+            r"\[model\]\.force_frame: a model of kind = \"python\" sets it",
+        ),
         ('kind = "python"\npath = "robot.py"\nmodule = "x"', r"\[model\]: unknown key 'module'"),
-        ('kind = "Planar3"\npath = "robot.py"', r"\[model\]\.path: only for kind = \"python\", not Planar3"),
+        (
+            'kind = "Planar3"\npath = "robot.py"',
+            r"\[model\]\.path: only for kind = \"python\", not Planar3",
+        ),
         ('kind = "Robot"', r"\[model\]\.kind: expected one of 'RigidBody6', 'Planar3', 'python'"),
     ],
 )
@@ -122,7 +162,9 @@ def test_loading_errors_name_the_key_the_file_and_the_factory(tmp_path, table, m
 
 def test_an_import_error_in_the_robot_file_names_it(tmp_path):
     p = _write(tmp_path, 'kind = "python"\npath = "robot.py"', "import no_such_module_here\n")
-    with pytest.raises(ScenarioError, match=r"\[model\]\.path: importing '.*robot\.py' raised ModuleNotFoundError"):
+    with pytest.raises(
+        ScenarioError, match=r"\[model\]\.path: importing '.*robot\.py' raised ModuleNotFoundError"
+    ):
         load_scenario(p)
 
 
@@ -139,7 +181,9 @@ def test_the_rest_of_the_scenario_is_validated_against_the_robot(tmp_path):
     p.write_text(text.replace("Q = [1.0, 1.0, 1.0, 1.0, 1.0, 1.0]", "Q = [1.0, 1.0]"))
     with pytest.raises(ScenarioError, match=r"\[planner\]\.Q: expected 6 numbers, got 2"):
         load_scenario(p)
-    p.write_text(text.replace("info_scale = [9.6, 0.15, 0.03, 0.03]", "info_scale = [1.0, 0.0, 1.0, 1.0]"))
+    p.write_text(
+        text.replace("info_scale = [9.6, 0.15, 0.03, 0.03]", "info_scale = [1.0, 0.0, 1.0, 1.0]")
+    )
     with pytest.raises(ScenarioError, match=r"\[planner\]\.info_scale: expected positive numbers"):
         load_scenario(p)
 
@@ -238,9 +282,9 @@ def test_the_cli_runs_the_example(tmp_path, capsys):
     from fimrs.cli import main
 
     out = tmp_path / "out"
-    code = main([
-        "run", str(SCENARIO), "--set", "t_final=2.0", "--no-plots", "--quiet", "--out", str(out)
-    ])
+    code = main(
+        ["run", str(SCENARIO), "--set", "t_final=2.0", "--no-plots", "--quiet", "--out", str(out)]
+    )
     text = capsys.readouterr().out
     assert code == 0, text
     assert "cx error [%]" in text and "planar-com: 4 planning steps" in text
