@@ -329,3 +329,20 @@ def test_information_beats_the_goal_alone(runs):
     # the inertia's by far
     assert np.all(sd_off > sd_on), (sd_on, sd_off)
     assert np.all(sd_off[1:] > 2 * sd_on[1:]), (sd_on, sd_off)
+
+
+def test_the_readme_shows_the_example_as_it_is():
+    import re
+
+    readme = (EXAMPLE.parents[1] / "README.md").read_text(encoding="utf-8")
+    section = readme.split("## Your own robot", 1)[1].split("\n## ", 1)[0]
+    code = re.findall(r"```python\n(.*?)```", section, re.S)[0]
+    toml = re.findall(r"```toml\n(.*?)```", section, re.S)[0]
+    assert toml.strip() == SCENARIO.read_text(encoding="utf-8").strip()
+    env: dict = {}
+    exec(compile(code, "README.md", "exec"), env)  # noqa: S102
+    ours, theirs = env["make_model"](), _robot().make_model()
+    rng = np.random.default_rng(4)
+    for _ in range(5):
+        x, u = rng.normal(size=6), rng.normal(size=3)
+        assert np.array_equal(ours.f(x, u, TRUTH), theirs.f(x, u, TRUTH))
