@@ -5,6 +5,7 @@ from typing import Any, Literal, Self, final
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
+from typing_extensions import disjoint_base
 
 __all__ = [
     "__version__",
@@ -140,6 +141,7 @@ class Planar3(_Model):
 
     def __new__(cls) -> Self: ...
 
+@disjoint_base
 class TapeModel(_Model):
     """A model whose continuous dynamics ``f(x, u, theta)`` are a :class:`Tape`.
 
@@ -151,7 +153,8 @@ class TapeModel(_Model):
     ``positive=None`` means every parameter must be positive; a parameter not in
     ``positive`` may take either sign (the UKF estimates it in plain, not log,
     coordinates). ``constraints`` are ``(name, a)`` pairs meaning ``a @ theta >= 0``.
-    Names default to ``x0.., u0.., theta0..``. Sizes: ``nx <= 32``, ``nu <= 32``,
+    Defaults: ``angles``, ``positions`` and ``constraints`` empty, ``name`` ``"TapeModel"``;
+    names ``x0.., u0.., theta0..``. Sizes: ``nx <= 32``, ``nu <= 32``,
     ``ntheta <= 16``, and the states ``f`` depends on plus ``nu + ntheta`` at most 64.
     """
 
@@ -160,11 +163,11 @@ class TapeModel(_Model):
         tape: Tape,
         measured: Sequence[int],
         quaternion: int | None = None,
-        angles: Sequence[int] = (),
-        positions: Sequence[int] = (),
+        angles: Sequence[int] = ...,
+        positions: Sequence[int] = ...,
         positive: Sequence[int] | None = None,
-        constraints: Sequence[tuple[str, Sequence[float]]] = (),
-        name: str = "TapeModel",
+        constraints: Sequence[tuple[str, Sequence[float]]] = ...,
+        name: str = ...,
         state_names: Sequence[str] | None = None,
         input_names: Sequence[str] | None = None,
         param_names: Sequence[str] | None = None,
@@ -172,6 +175,9 @@ class TapeModel(_Model):
     @property
     def tape(self) -> Tape:
         """The tape of ``f(x, u, theta)``."""
+    @property
+    def cyclic(self) -> list[int]:
+        """States ``f`` does not depend on (their columns of ``A`` are unit vectors)."""
     def __reduce__(self) -> tuple[Any, ...]: ...
 
 def fisher_information(

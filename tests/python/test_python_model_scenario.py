@@ -71,7 +71,7 @@ def test_the_example_scenario_loads_its_robot():
     assert model.param_names == ["m", "Izz", "cx", "cy"] and list(model.positive) == [0, 1]
     # the factory ran once: every access shares that model, across updated copies too
     assert sc.model.describe() is model and sc.updated({"t_final": 10.0}).build_model() is model
-    assert np.array_equal(sc.x0, [0.8, -0.4, 0, 0, 0, 0]) and np.array_equal(sc.x_goal, np.zeros(6))
+    assert np.array_equal(sc.x0, [1.0, 0, 0, 0, 0, 0]) and np.array_equal(sc.x_goal, np.zeros(6))
     assert sc.Sigma.shape == (3, 3) and sc.model.nerror == 6
 
 
@@ -293,13 +293,18 @@ def test_the_cli_runs_the_example(tmp_path, capsys):
 
 
 def test_the_ipopt_reference_plans_for_the_robot():
-    sc = short()
+    # (horizon 20: with 30 intervals IPOPT stalls at 500 iterations from this exactly
+    # symmetric start, for reasons of its own; fimrs's SQP does not)
+    sc = short().updated({"planner": {"horizon": 20}})
     from fimrs.sim import build_planner
 
-    ref, ours = build_planner(sc, planner="ipopt"), build_planner(sc, planner="sqp")
+    # (γ = 0: from a start at rest IPOPT has no way out of the zero-input point of the
+    # information term, which fimrs's SQP probes; the tracking NLP is what is compared)
+    ref = build_planner(sc, info=False, planner="ipopt")
+    ours = build_planner(sc, info=False, planner="sqp")
     theta, P = np.asarray(sc.estimator.theta0), sc.P_theta0
     a, b = ref.solve(sc.x0, theta, P, t=0.0), ours.solve(sc.x0, theta, P, t=0.0)
-    assert np.isfinite(a.cost) and a.cost <= 1.05 * b.cost + 1e-9
+    assert np.isfinite(a.cost) and abs(a.cost - b.cost) <= 1e-4 * b.cost, (a.cost, b.cost)
 
 
 LEARN_T_FINAL = 60.0
@@ -315,20 +320,30 @@ def test_the_example_robot_learns_its_parameters(runs):
     info, _ = runs
     th, sd = info.theta_hat[-1], info.theta_std[-1]
     err = th - TRUTH
-    offset = np.linalg.norm(TRUTH[2:])
-    rel = np.abs(err) / np.r_[TRUTH[:2], offset, offset]  # the offset relative to |c|
+    rel = _relative_errors(info)  # the offset relative to |c|
     assert np.all(rel < 0.02), rel
     assert np.all(np.abs(err) < 3 * sd), err / sd  # honest σ
     assert info.metrics["position_error_final"] < 0.01
 
 
+def _relative_errors(result):
+    err = np.abs(result.theta_hat[-1] - TRUTH)
+    offset = np.linalg.norm(TRUTH[2:])
+    return err / np.r_[TRUTH[:2], offset, offset]
+
+
 def test_information_beats_the_goal_alone(runs):
     info, off = runs
     sd_on, sd_off = info.theta_std[-1], off.theta_std[-1]
-    # the goal alone excites less: every σ is larger without information, the offset's and
-    # the inertia's by far
+    # the goal alone (a push along the body x axis) excites less: every σ is larger without
+    # information, those of Izz and cx (a sideways push, a turn) by more than 10x
     assert np.all(sd_off > sd_on), (sd_on, sd_off)
-    assert np.all(sd_off[1:] > 2 * sd_on[1:]), (sd_on, sd_off)
+    assert sd_off[1] > 10 * sd_on[1] and sd_off[2] > 10 * sd_on[2], (sd_on, sd_off)
+    # and the estimates are worse: Izz more than 2% off without information
+    rel_on, rel_off = _relative_errors(info), _relative_errors(off)
+    assert rel_off[1] > 0.02 and rel_off.max() > 5 * rel_on.max(), (rel_on, rel_off)
+    # the information-aware plan turns: it uses the full torque, the goal alone a third
+    assert info.metrics["max_abs_u"]["tau"] > 2 * off.metrics["max_abs_u"]["tau"]
 
 
 def test_the_readme_shows_the_example_as_it_is():
