@@ -61,7 +61,7 @@ def test_errors_are_value_errors():
         ),
         (
             lambda: fimrs.info_cost(object(), X0, U, THETA6, 1.0, S, P),
-            r"model: expected fimrs.RigidBody6 or fimrs.Planar3, got object",
+            r"model: expected a fimrs model \(fimrs.RigidBody6, fimrs.Planar3, fimrs.CasadiModel .*\), got object",
         ),
         (
             lambda: fimrs.info_cost(M, X0, U, THETA6, 1.0, -S, P),

@@ -191,7 +191,7 @@ P = np.eye(4)
     [
         (
             lambda: fimrs.info_gauss_newton(object(), X0, U5, THETA6, 1.0, S, P),
-            r"model: expected fimrs.RigidBody6 or fimrs.Planar3, got object",
+            r"model: expected a fimrs model \(fimrs.RigidBody6, fimrs.Planar3, fimrs.CasadiModel .*\), got object",
         ),
         (
             lambda: fimrs.info_gauss_newton(M, X0[:12], U5, THETA6, 1.0, S, P),

@@ -434,7 +434,7 @@ R6 = np.eye(6) * 1e-4
 BAD_CONSTRUCTORS = {
     "model": (
         dict(model="RigidBody6"),
-        r"model: expected fimrs.RigidBody6 or fimrs.Planar3, got str",
+        r"model: expected a fimrs model \(fimrs.RigidBody6, fimrs.Planar3, fimrs.CasadiModel .*\), got str",
     ),
     "theta0 length": (dict(theta0=[1.0, 2.0]), r"theta0: expected shape \(4,\), got \[2\]"),
     "theta0 negative": (
