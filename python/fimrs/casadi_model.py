@@ -47,6 +47,15 @@ _DESCRIPTION = (
 # --------------------------------------------------------------------------- validation
 
 
+def _function_name(name: str) -> str:
+    """A valid casadi Function name from a model name (any text): letters, digits and
+    single underscores, starting with a letter."""
+    import re
+
+    body = re.sub(r"_+", "_", re.sub(r"[^0-9A-Za-z]", "_", name)).strip("_")
+    return f"f_{body}" if body else "f"
+
+
 def _symbols(v: Any, what: str, *, max_size: int) -> list[Any]:
     """The scalar symbols of a column vector of pure ``SX`` symbols."""
     if not isinstance(v, ca.SX):
@@ -342,7 +351,11 @@ class CasadiModel(TapeModel):
             defaults=tuple([s.name() for s in v] for v in (sx, su, st)),  # type: ignore[arg-type]
         )
         f = ca.Function(
-            desc["name"], [x, u, theta], [ca.densify(xdot)], ["x", "u", "theta"], ["xdot"]
+            _function_name(desc["name"]),
+            [x, u, theta],
+            [ca.densify(xdot)],
+            ["x", "u", "theta"],
+            ["xdot"],
         )
         return cls._from_function(f, desc)
 
