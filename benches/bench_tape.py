@@ -86,6 +86,32 @@ def interleaved(funs: dict[str, object], repeat: int, number: int) -> dict[str, 
     return {k: float(np.median(v)) for k, v in samples.items()}
 
 
+def kernels(model, tape, croll, cinfo) -> dict[str, tuple]:
+    """``name: (built-in, tape, casadi or None, (repeat, number))``."""
+
+    def info(m):
+        return lambda: fimrs.info_cost(m, X0, U, THETA, DT, SIGMA, PRIOR, weights=W)
+
+    def gauss_newton(m):
+        return lambda: fimrs.info_gauss_newton(m, X0, U, THETA, DT, SIGMA, PRIOR, weights=W)
+
+    return {
+        "rollout with derivatives (N=40)": (
+            lambda: model.rollout(X0, U, THETA, DT),
+            lambda: tape.rollout(X0, U, THETA, DT),
+            lambda: croll(U, THETA),
+            (15, 40),
+        ),
+        "info_cost with gradient (N=40)": (
+            info(model),
+            info(tape),
+            lambda: cinfo(U, THETA),
+            (9, 15),
+        ),
+        "info_gauss_newton (N=40)": (gauss_newton(model), gauss_newton(tape), None, (9, 15)),
+    }
+
+
 def main() -> None:
     print(
         f"machine: {platform.machine()} {platform.processor() or ''}, {os.cpu_count()} cores, "
@@ -101,27 +127,7 @@ def main() -> None:
         bench_core.MODEL = model
         _, croll, cinfo = bench_core.casadi_functions()
         check(model, tape, croll, cinfo)
-        spec = dict(weights=W)
-        cases = {
-            "rollout with derivatives (N=40)": (
-                lambda m=model: m.rollout(X0, U, THETA, DT),
-                lambda t=tape: t.rollout(X0, U, THETA, DT),
-                lambda: croll(U, THETA),
-                (15, 40),
-            ),
-            "info_cost with gradient (N=40)": (
-                lambda m=model: fimrs.info_cost(m, X0, U, THETA, DT, SIGMA, PRIOR, **spec),
-                lambda t=tape: fimrs.info_cost(t, X0, U, THETA, DT, SIGMA, PRIOR, **spec),
-                lambda: cinfo(U, THETA),
-                (9, 15),
-            ),
-            "info_gauss_newton (N=40)": (
-                lambda m=model: fimrs.info_gauss_newton(m, X0, U, THETA, DT, SIGMA, PRIOR, **spec),
-                lambda t=tape: fimrs.info_gauss_newton(t, X0, U, THETA, DT, SIGMA, PRIOR, **spec),
-                None,
-                (9, 15),
-            ),
-        }
+        cases = kernels(model, tape, croll, cinfo)
         for name, (fb, ft, fc, (rep, num)) in cases.items():
             funs = {"built-in": fb, "tape": ft}
             if fc is not None:

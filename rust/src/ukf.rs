@@ -397,7 +397,15 @@ impl<M: PhysicalParameters> Ukf<M> {
                 "the mean or covariance is not finite (the dynamics overflowed?)",
             ));
         }
-        let p = (&p + p.transpose()) * 0.5;
+        let mut p = p;
+        let n = p.nrows();
+        for j in 0..n {
+            for i in 0..j {
+                let a = 0.5 * (p[(i, j)] + p[(j, i)]);
+                p[(i, j)] = a;
+                p[(j, i)] = a;
+            }
+        }
         match p.clone().cholesky() {
             Some(c) => Ok((z, p, c.unpack())),
             None => {
@@ -506,16 +514,25 @@ impl<M: PhysicalParameters> Ukf<M> {
         // The unscented transform in its centred form (see `MerweWeights`): with
         // dᵢ = χᵢ − χ₀ and e = Wᵢ Σ dᵢ, mean = χ₀ + e and P = Wᵢ Σ dᵢdᵢᵀ + (β − α²) eeᵀ.
         let chi0 = chi.column(0).into_owned();
-        let mut d = chi.columns(1, 2 * n).into_owned();
-        for mut col in d.column_iter_mut() {
+        let mut e = DVector::zeros(n);
+        for j in 1..=2 * n {
+            let mut col = chi.column_mut(j);
             col -= &chi0;
+            e += &col;
         }
-        let e = d.column_sum() * w.wi;
+        e *= w.wi;
         let t = self.to_physical();
-        let mut p = self.q.component_div(&(&t * t.transpose()));
-        p.gemm(w.wi, &d, &d.transpose(), 1.0);
+        let mut p = self.q.clone();
+        for j in 0..n {
+            for i in 0..n {
+                p[(i, j)] /= t[i] * t[j];
+            }
+        }
+        let d = chi.columns(1, 2 * n);
+        add_product(&mut p, w.wi, 2 * n, |i, c| d[(i, c)], |c, j| d[(j, c)]);
         p.ger(w.beta - w.alpha * w.alpha, &e, &e, 1.0);
-        let (z, p, l) = Self::finalize(chi0 + e, p, "UKF predict")?;
+        e += &chi0;
+        let (z, p, l) = Self::finalize(e, p, "UKF predict")?;
         self.z = z;
         self.p = p;
         self.l = l;
@@ -529,7 +546,7 @@ impl<M: PhysicalParameters> Ukf<M> {
         let ny = self.ny;
         check_len("y", y, ny)?;
         check_finite("y", y)?;
-        let nu = DVector::from_column_slice(y) - self.z.rows(0, ny);
+        let nu = DVector::from_fn(ny, |i, _| y[i] - self.z[i]);
         let chol = self.innovation_factor(&self.p)?;
         let nis = nu.dot(&chol.solve(&nu));
         let log_likelihood =
@@ -548,16 +565,17 @@ impl<M: PhysicalParameters> Ukf<M> {
             self.run_gated += 1;
         } else {
             // Re-acquisition: scale the velocity rows and columns by √(NIS/ny).
+            let scaled;
             let (p, chol) = if reacquired {
                 let mut d = DVector::repeat(self.n, 1.0);
                 d.rows_mut(0, ny).fill((nis / ny as f64).sqrt());
-                let p = self.p.component_mul(&(&d * d.transpose()));
-                let chol = self.innovation_factor(&p)?;
-                (p, chol)
+                scaled = self.p.component_mul(&(&d * d.transpose()));
+                let chol = self.innovation_factor(&scaled)?;
+                (&scaled, chol)
             } else {
-                (self.p.clone(), chol)
+                (&self.p, chol)
             };
-            let (z, p, l, projected) = self.corrected(&p, &chol, &nu)?;
+            let (z, p, l, projected) = self.corrected(p, &chol, &nu)?;
             innovation.projected = projected;
             self.z = z;
             self.p = p;
@@ -595,14 +613,25 @@ impl<M: PhysicalParameters> Ukf<M> {
         nu: &DVector<f64>,
     ) -> Result<(DVector<f64>, DMatrix<f64>, DMatrix<f64>, bool)> {
         let ny = self.ny;
-        let pxz = p.columns(0, ny).into_owned();
-        let k = chol.solve(&pxz.transpose()).transpose();
-        let mut z = &self.z + &k * nu;
-        let mut a = DMatrix::identity(self.n, self.n);
-        let mut a_v = a.columns_mut(0, ny);
-        a_v -= &k;
-        let p = &a * p * a.transpose() + &k * &self.r * k.transpose();
-        self.check_parameter_step(&z, p.as_slice())?;
+        // Kᵀ = S⁻¹ P_zyᵀ = S⁻¹ P[0..ny, :] (P symmetric, H = [I 0]).
+        let mut kt = p.rows(0, ny).into_owned();
+        chol.solve_mut(&mut kt);
+        let mut z = self.z.clone();
+        for i in 0..self.n {
+            z[i] += (0..ny).map(|q| kt[(q, i)] * nu[q]).sum::<f64>();
+        }
+        // Joseph form P⁺ = A P Aᵀ + K R Kᵀ with A = I − K H: A P = P − K P[0..ny, :],
+        // (A P) Aᵀ = A P − (A P)[:, 0..ny] Kᵀ. Small products as plain loops (a
+        // general matrix product packs its operands, which costs more than the
+        // arithmetic at these sizes).
+        let mut ap = p.clone();
+        add_product(&mut ap, -1.0, ny, |i, q| kt[(q, i)], |q, j| p[(q, j)]);
+        let mut p = ap.clone();
+        add_product(&mut p, -1.0, ny, |i, q| ap[(i, q)], |q, j| kt[(q, j)]);
+        let mut rk = DMatrix::zeros(ny, self.n);
+        add_product(&mut rk, 1.0, ny, |q, s| self.r[(q, s)], |s, j| kt[(s, j)]);
+        add_product(&mut p, 1.0, ny, |i, q| kt[(q, i)], |q, j| rk[(q, j)]);
+        self.check_parameter_step(&z)?;
         let projected = self.project(&mut z, &p);
         let (z, p, l) = Self::finalize(z, p, "UKF update")?;
         Ok((z, p, l, projected))
@@ -611,24 +640,24 @@ impl<M: PhysicalParameters> Ukf<M> {
     /// Refuse an update that would change a positive parameter by more than
     /// [`MAX_PARAMETER_FACTOR`], or move a parameter of either sign by more
     /// than [`MAX_PARAMETER_SIGMAS`] of its standard deviation before the update.
-    fn check_parameter_step(&self, z: &DVector<f64>, _p: &[f64]) -> Result<()> {
+    fn check_parameter_step(&self, z: &DVector<f64>) -> Result<()> {
         let limit = MAX_PARAMETER_FACTOR.ln();
         for i in 0..self.np {
             let k = self.ny + i;
             let step = z[k] - self.z[k];
-            let (too_far, by) = if self.model.is_positive(i) {
-                (
-                    step.abs() > limit,
-                    format!("by a factor of {:.3e}", step.exp()),
-                )
+            let positive = self.model.is_positive(i);
+            let sigma = self.p[(k, k)].sqrt();
+            let too_far = if positive {
+                step.abs() > limit
             } else {
-                let sigma = self.p[(k, k)].sqrt();
-                (
-                    step.abs() > MAX_PARAMETER_SIGMAS * sigma,
-                    format!("by {:.3e} standard deviations", step / sigma),
-                )
+                step.abs() > MAX_PARAMETER_SIGMAS * sigma
             };
             if step.is_nan() || too_far {
+                let by = if positive {
+                    format!("by a factor of {:.3e}", step.exp())
+                } else {
+                    format!("by {:.3e} standard deviations", step / sigma)
+                };
                 return Err(FimError::numerical(
                     "UKF update",
                     format!(
@@ -673,7 +702,10 @@ impl<M: PhysicalParameters> Ukf<M> {
         }
         let mut theta = [0.0; MAXN];
         to_theta(&self.model, &z.as_slice()[ny..], &mut theta[..np]);
-        let mut p_theta = [0.0; MAXN * MAXN];
+        if self.model.check_physical("theta", &theta[..np]).is_ok() {
+            return false;
+        }
+        let mut p_theta = vec![0.0; np * np];
         for i in 0..np {
             let ti = if self.model.is_positive(i) {
                 theta[i]
@@ -912,6 +944,31 @@ impl<M: PhysicalParameters> Ukf<M> {
     /// The consistency monitor's window length.
     pub fn nis_window(&self) -> usize {
         self.monitor.window()
+    }
+}
+
+/// `c += α A B` for small matrices given entry by entry (`A` is `rows(c) × inner`,
+/// `B` is `inner × cols(c)`), column by column into the column-major buffer.
+#[inline(always)]
+fn add_product(
+    c: &mut DMatrix<f64>,
+    alpha: f64,
+    inner: usize,
+    a: impl Fn(usize, usize) -> f64,
+    b: impl Fn(usize, usize) -> f64,
+) {
+    let (m, n) = c.shape();
+    let cs = c.as_mut_slice();
+    for j in 0..n {
+        let col = &mut cs[j * m..(j + 1) * m];
+        for k in 0..inner {
+            let bkj = alpha * b(k, j);
+            if bkj != 0.0 {
+                for (i, cij) in col.iter_mut().enumerate() {
+                    *cij += a(i, k) * bkj;
+                }
+            }
+        }
     }
 }
 
