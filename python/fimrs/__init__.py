@@ -18,6 +18,7 @@ from fimrs import gamma, models, reference
 from fimrs._core import (
     QUATERNION_TOLERANCE,
     UKF,
+    ChangeDetector,
     FimrsError,
     NumericalError,
     Planar3,
@@ -52,6 +53,7 @@ __all__ = [
     # estimation
     "UKF",
     "UKFHistory",
+    "ChangeDetector",
     # planning
     "NMPC",
     "Plan",

@@ -264,6 +264,29 @@ class UKFHistory:
     def __len__(self) -> int: ...
 
 @final
+class ChangeDetector:
+    """Detection of unannounced parameter changes on a UKF's innovations: a GLR for a
+    parameter jump over staggered onsets and a windowed NIS chi-square test, each at level
+    ``1 / (false_alarm_interval * (channels + 1))``."""
+
+    def __new__(
+        cls,
+        *,
+        false_alarm_interval: float = 36000.0,
+        window: int = 50,
+        channels: int = 10,
+        holdoff: int | None = None,
+    ) -> Self: ...
+    @property
+    def false_alarm_interval(self) -> float: ...
+    @property
+    def window(self) -> int: ...
+    @property
+    def channels(self) -> int: ...
+    @property
+    def holdoff(self) -> int: ...
+
+@final
 class UKF:
     """Unscented Kalman filter for the velocities and mass/inertia parameters of a model.
 
@@ -288,6 +311,7 @@ class UKF:
         gate: float | None = 0.9999,
         reacquire: int | None = 10,
         nis_window: int = 100,
+        detector: ChangeDetector | None = None,
     ) -> Self: ...
     def predict(self, u: ArrayLike, dt: float, pose: ArrayLike) -> None:
         """Time update over ``dt`` from the known pose at the start of the interval."""
@@ -339,6 +363,20 @@ class UKF:
     def nis_window(self) -> int: ...
     def consistency(self) -> dict[str, Any]:
         """Windowed NIS and gate statistics of the last ``nis_window`` measurements."""
+    def reset_parameters(self, theta: ArrayLike | None = None, *, P_theta: ArrayLike) -> None:
+        """An announced change: new estimate (kept if None) and covariance, uncorrelated
+        with the velocities; a change detector restarts."""
+    def inflate_parameters(self, factor: float) -> None:
+        """An announced change of unknown size: parameter covariance times ``factor`` (≥ 1)."""
+    @property
+    def events(self) -> list[dict[str, Any]]:
+        """Detected changes: ``update``, ``test``, ``statistic``, ``threshold``, ``onset``,
+        ``jump``."""
+    @property
+    def detector(self) -> ChangeDetector | None: ...
+    @property
+    def detector_state(self) -> dict[str, float] | None:
+        """``glr``, ``glr_threshold``, ``nis_sum``, ``nis_threshold``, ``holdoff``."""
     @property
     def gate(self) -> float | None: ...
     @property

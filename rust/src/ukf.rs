@@ -65,11 +65,16 @@
 
 mod chi2;
 mod consistency;
+mod detector;
 mod physical;
 mod sigma;
 
 pub use chi2::{chi2_cdf, chi2_quantile};
 pub use consistency::{binomial_tail, Consistency, Monitor, ALARM, DEFAULT_WINDOW};
+pub use detector::{
+    ChangeEvent, Detector, DetectorOptions, DetectorState, Test, DEFAULT_CHANNELS,
+    DEFAULT_DETECTOR_WINDOW, DEFAULT_FALSE_ALARM_INTERVAL,
+};
 pub use physical::{to_eta, to_theta, PhysicalParameters};
 pub use sigma::{MerweWeights, DEFAULT_ALPHA, DEFAULT_BETA, DEFAULT_KAPPA};
 
@@ -145,6 +150,9 @@ pub struct UkfOptions {
     pub reacquire: Option<usize>,
     /// Length of the consistency monitor's window (measurements, ≥ 1).
     pub nis_window: usize,
+    /// Change detection on the innovations (see [`Detector`]); `None` assumes
+    /// constant parameters.
+    pub detector: Option<DetectorOptions>,
 }
 
 impl Default for UkfOptions {
@@ -160,6 +168,7 @@ impl Default for UkfOptions {
             gate: Some(DEFAULT_GATE),
             reacquire: Some(DEFAULT_REACQUIRE),
             nis_window: DEFAULT_WINDOW,
+            detector: None,
         }
     }
 }
@@ -224,6 +233,11 @@ pub struct Ukf<M: PhysicalParameters> {
     reacquire: Option<usize>,
     monitor: Monitor,
     pose_idx: Vec<usize>,
+    /// The covariance of `η` added back when a change is detected (the prior's,
+    /// or the last [`Ukf::reset_parameters`]'s).
+    p_eta_reopen: DMatrix<f64>,
+    detector: Option<Detector>,
+    events: Vec<ChangeEvent>,
 }
 
 /// Prefix the `what` of an error with the batch step it happened at.
@@ -328,10 +342,14 @@ impl<M: PhysicalParameters> Ukf<M> {
         to_eta(&model, theta0, &mut z.as_mut_slice()[ny..]);
         let mut p = DMatrix::zeros(n, n);
         p.view_mut((0, 0), (ny, ny)).copy_from(&p_v0);
-        p.view_mut((ny, ny), (np, np))
-            .copy_from(&log_normal_prior(&model, theta0, &p_theta)?);
+        let p_eta = log_normal_prior(&model, theta0, &p_theta)?;
+        p.view_mut((ny, ny), (np, np)).copy_from(&p_eta);
         let (z, p, l) = Self::finalize(z, p, "UKF prior")?;
         let pose_idx = model.pose_indices();
+        let detector = match &opts.detector {
+            Some(d) => Some(Detector::new(d, ny, np)?),
+            None => None,
+        };
         Ok(Self {
             ny,
             np,
@@ -355,6 +373,9 @@ impl<M: PhysicalParameters> Ukf<M> {
             reacquire: opts.reacquire,
             monitor: Monitor::new(opts.nis_window),
             pose_idx,
+            p_eta_reopen: p_eta,
+            detector,
+            events: Vec::new(),
         })
     }
 
@@ -511,6 +532,12 @@ impl<M: PhysicalParameters> Ukf<M> {
                 self.process(&sigma, &x0, u, dt, poll, chi.column_mut(col).as_mut_slice())?;
             }
         }
+        if self.detector.is_some() {
+            let j = self.process_jacobian(&chi, c)?;
+            if let Some(det) = self.detector.as_mut() {
+                det.predict(&j);
+            }
+        }
         // The unscented transform in its centred form (see `MerweWeights`): with
         // dᵢ = χᵢ − χ₀ and e = Wᵢ Σ dᵢ, mean = χ₀ + e and P = Wᵢ Σ dᵢdᵢᵀ + (β − α²) eeᵀ.
         let chi0 = chi.column(0).into_owned();
@@ -537,6 +564,22 @@ impl<M: PhysicalParameters> Ukf<M> {
         self.p = p;
         self.l = l;
         Ok(())
+    }
+
+    /// The filter's statistical linearization of the process, `J = D L⁻¹`, with
+    /// `D` the central differences `(χ₊ⱼ − χ₋ⱼ) / 2c` of the propagated sigma
+    /// points (columns `1..=n` and `n+1..=2n` of `chi`) and `L` the factor they
+    /// were drawn with.
+    fn process_jacobian(&self, chi: &DMatrix<f64>, c: f64) -> Result<DMatrix<f64>> {
+        let n = self.n;
+        let dt = DMatrix::from_fn(n, n, |j, i| {
+            (chi[(i, 1 + j)] - chi[(i, 1 + n + j)]) / (2.0 * c)
+        });
+        let jt = self
+            .l
+            .tr_solve_lower_triangular(&dt)
+            .ok_or_else(|| FimError::numerical("UKF predict", "singular covariance factor"))?;
+        Ok(jt.transpose())
     }
 
     /// Measurement update with measured velocities `y` (in the model's
@@ -575,11 +618,20 @@ impl<M: PhysicalParameters> Ukf<M> {
             } else {
                 (&self.p, chol)
             };
-            let (z, p, l, projected) = self.corrected(p, &chol, &nu)?;
+            let (z, p, l, projected, kt) = self.corrected(p, &chol, &nu)?;
             innovation.projected = projected;
             self.z = z;
             self.p = p;
             self.l = l;
+            let update = self.n_updates;
+            if let Some(event) = self
+                .detector
+                .as_mut()
+                .and_then(|d| d.update(update, &nu, nis, &chol, &kt))
+            {
+                self.reopen();
+                self.events.push(event);
+            }
             self.n_projected += projected as usize;
             self.n_reacquired += reacquired as usize;
             self.run_gated = 0;
@@ -611,7 +663,7 @@ impl<M: PhysicalParameters> Ukf<M> {
         p: &DMatrix<f64>,
         chol: &nalgebra::Cholesky<f64, Dyn>,
         nu: &DVector<f64>,
-    ) -> Result<(DVector<f64>, DMatrix<f64>, DMatrix<f64>, bool)> {
+    ) -> Result<(DVector<f64>, DMatrix<f64>, DMatrix<f64>, bool, DMatrix<f64>)> {
         let ny = self.ny;
         // Kᵀ = S⁻¹ P_zyᵀ = S⁻¹ P[0..ny, :] (P symmetric, H = [I 0]).
         let mut kt = p.rows(0, ny).into_owned();
@@ -634,7 +686,89 @@ impl<M: PhysicalParameters> Ukf<M> {
         self.check_parameter_step(&z)?;
         let projected = self.project(&mut z, &p);
         let (z, p, l) = Self::finalize(z, p, "UKF update")?;
-        Ok((z, p, l, projected))
+        Ok((z, p, l, projected, kt))
+    }
+
+    /// Re-open the parameter covariance after a detected change: add the
+    /// re-open covariance to the `η` block (positive definite plus positive
+    /// definite stays so).
+    fn reopen(&mut self) {
+        let (ny, np) = (self.ny, self.np);
+        let mut p = self.p.clone();
+        let mut block = p.view_mut((ny, ny), (np, np));
+        block += &self.p_eta_reopen;
+        if let Ok((z, p, l)) = Self::finalize(self.z.clone(), p, "UKF re-open") {
+            self.z = z;
+            self.p = p;
+            self.l = l;
+        }
+    }
+
+    /// An announced change of the parameters (a grasp, a tool change): the
+    /// parameter estimate becomes `theta` (kept when `None`) with covariance
+    /// `p_theta` (physical coordinates, row-major `nθ × nθ`), uncorrelated with
+    /// the velocities; the velocity estimate is kept. The change detector
+    /// restarts and `p_theta` becomes the covariance it re-opens with. On an
+    /// error nothing changes.
+    pub fn reset_parameters(&mut self, theta: Option<&[f64]>, p_theta: &[f64]) -> Result<()> {
+        let (ny, np) = (self.ny, self.np);
+        let theta = match theta {
+            Some(t) => t.to_vec(),
+            None => self.theta(),
+        };
+        self.model.check_physical("theta", &theta)?;
+        let p_theta = check_spd("P_theta", p_theta, np)?;
+        let p_eta = log_normal_prior(&self.model, &theta, &p_theta)?;
+        let mut z = self.z.clone();
+        to_eta(&self.model, &theta, &mut z.as_mut_slice()[ny..]);
+        let mut p = self.p.clone();
+        p.view_mut((0, ny), (ny, np)).fill(0.0);
+        p.view_mut((ny, 0), (np, ny)).fill(0.0);
+        p.view_mut((ny, ny), (np, np)).copy_from(&p_eta);
+        let (z, p, l) = Self::finalize(z, p, "UKF reset_parameters")?;
+        self.z = z;
+        self.p = p;
+        self.l = l;
+        self.p_eta_reopen = p_eta;
+        if let Some(d) = self.detector.as_mut() {
+            d.restart();
+        }
+        Ok(())
+    }
+
+    /// An announced change of unknown size: the parameter standard deviations
+    /// (in the filter's coordinates) grow by `√factor`, their correlations kept
+    /// (the parameter rows and columns of the covariance are scaled). `factor`
+    /// must be finite and at least 1. The change detector restarts.
+    pub fn inflate_parameters(&mut self, factor: f64) -> Result<()> {
+        if !(factor.is_finite() && factor >= 1.0) {
+            return Err(FimError::value(
+                "factor",
+                "a finite covariance factor of at least 1",
+                factor,
+            ));
+        }
+        let (ny, n) = (self.ny, self.n);
+        let d = DVector::from_fn(n, |i, _| if i < ny { 1.0 } else { factor.sqrt() });
+        let p = self.p.component_mul(&(&d * d.transpose()));
+        let (z, p, l) = Self::finalize(self.z.clone(), p, "UKF inflate_parameters")?;
+        self.z = z;
+        self.p = p;
+        self.l = l;
+        if let Some(det) = self.detector.as_mut() {
+            det.restart();
+        }
+        Ok(())
+    }
+
+    /// Changes the detector found, in order.
+    pub fn events(&self) -> &[ChangeEvent] {
+        &self.events
+    }
+
+    /// The change detector, if enabled.
+    pub fn detector(&self) -> Option<&Detector> {
+        self.detector.as_ref()
     }
 
     /// Refuse an update that would change a positive parameter by more than

@@ -2,6 +2,7 @@
 //! checks and error mapping over the core. Heavy calls release the GIL.
 
 pub mod convert;
+pub mod detection;
 pub mod fisher;
 pub mod models;
 pub mod qp;
@@ -29,5 +30,6 @@ fn _core(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add_class::<tape::PyTape>()?;
     m.add_class::<ukf::PyUkf>()?;
     m.add_class::<ukf::PyUkfHistory>()?;
+    m.add_class::<detection::PyChangeDetector>()?;
     Ok(())
 }

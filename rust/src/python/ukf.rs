@@ -1,6 +1,7 @@
 //! Python class `fimrs.UKF` over the core filter of each model.
 
 use super::convert::{array, read, square, vector, IntoPyResult, Substeps};
+use super::detection::PyChangeDetector;
 use super::models::AnyModel;
 use crate::model::Model;
 use crate::model::TapeModel;
@@ -15,7 +16,7 @@ use pyo3::types::PyDict;
 
 /// The core filter behind a `fimrs.UKF`.
 #[derive(Clone)]
-enum AnyUkf {
+pub(super) enum AnyUkf {
     RigidBody6(RigidBody6Ukf),
     Planar3(Planar3Ukf),
     Tape(Ukf<TapeModel>),
@@ -31,6 +32,7 @@ macro_rules! with_ukf {
         }
     };
 }
+pub(super) use with_ukf;
 
 /// Unscented Kalman filter for the velocities and the mass and inertia
 /// parameters of a model, from measured velocities and a known pose.
@@ -83,6 +85,12 @@ macro_rules! with_ukf {
 ///     more than an ordinary measurement moves them. None never re-acquires.
 /// nis_window : int, optional
 ///     Window (measurements) of the consistency monitor, see ``consistency``.
+/// detector : ChangeDetector or None, optional
+///     Detect unannounced parameter changes on the innovations; on an alarm
+///     the parameter covariance is re-opened and the event recorded in
+///     ``events`` (see ``ChangeDetector``). None (default) assumes constant
+///     parameters; announced changes use ``reset_parameters`` or
+///     ``inflate_parameters``.
 ///
 /// Notes
 /// -----
@@ -123,7 +131,7 @@ macro_rules! with_ukf {
 /// IEEE Trans. Aerospace and Electronic Systems, 2002.
 #[pyclass(name = "UKF", module = "fimrs._core")]
 pub struct PyUkf {
-    inner: AnyUkf,
+    pub(super) inner: AnyUkf,
     model: Py<PyAny>,
 }
 
@@ -135,7 +143,7 @@ fn dims(any: &AnyModel) -> (usize, usize, usize, usize) {
 }
 
 impl PyUkf {
-    fn dims(&self) -> (usize, usize, usize, usize) {
+    pub(super) fn dims(&self) -> (usize, usize, usize, usize) {
         with_ukf!(&self.inner, |f| (
             f.model().nu(),
             f.npose(),
@@ -195,9 +203,10 @@ impl PyUkf {
     #[new]
     #[pyo3(signature = (model, theta0, P_theta0, *, velocity0=None, P_velocity0=None, Q=None,
         R, alpha=DEFAULT_ALPHA, beta=2.0, kappa=0.0, substeps=Substeps(1), gate=Some(DEFAULT_GATE),
-        reacquire=Some(DEFAULT_REACQUIRE as i64), nis_window=DEFAULT_WINDOW as i64))]
+        reacquire=Some(DEFAULT_REACQUIRE as i64), nis_window=DEFAULT_WINDOW as i64,
+        detector=None))]
     #[pyo3(
-        text_signature = "(model, theta0, P_theta0, *, velocity0=None, P_velocity0=None, Q=None, R, alpha=1.0, beta=2.0, kappa=0.0, substeps=1, gate=0.9999, reacquire=10, nis_window=100)"
+        text_signature = "(model, theta0, P_theta0, *, velocity0=None, P_velocity0=None, Q=None, R, alpha=1.0, beta=2.0, kappa=0.0, substeps=1, gate=0.9999, reacquire=10, nis_window=100, detector=None)"
     )]
     #[allow(non_snake_case, clippy::too_many_arguments)]
     fn py_new(
@@ -215,6 +224,7 @@ impl PyUkf {
         gate: Option<f64>,
         reacquire: Option<i64>,
         nis_window: i64,
+        detector: Option<PyRef<'_, PyChangeDetector>>,
     ) -> PyResult<Self> {
         let any = AnyModel::from_py(model)?;
         let (_, _, ny, np) = dims(&any);
@@ -233,6 +243,7 @@ impl PyUkf {
             gate,
             reacquire: reacquire.map(|r| count(r, "reacquire")).transpose()?,
             nis_window: count(nis_window, "nis_window")?,
+            detector: detector.map(|d| d.0.clone()),
         };
         let inner = match any {
             AnyModel::RigidBody6(m) => {
