@@ -14,7 +14,7 @@ Gain", ASTRA 2019.
 
 from typing import TYPE_CHECKING
 
-from fimrs import gamma, models, reference
+from fimrs import gamma, inertia, models, reference
 from fimrs._core import (
     QUATERNION_TOLERANCE,
     UKF,
@@ -45,6 +45,7 @@ __all__ = [
     "Rollout",
     "models",
     "ModelDescription",
+    "inertia",
     # information
     "fisher_information",
     "info_cost",
