@@ -55,6 +55,8 @@ __all__ = [
     "inertia_tensor",
     "tensor_entries",
     "combine",
+    "check_mass",
+    "as_finite",
 ]
 
 #: Length of the full layout ``[m, c(3), Ixx, Iyy, Izz, Ixy, Ixz, Iyz]``.
@@ -65,7 +67,7 @@ NPRINCIPAL = 4
 _ENTRIES = ((0, 0), (1, 1), (2, 2), (0, 1), (0, 2), (1, 2))
 
 
-def _finite(value: Any, what: str, shape: tuple[int, ...]) -> np.ndarray:
+def as_finite(value: Any, what: str, shape: tuple[int, ...]) -> np.ndarray:
     """A finite float array of the given shape, or a clear error."""
     try:
         a = np.array(value, dtype=float)
@@ -78,16 +80,23 @@ def _finite(value: Any, what: str, shape: tuple[int, ...]) -> np.ndarray:
     return a
 
 
-def _mass(m: float, what: str) -> float:
-    if not m > 0.0:
+def check_mass(m: Any, what: str = "mass") -> float:
+    """A positive finite mass as a float, or a clear error naming ``what``."""
+    if isinstance(m, bool) or np.shape(m) != ():
+        raise fail(what, "a positive mass (one number)", m)
+    try:
+        v = float(m)
+    except (TypeError, ValueError):
+        raise fail(what, "a positive mass (one number)", repr(m)) from None
+    if not (np.isfinite(v) and v > 0.0):
         raise fail(what, "a positive mass", m)
-    return float(m)
+    return v
 
 
 def _full(theta: Any, what: str = "theta") -> np.ndarray:
     """A finite full-layout vector with a positive mass."""
-    th = _finite(theta, what, (NFULL,))
-    _mass(th[0], f"{what}[0] (mass)")
+    th = as_finite(theta, what, (NFULL,))
+    check_mass(th[0], f"{what}[0] (mass)")
     return th
 
 
@@ -116,8 +125,8 @@ def tensor_entries(tensor: Any, what: str = "inertia") -> np.ndarray:
     except ValueError:  # ragged
         shape = None
     if shape == (6,):
-        return _finite(tensor, what, (6,))
-    a = _finite(tensor, what, (3, 3))
+        return as_finite(tensor, what, (6,))
+    a = as_finite(tensor, what, (3, 3))
     if np.max(np.abs(a - a.T)) > 1e-12 * max(1.0, float(np.max(np.abs(a)))):
         raise fail(what, "a symmetric 3x3 tensor", a.tolist())
     return np.array([a[i, j] for i, j in _ENTRIES])
@@ -161,8 +170,8 @@ def full_from_principal(theta4: Any) -> np.ndarray:
     numpy.ndarray
         ``[m, 0, 0, 0, Ixx, Iyy, Izz, 0, 0, 0]``.
     """
-    th = _finite(theta4, "theta (principal)", (NPRINCIPAL,))
-    _mass(th[0], "theta[0] (mass)")
+    th = as_finite(theta4, "theta (principal)", (NPRINCIPAL,))
+    check_mass(th[0], "theta[0] (mass)")
     return np.concatenate([th[:1], np.zeros(3), th[1:], np.zeros(3)])
 
 
@@ -200,8 +209,8 @@ def from_linear(pi: Any) -> np.ndarray:
     numpy.ndarray
         ``[m, c(3), Ixx, Iyy, Izz, Ixy, Ixz, Iyz]`` (tensor about the CoM).
     """
-    p = _finite(pi, "pi", (NFULL,))
-    m = _mass(p[0], "pi[0] (mass)")
+    p = as_finite(pi, "pi", (NFULL,))
+    m = check_mass(p[0], "pi[0] (mass)")
     c = p[1:4] / m
     cx = _cross(c)
     I_C = _tensor(p[4:]) + m * cx @ cx
@@ -244,7 +253,7 @@ def from_pseudo_inertia(J: Any) -> np.ndarray:
     numpy.ndarray
         Full layout; ``I_O = tr(Σ) 1 - Σ``.
     """
-    a = _finite(J, "J", (4, 4))
+    a = as_finite(J, "J", (4, 4))
     if np.max(np.abs(a - a.T)) > 1e-12 * max(1.0, float(np.max(np.abs(a)))):
         raise fail("J", "a symmetric 4x4 pseudo-inertia matrix", a.tolist())
     S = a[:3, :3]
@@ -330,11 +339,8 @@ def combine(
         parallel-axis theorem moves each tensor to ``O`` and the sum back to the union's
         centre of mass).
     """
-    mp = np.array(payload_mass, dtype=float)
-    if mp.shape != () or not np.isfinite(mp):
-        raise fail("payload_mass", "a finite number", payload_mass)
-    mp = _mass(float(mp), "payload_mass")
-    d = _finite(payload_com, "payload_com", (3,))
+    mp = check_mass(payload_mass, "payload_mass")
+    d = as_finite(payload_com, "payload_com", (3,))
     Ip = tensor_entries(payload_inertia, "payload_inertia")
     payload = np.concatenate([[mp], d, Ip])
     return from_linear(to_linear(theta_body) + to_linear(payload))
