@@ -263,6 +263,8 @@ def check_shapes(
         "dropped": (T1 - 1,),
         "consistent": (K,),
         "u_applied": (T1 - 1, dims["nu"]),
+        "theta_truth": (T1, dims["ntheta"]),
+        "x_goal": (T1, dims["nx"]),
     }
     for k in ("gamma", "cost", "tracking_cost", "info_cost", "solve_time", "iterations"):
         expected[k] = (K,)

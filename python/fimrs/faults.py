@@ -32,6 +32,7 @@ __all__ = [
     "Dropouts",
     "NaNMeasurement",
     "StuckThruster",
+    "ScaledThruster",
     "NoiseScale",
     "FaultSet",
 ]
@@ -154,6 +155,27 @@ class StuckThruster(Fault):
 
 
 @dataclass(frozen=True)
+class ScaledThruster(Fault):
+    """From time ``t`` on, input component ``input`` delivers ``scale`` times what is
+    commanded (a weak or partly clogged thruster; ``scale = 0`` is a dead one)."""
+
+    input: int
+    scale: float = 0.5
+    t: float = 0.0
+
+    def __post_init__(self) -> None:
+        if not np.isfinite(float(self.scale)):
+            raise fail("ScaledThruster.scale", "a finite factor", self.scale)
+
+    def actuator(self, t, u):  # noqa: D102
+        if t + 1e-12 < self.t:
+            return u
+        out = u.copy()
+        out[self.input] = self.scale * out[self.input]
+        return out
+
+
+@dataclass(frozen=True)
 class NoiseScale(Fault):
     """The truth's measurement noise is ``factor`` times the noise the estimator assumes."""
 
@@ -185,8 +207,9 @@ class FaultSet:
         for f in self.faults:
             if not isinstance(f, Fault):
                 raise fail("faults", "fimrs.faults.Fault objects", type(f).__name__)
-            if isinstance(f, StuckThruster) and not 0 <= f.input < nu:
-                raise fail("StuckThruster.input", f"an input index in [0, {nu})", f.input)
+            if isinstance(f, StuckThruster | ScaledThruster) and not 0 <= f.input < nu:
+                name = type(f).__name__
+                raise fail(f"{name}.input", f"an input index in [0, {nu})", f.input)
         self.rngs = [np.random.default_rng([seed, 104729, i]) for i in range(len(self.faults))]
         self.noise_factor = float(np.prod([f.noise_factor for f in self.faults]))
 

@@ -39,7 +39,13 @@ __all__ = [
 
 
 def _quat_conj_mul(qg: np.ndarray, q: np.ndarray) -> np.ndarray:
-    """``qg^* ⊗ q`` for scalar-last Hamilton quaternions, rows of ``q``."""
+    """``qg^* ⊗ q`` for scalar-last Hamilton quaternions, rows of ``q`` (``qg`` one
+    quaternion or one per row)."""
+    if qg.ndim == 2:
+        gv, gw = -qg[:, :3], qg[:, 3:4]
+        v, w = q[:, :3], q[:, 3:4]
+        out_w = gw[:, 0] * w[:, 0] - np.einsum("ij,ij->i", v, gv)
+        return np.column_stack([gw * v + w * gv + np.cross(gv, v), out_w])
     gv, gw = -qg[:3], qg[3]
     v, w = q[:, :3], q[:, 3]
     out_w = gw * w - v @ gv
@@ -74,7 +80,7 @@ def goal_errors(
     x : array
         States ``(T, nx)`` (or one state).
     x_goal : array
-        The goal ``(nx,)``.
+        The goal ``(nx,)``, or the goal in effect at each state ``(T, nx)``.
 
     Returns
     -------
@@ -92,7 +98,7 @@ def goal_errors(
         ang = list(model.angles)
         att = np.degrees(np.linalg.norm(d[:, ang], axis=1))
     else:
-        dq = _quat_conj_mul(x_goal[q : q + 4], x[:, q : q + 4])
+        dq = _quat_conj_mul(x_goal[..., q : q + 4], x[:, q : q + 4])
         dq *= np.where(dq[:, 3:4] < 0.0, -1.0, 1.0)
         e = np.column_stack([d[:, :q], dq[:, :3], d[:, q + 4 :]])
         att = np.degrees(2.0 * np.arctan2(np.linalg.norm(dq[:, :3], axis=1), dq[:, 3]))
@@ -167,6 +173,11 @@ def summarize(
         Measurement-rate time ``(T+1,)`` and truth state ``(T+1, nx)``.
     u : array
         Applied input ``(T, nu)``, held over ``[t_i, t_{i+1})``.
+    x_goal : array
+        The goal ``(nx,)`` or the goal in effect at each sample ``(T+1, nx)``.
+    theta_true : array
+        The truth's parameters ``(nθ,)``, or their series ``(T+1, nθ)`` (the estimate's
+        final error is taken against the final truth).
     theta_hat, theta_std : arrays
         Estimator history ``(T+1, nθ)``.
     solve_time, iterations, status : planner history, one entry per planning step.
@@ -183,6 +194,8 @@ def summarize(
     inside = in_goal_region(err, region)
     dt = np.diff(t)
     theta_true = np.asarray(theta_true, dtype=float)
+    if theta_true.ndim == 2:
+        theta_true = theta_true[-1]
     rel = 100.0 * (theta_hat[-1] - theta_true) / theta_true
     force, torque = force_inputs(model), torque_inputs(model)
     absu = np.abs(u)

@@ -2,8 +2,9 @@
 
 A scenario is a TOML file (the shipped ones live in ``fimrs/scenarios/``) with the
 sections ``[model]``, ``[truth]``, ``[start]``, ``[goal]``, ``[goal_region]``,
-``[estimator]``, ``[planner]`` and ``[planner.gamma]`` plus the top-level keys
-``name``, ``description`` and ``t_final``. :func:`load_scenario` turns it into a frozen
+``[estimator]``, ``[planner]`` and ``[planner.gamma]``, the optional ``[plant]`` and
+``[[events]]`` (see :mod:`fimrs.events`), plus the top-level keys ``name``,
+``description`` and ``t_final``. :func:`load_scenario` turns it into a frozen
 :class:`Scenario`; every unknown key and every bad value raises a :class:`ScenarioError`
 that names the key (``[planner].horizon: expected a positive integer, got -3``).
 
@@ -34,8 +35,9 @@ from typing import Any
 
 import numpy as np
 
-from fimrs import models
+from fimrs import inertia, models
 from fimrs._core import FimrsError
+from fimrs.events import EVENT_KINDS, Event, GoalEvent, GraspEvent, ThrusterFaultEvent
 from fimrs.models import MODEL_KINDS, ModelDescription
 
 if sys.version_info >= (3, 11):
@@ -52,6 +54,8 @@ __all__ = [
     "EstimatorSpec",
     "GammaSpec",
     "PlannerSpec",
+    "PlantSpec",
+    "PLANT_KINDS",
     "Scenario",
     "load_scenario",
     "list_scenarios",
@@ -61,6 +65,8 @@ __all__ = [
 ]
 
 GAMMA_KINDS = ("paper", "constant", "zero", "covariance")
+#: The ``[plant] kind``: the model's own RK4, or MuJoCo (fimrs.plant).
+PLANT_KINDS = ("model", "mujoco")
 
 
 class ScenarioError(FimrsError):
@@ -659,6 +665,22 @@ class PlannerSpec:
 
 
 @dataclass(frozen=True)
+class PlantSpec:
+    """Which simulator plays the truth (:mod:`fimrs.plant`).
+
+    Attributes
+    ----------
+    kind : {"model", "mujoco"}
+        ``model``: the scenario's model with the true θ, RK4 at ``[truth].dt``
+        (:class:`fimrs.plant.ModelPlant`); ``mujoco``: MuJoCo at the same step
+        (:class:`fimrs.plant.MujocoPlant`, a rigid-body model only; needs
+        ``pip install "fimrs[mujoco]"``).
+    """
+
+    kind: str = "model"
+
+
+@dataclass(frozen=True)
 class Scenario:
     """One closed-loop experiment, validated.
 
@@ -676,6 +698,8 @@ class Scenario:
     goal_region: GoalRegion
     estimator: EstimatorSpec
     planner: PlannerSpec
+    plant: PlantSpec = field(default_factory=PlantSpec)
+    events: tuple[Event, ...] = ()
 
     # ---------------------------------------------------------------- derived quantities
 
@@ -725,6 +749,7 @@ class Scenario:
         d = _listify(dataclasses.asdict(self))
         m = self.model.describe()
         d["start"], d["goal"] = self.start.to_dict(m), self.goal.to_dict(m)
+        d["events"] = [_listify(e.to_dict(m)) for e in self.events]
         keys = self.model.keys()
         for k in [k for k in d["model"] if k != "kind"]:
             if k not in keys:
@@ -770,6 +795,8 @@ _TOP = (
     "goal_region",
     "estimator",
     "planner",
+    "plant",
+    "events",
 )
 
 
@@ -996,7 +1023,125 @@ def _parse(data: Mapping[str, Any], name: str | None, base: Path | None = None) 
         goal_region=goal_region,
         estimator=estimator,
         planner=planner,
+        plant=_parse_plant(top.get("plant", {}), desc),
+        events=_parse_events(top.get("events", []), t_final, desc),
     )
+
+
+def _parse_plant(d: Mapping[str, Any], model: ModelDescription) -> PlantSpec:
+    """``[plant]``: which simulator plays the truth."""
+    p = _take(d, "plant", ("kind",))
+    kind = _string(p, "plant", "kind", "model", PLANT_KINDS)
+    if kind == "mujoco" and (model.nx, model.nu, model.quaternion) != (13, 6, 3):
+        raise _err(
+            "plant",
+            "kind",
+            f'"mujoco" simulates a rigid body (RigidBody6: state [r, q, v, w], input [F, tau]), '
+            f"not {model.name}",
+        )
+    return PlantSpec(kind=kind)
+
+
+#: The keys of each event kind besides ``t`` and ``kind``.
+_EVENT_KEYS = {
+    "grasp": ("mass", "com", "inertia", "announced", "theta_std"),
+    "thruster_fault": ("input", "scale", "stuck"),
+}
+
+
+def _parse_events(raw: Any, t_final: float, model: ModelDescription) -> tuple[Event, ...]:
+    """``[[events]]``: in time order, within ``[0, t_final]``."""
+    if not isinstance(raw, list):
+        raise ScenarioError(f"[[events]]: expected an array of tables, got {type(raw).__name__}")
+    out: list[Event] = []
+    for i, ev in enumerate(raw):
+        where = f"events[{i}]"
+        if not isinstance(ev, Mapping):
+            raise ScenarioError(f"[{where}]: expected a table, got {type(ev).__name__}")
+        kind = _string(ev, where, "kind", None, EVENT_KINDS)
+        keys = _EVENT_KEYS.get(kind, (*_state_keys(model), "state"))
+        d = _take(ev, where, ("t", "kind", *keys))
+        t = _number(d, where, "t", nonnegative=True)
+        if t > t_final:
+            raise _err(where, "t", f"expected a time in [0, t_final = {t_final:g}] s, got {t:g}")
+        if out and t < out[-1].t:
+            raise _err(
+                where, "t", f"expected events in time order: {t:g} s comes after {out[-1].t:g} s"
+            )
+        rest = {k: v for k, v in d.items() if k not in ("t", "kind")}
+        out.append(_EVENT_PARSERS[kind](rest, where, t, model))
+    return tuple(out)
+
+
+def _inertia_entries(d: Mapping[str, Any], where: str) -> tuple[float, ...]:
+    """``inertia``: a 3x3 table of numbers or the six entries xx, yy, zz, xy, xz, yz."""
+    if "inertia" not in d:
+        raise _err(where, "inertia", "missing required key")
+    v = d["inertia"]
+    flat = v if not (isinstance(v, list) and v and isinstance(v[0], list)) else sum(v, [])
+    if not isinstance(flat, list) or not all(
+        isinstance(x, int | float) and not isinstance(x, bool) for x in flat
+    ):
+        raise _err(where, "inertia", f"expected a 3x3 matrix or 6 numbers, got {v!r}")
+    try:
+        return tuple(float(x) for x in inertia.tensor_entries(v, "inertia"))
+    except FimrsError as exc:
+        raise _err(
+            where, "inertia", f"expected a symmetric 3x3 matrix or 6 numbers ({exc})"
+        ) from None
+
+
+def _parse_grasp(d: Mapping[str, Any], where: str, t: float, model: Any) -> GraspEvent:
+    event = GraspEvent(
+        t=t,
+        mass=_number(d, where, "mass", positive=True),
+        com=_vector(d, where, "com", 3),
+        inertia=_inertia_entries(d, where),
+        announced=_bool(d, where, "announced", False),
+        theta_std=_std_vector(d, where, "theta_std", model.ntheta) if "theta_std" in d else None,
+    )
+    if event.theta_std is not None and not event.announced:
+        raise _err(where, "theta_std", "only for an announced grasp (announced = true)")
+    try:
+        payload = event.payload
+    except FimrsError as exc:
+        raise _err(where, "inertia", f"expected a physical payload ({exc})") from None
+    if model.ntheta not in (inertia.NFULL, inertia.NPRINCIPAL, 2):
+        raise _err(
+            where,
+            "kind",
+            "a grasp needs a model whose parameters are a rigid body's inertial "
+            f"parameters (10, 4 or 2 of them), not {model.ntheta} ({list(model.param_names)})",
+        )
+    if model.ntheta != inertia.NFULL and not payload.on_axis:
+        raise _err(
+            where,
+            "com" if any(payload.com) else "inertia",
+            "a payload off the origin or with products of inertia needs a model with the "
+            f"full inertial layout (10 parameters); {model.name} has {list(model.param_names)}",
+        )
+    return event
+
+
+def _parse_goal(d: Mapping[str, Any], where: str, t: float, model: Any) -> GoalEvent:
+    return GoalEvent(t=t, goal=_parse_state(d, where, model))
+
+
+def _parse_thruster(d: Mapping[str, Any], where: str, t: float, model: Any) -> ThrusterFaultEvent:
+    index = _integer(d, where, "input", None, minimum=0)
+    if index >= model.nu:
+        raise _err(where, "input", f"expected an input index in [0, {model.nu}), got {index}")
+    if ("scale" in d) == ("stuck" in d):
+        raise _err(where, "scale", "expected exactly one of 'scale' and 'stuck'")
+    return ThrusterFaultEvent(
+        t=t,
+        input=index,
+        scale=_number(d, where, "scale") if "scale" in d else None,
+        stuck=_number(d, where, "stuck") if "stuck" in d else None,
+    )
+
+
+_EVENT_PARSERS = {"grasp": _parse_grasp, "goal": _parse_goal, "thruster_fault": _parse_thruster}
 
 
 def _check_multiple(where: str, key: str, big: float, small: float, what: str) -> None:

@@ -2,8 +2,10 @@
 
 Three rates nest (all fixed by the :class:`~fimrs.scenario.Scenario`):
 
-* the **truth** is the model with the true θ, integrated by RK4 at the fine step
-  ``[truth].dt``;
+* the **truth** is a :class:`~fimrs.plant.Plant` stepped with the applied input held over
+  each measurement interval: by default the model with the true θ, integrated by RK4 at
+  the fine step ``[truth].dt`` (``[plant] kind = "model"``), or MuJoCo at that step
+  (``kind = "mujoco"``);
 * the **UKF** predicts and updates at the measurement rate ``[estimator].rate_hz`` from the
   applied input, the true pose (the paper assumes it from "independent sensor fusion") and the
   measured velocities ``y = [v, ω] + w_y``, ``w_y ~ N(0, Sigma)``;
@@ -16,7 +18,8 @@ Three rates nest (all fixed by the :class:`~fimrs.scenario.Scenario`):
     for k = 0, 1, ...:                              # Param-Plan, one planning interval
         u_k  = NmpcStep(x_k, θ̂_k, P_k)               # γ from the schedule (0 if info=False)
         for j in 1..n_meas:                          # measurement intervals
-            x      = truth RK4 step(x, u_k, θ_true)
+            apply the scenario's events that are due  # grasp, new goal, thruster fault
+            x      = plant.step(u_k, dt_meas)
             θ̂, P  = ParamEst(θ̂, P, y = C x + w_y, u_k)  # y not finite: predict only
         stop if x ∈ X_g (and the scenario says so)
 """
@@ -33,11 +36,21 @@ from typing import Any, Protocol
 
 import numpy as np
 
+from fimrs.events import EventRunner, GraspEvent
 from fimrs.faults import Fault, FaultSet
 from fimrs.metrics import estimator_health, goal_errors, health_warnings, in_goal_region, summarize
+from fimrs.plant import ModelPlant, Plant
 from fimrs.scenario import Scenario
 
-__all__ = ["SimResult", "simulate", "run_loop", "build_planner", "build_estimator", "Estimator"]
+__all__ = [
+    "SimResult",
+    "simulate",
+    "run_loop",
+    "build_planner",
+    "build_estimator",
+    "build_plant",
+    "Estimator",
+]
 
 PLANNERS = ("rti", "sqp", "ipopt")
 
@@ -60,6 +73,9 @@ class Estimator(Protocol):
     def predict(self, u: np.ndarray, dt: float, pose: np.ndarray) -> Any: ...
 
     def update(self, y: np.ndarray) -> Any: ...
+
+    # An announced grasp event also calls
+    # ``reset_parameters(theta=None, P_theta=...)`` (keep θ̂, restart P_θ).
 
 
 def _gamma_schedule(scenario: Scenario, info: bool) -> Any:
@@ -162,6 +178,20 @@ def build_estimator(scenario: Scenario) -> Estimator:
     return UKF(model, np.asarray(e.theta0), scenario.P_theta0, **kwargs)
 
 
+def build_plant(scenario: Scenario) -> Plant:
+    """The scenario's truth: :class:`~fimrs.plant.ModelPlant` (``[plant] kind = "model"``)
+    or :class:`~fimrs.plant.MujocoPlant` (``"mujoco"``, with the grasp events' payloads
+    built in), with the true θ at the step ``[truth].dt``."""
+    model = scenario.build_model()
+    theta, dt = np.asarray(scenario.truth.theta), scenario.truth.dt
+    if scenario.plant.kind == "mujoco":
+        from fimrs.plant import MujocoPlant
+
+        payloads = [e.payload for e in scenario.events if isinstance(e, GraspEvent)]
+        return MujocoPlant(model, theta, dt, payloads=payloads)
+    return ModelPlant(model, theta, dt)
+
+
 #: The planning-rate arrays of a result (one row per plan).
 _PLAN_ARRAYS = (
     "t_plan",
@@ -193,6 +223,12 @@ class SimResult:
     ``consistent (K,)`` (the estimator's windowed consistency test passed before each plan;
     all True for an estimator without one). ``u`` is the commanded input; with an actuator
     fault the truth received ``u_applied``.
+
+    The truth over time: ``theta_truth (T+1, nθ)`` (the plant's parameters at each sample;
+    they change at a grasp) and ``x_goal (T+1, nx)`` (the goal in effect); ``events`` lists
+    what the scenario's events did and when (dicts with ``t``, ``t_event``, ``kind`` and
+    the details). :attr:`theta_true` is the initial truth ``[truth].theta``. Results saved
+    before these existed load with them empty (and :attr:`errors` uses the scenario's goal).
     """
 
     scenario: Scenario
@@ -219,6 +255,9 @@ class SimResult:
     dropped: np.ndarray = field(default_factory=lambda: np.zeros(0, dtype=bool))
     consistent: np.ndarray = field(default_factory=lambda: np.zeros(0, dtype=bool))
     u_applied: np.ndarray = field(default_factory=lambda: np.zeros((0, 0)))
+    theta_truth: np.ndarray = field(default_factory=lambda: np.zeros((0, 0)))
+    x_goal: np.ndarray = field(default_factory=lambda: np.zeros((0, 0)))
+    events: list[dict[str, Any]] = field(default_factory=list)
 
     _ARRAYS = (
         "t",
@@ -231,12 +270,26 @@ class SimResult:
         *_PLAN_ARRAYS,
     )
     #: Arrays saved when present; results written before they existed load without them.
-    _OPTIONAL_ARRAYS = ("gated", "dropped", "consistent", "u_applied")
+    _OPTIONAL_ARRAYS = ("gated", "dropped", "consistent", "u_applied", "theta_truth", "x_goal")
+
+    @property
+    def theta_true(self) -> np.ndarray:
+        """The initial truth ``[truth].theta`` (see ``theta_truth`` for its series)."""
+        return np.asarray(self.scenario.truth.theta, dtype=float)
+
+    @property
+    def goal(self) -> np.ndarray:
+        """The goal: ``(nx,)`` if it never changed (or was not recorded), else the goal in
+        effect at each sample ``(T+1, nx)``."""
+        if self.x_goal.shape != self.x.shape or np.all(self.x_goal == self.x_goal[:1]):
+            return np.asarray(self.scenario.x_goal)
+        return self.x_goal
 
     @property
     def errors(self) -> dict[str, np.ndarray]:
-        """Goal-error series at the measurement rate (see :func:`fimrs.metrics.goal_errors`)."""
-        return goal_errors(self.scenario.model.describe(), self.x, self.scenario.x_goal)
+        """Goal-error series at the measurement rate (see :func:`fimrs.metrics.goal_errors`),
+        against the goal in effect at each sample."""
+        return goal_errors(self.scenario.model.describe(), self.x, self.goal)
 
     @property
     def in_goal(self) -> np.ndarray:
@@ -274,6 +327,7 @@ class SimResult:
             "options": self.options,
             "status": self.status,
             "metrics": self.metrics,
+            "events": self.events,
         }
         names = self._ARRAYS + self._OPTIONAL_ARRAYS
         arrays = {k: np.asarray(getattr(self, k)) for k in names}
@@ -324,6 +378,7 @@ class SimResult:
             options=meta["options"],
             status=list(meta["status"]),
             metrics=meta["metrics"],
+            events=list(meta.get("events", [])),
             **arrays,
         )
 
@@ -348,6 +403,8 @@ class _Series:
     u: list[np.ndarray] = field(default_factory=list)
     u_applied: list[np.ndarray] = field(default_factory=list)
     y: list[np.ndarray] = field(default_factory=list)
+    truth: list[np.ndarray] = field(default_factory=list)
+    goal: list[np.ndarray] = field(default_factory=list)
     theta: list[np.ndarray] = field(default_factory=list)
     std: list[np.ndarray] = field(default_factory=list)
     nis: list[float] = field(default_factory=list)
@@ -380,6 +437,7 @@ def run_loop(
     progress: bool = False,
     options: dict[str, Any] | None = None,
     faults: Sequence[Fault] = (),
+    plant: Plant | None = None,
 ) -> SimResult:
     """Run Param-Plan with the given planner and estimator objects.
 
@@ -390,8 +448,11 @@ def run_loop(
     ----------
     scenario : Scenario
     planner : object
-        ``planner.solve(x, theta, P_theta, t=t)`` returning a plan (see ``fimrs.NMPC``).
+        ``planner.solve(x, theta, P_theta, t=t)`` returning a plan (see ``fimrs.NMPC``);
+        ``planner.set_goal(x_goal)`` for a scenario with goal events.
     estimator : Estimator
+        With ``reset_parameters(theta=None, P_theta=...)`` for a scenario with an
+        announced grasp.
     update : bool
         Feed the estimator's latest ``θ̂, P_θ`` to the planner; otherwise the initial guess and
         prior are used throughout (the estimator still runs and is recorded).
@@ -404,25 +465,34 @@ def run_loop(
     faults : sequence of fimrs.faults.Fault, optional
         Sensor, actuator and noise faults to inject (see :mod:`fimrs.faults`). A measurement
         that is not finite (a dropout) is skipped: the estimator predicts without updating.
+        The scenario's thruster-fault events are added after these.
+    plant : Plant, optional
+        The truth (default :func:`build_plant` of the scenario); it is reset to the
+        scenario's start.
     """
     sc = scenario
     model = sc.build_model()
-    measured = np.asarray(model.measured)
-    pose_idx = np.asarray(model.pose_indices)
-    theta_true = np.asarray(sc.truth.theta)
-    dt_meas = sc.dt_meas
-    n_truth = int(round(dt_meas / sc.truth.dt))
-    n_plan = int(round(sc.t_final / sc.planner.dt))
-    injected = FaultSet(faults, seed, model.nu)
+    plant = build_plant(sc) if plant is None else plant
+    events = EventRunner(
+        sc.events,
+        plant=plant,
+        planner=planner,
+        estimator=estimator,
+        model=model,
+        theta_std0=sc.estimator.theta_std0,
+        x_goal=sc.x_goal,
+    )
+    injected = FaultSet([*faults, *events.faults()], seed, model.nu)
     sigma_y = np.sqrt(np.diag(sc.Sigma))
     noise = injected.noise_factor * sigma_y
     rng = np.random.default_rng(seed)
-    x = sc.x0.copy()
+    x = plant.reset(sc.x0.copy())
     ser = _Series(t=[0.0], x=[x.copy()])
+    _record_truth(ser, plant, events)
     ser.theta.append(np.array(estimator.theta))
     ser.std.append(np.array(estimator.theta_std))
     rec: dict[str, list[Any]] = {k: [] for k in _PLAN_SERIES}
-    region = sc.goal_region
+    n_plan = int(round(sc.t_final / sc.planner.dt))
 
     from tqdm.auto import tqdm
 
@@ -437,22 +507,40 @@ def run_loop(
             rec["consistent"].append(_consistent(estimator))
             u = _plan(planner, x, theta_p, P_p, t, rec)
             for j in range(sc.measurements_per_step):
-                tj = t + j * dt_meas
-                pose = x[pose_idx].copy()
+                tj = t + j * sc.dt_meas
+                events.fire(tj)
+                pose = x[np.asarray(model.pose_indices)].copy()
                 u_true = injected.actuator(tj, u)
-                x = np.asarray(model.step(x, u_true, theta_true, dt_meas, substeps=n_truth))
-                y = x[measured] + noise * rng.standard_normal(measured.size)
-                y = injected.measurement(ser.t[-1], tj + dt_meas, y, sigma_y)
-                gated, dropped = _estimate(estimator, u, dt_meas, pose, y)
-                _record(ser, estimator, tj + dt_meas, x, u, u_true, y, gated, dropped)
+                x = plant.step(u_true, sc.dt_meas)
+                y = x[np.asarray(model.measured)] + noise * rng.standard_normal(noise.size)
+                y = injected.measurement(ser.t[-1], tj + sc.dt_meas, y, sigma_y)
+                gated, dropped = _estimate(estimator, u, sc.dt_meas, pose, y)
+                _record(ser, estimator, tj + sc.dt_meas, x, u, u_true, y, gated, dropped)
+                _record_truth(ser, plant, events)
             bar.update(1)
-            if region.stop:
-                err = goal_errors(model, x[None, :], sc.x_goal)
-                if in_goal_region(err, region)[0]:
-                    break
+            if _stop(sc, model, x, events):
+                break
     finally:
         bar.close()
-    return _result(sc, model, ser, rec, options={**(options or {}), "update": update, "seed": seed})
+    options = {**(options or {}), "update": update, "seed": seed, "plant": type(plant).__name__}
+    result = _result(sc, model, ser, rec, options=options)
+    result.events = events.log
+    return result
+
+
+def _stop(sc: Scenario, model: Any, x: np.ndarray, events: EventRunner) -> bool:
+    """The scenario stops at the goal, the state is in the goal region in effect, and no
+    goal event is still to come."""
+    if not sc.goal_region.stop or events.goal_pending:
+        return False
+    err = goal_errors(model, x[None, :], events.x_goal)
+    return bool(in_goal_region(err, sc.goal_region)[0])
+
+
+def _record_truth(ser: _Series, plant: Plant, events: EventRunner) -> None:
+    """Append the truth's parameters and the goal in effect at the newest sample."""
+    ser.truth.append(np.array(plant.theta, dtype=float))
+    ser.goal.append(events.x_goal.copy())
 
 
 #: Every series recorded per plan: the saved arrays, the statuses, the consistency verdicts.
@@ -523,6 +611,8 @@ def _result(
         nis=np.asarray(ser.nis),
         gated=np.asarray(ser.gated, dtype=bool),
         dropped=np.asarray(ser.dropped, dtype=bool),
+        theta_truth=np.asarray(ser.truth).reshape(len(ser.t), -1),
+        x_goal=np.asarray(ser.goal).reshape(len(ser.t), -1),
         status=rec["status"],
         **arrays,
     )
@@ -531,9 +621,9 @@ def _result(
         t=result.t,
         x=result.x,
         u=result.u_applied,
-        x_goal=sc.x_goal,
+        x_goal=result.goal,
         region=sc.goal_region,
-        theta_true=np.asarray(sc.truth.theta),
+        theta_true=result.theta_truth,
         theta_hat=result.theta_hat,
         theta_std=result.theta_std,
         param_names=list(model.param_names),

@@ -11,6 +11,7 @@ so the tolerances depend on the version.
 from __future__ import annotations
 
 import sys
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -355,3 +356,33 @@ def test_mujoco_plant_rejects_other_models() -> None:
         fimrs.FimrsError, match=r"MujocoPlant theta: expected the parameters of a physical"
     ):
         MujocoPlant(fimrs.RigidBody6(), [1.0, 1.0, 1.0, 3.0], DT)
+
+
+# --------------------------------------------------------------------------- closed loop
+
+REFERENCE = Path(__file__).parent / "data" / "loop_reference.npz"
+#: Short runs of the shipped scenarios (the same as data/capture_loop_reference.py).
+SHORT = {"t_final": 6.0, "planner": {"horizon": 8}}
+
+
+@pytest.mark.parametrize("name", ["paper-3dof", "paper-6dof"])
+def test_loop_with_model_plant_is_bit_identical_to_the_loop_before_plants(name: str) -> None:
+    """The arrays of ``data/loop_reference.npz`` were recorded by the loop that integrated
+    the truth itself (before plants existed, same machine type); the loop stepping a
+    ModelPlant reproduces them bit for bit."""
+    from fimrs.faults import StuckThruster
+    from fimrs.sim import build_estimator, build_planner, run_loop
+
+    ref = np.load(REFERENCE)
+    sc = fimrs.load_scenario(name).updated(SHORT)
+    faults = [StuckThruster(input=1, value=0.2, t=2.0)] if name == "paper-6dof" else []
+    key = name.replace("-", "_")
+    plant = ModelPlant(sc.build_model(), sc.truth.theta, sc.truth.dt)
+    for r in (
+        fimrs.simulate(sc, seed=3, faults=faults),
+        run_loop(sc, build_planner(sc), build_estimator(sc), seed=3, faults=faults, plant=plant),
+    ):
+        for a in ("x", "u", "u_applied", "y", "theta_hat", "theta_std", "nis", "u_plan", "cost"):
+            np.testing.assert_array_equal(getattr(r, a), ref[f"{key}_{a}"], err_msg=a)
+        np.testing.assert_array_equal(r.theta_truth, np.tile(sc.truth.theta, (len(r.t), 1)))
+        assert r.options["plant"] == "ModelPlant" and r.events == []
