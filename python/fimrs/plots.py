@@ -51,6 +51,15 @@ def _figure(nrows: int, ncols: int, *, width: float = 9.0, height: float = 2.4) 
     return fig, axes
 
 
+def _truth(r: Any) -> np.ndarray:
+    """The truth's parameters at each sample (the initial truth throughout for a result
+    saved without the series)."""
+    series = getattr(r, "theta_truth", np.zeros((0, 0)))
+    if series.shape == r.theta_hat.shape:
+        return series
+    return np.tile(np.asarray(r.scenario.truth.theta, dtype=float), (len(r.t), 1))
+
+
 def plot_parameters(results: Any) -> Figure:
     """Parameter estimates with ±2σ bands against the truth, one panel per parameter."""
     rs = _as_mapping(results)
@@ -65,9 +74,10 @@ def plot_parameters(results: Any) -> Figure:
             th, sd = r.theta_hat[:, j], r.theta_std[:, j]
             ax.plot(r.t, th, color=c, lw=1.4, label=label)
             ax.fill_between(r.t, th - 2 * sd, th + 2 * sd, color=c, alpha=0.18, lw=0)
-        ax.axhline(first.scenario.truth.theta[j], color="k", ls="--", lw=1, label="truth")
-        lo = min(min(r.scenario.truth.theta[j], r.theta_hat[:, j].min()) for r in rs.values())
-        hi = max(max(r.scenario.truth.theta[j], r.theta_hat[:, j].max()) for r in rs.values())
+        truth = _truth(first)
+        ax.step(first.t, truth[:, j], where="post", color="k", ls="--", lw=1, label="truth")
+        lo = min(min(_truth(r)[:, j].min(), r.theta_hat[:, j].min()) for r in rs.values())
+        hi = max(max(_truth(r)[:, j].max(), r.theta_hat[:, j].max()) for r in rs.values())
         pad = 0.25 * (hi - lo) + 1e-9
         ax.set_ylim(lo - pad, hi + pad)
         ax.set_ylabel(f"{name} [{units.get(name, 'kg m²')}]")
