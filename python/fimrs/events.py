@@ -161,7 +161,9 @@ class EventRunner:
     def _check_interfaces(self) -> None:
         if any(isinstance(e, GoalEvent) for e in self.pending):
             if not callable(getattr(self.planner, "set_goal", None)):
-                raise fail("goal event", "a planner with set_goal(x_goal)", type(self.planner))
+                raise fail(
+                    "goal event", "a planner with set_goal(x_goal)", type(self.planner).__name__
+                )
         if any(isinstance(e, GraspEvent) and e.announced for e in self.pending):
             if not callable(getattr(self.estimator, "reset_parameters", None)):
                 raise fail(

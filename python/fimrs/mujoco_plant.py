@@ -34,7 +34,7 @@ import numpy as np
 
 from fimrs import inertia
 from fimrs.errors import fail
-from fimrs.plant import Payload, grasped_theta, substeps, to_full
+from fimrs.plant import Payload, grasped_theta, is_rigid_body, substeps, to_full
 
 __all__ = ["MujocoPlant", "mjcf", "to_mujoco", "from_mujoco", "WELD_SOLIMP"]
 
@@ -172,7 +172,7 @@ def mjcf(
 
 def _check_model(model: Any) -> str:
     """The force frame of a RigidBody6-like model (a clear error for any other model)."""
-    if (model.nx, model.nu, model.quaternion) != (13, 6, 3):
+    if not is_rigid_body(model):
         raise fail(
             "MujocoPlant model",
             "a rigid body with the state [r, q, v, ω] and the input [F, τ] (RigidBody6)",

@@ -27,7 +27,15 @@ from fimrs.errors import fail
 if TYPE_CHECKING:
     from fimrs.mujoco_plant import MujocoPlant
 
-__all__ = ["Plant", "Payload", "ModelPlant", "MujocoPlant", "grasped_theta", "substeps"]
+__all__ = [
+    "Plant",
+    "Payload",
+    "ModelPlant",
+    "MujocoPlant",
+    "grasped_theta",
+    "is_rigid_body",
+    "substeps",
+]
 
 #: Indices of each supported parameter layout in the full layout, by its length.
 _LAYOUTS: dict[int, tuple[int, ...]] = {
@@ -169,6 +177,12 @@ def grasped_theta(theta: Any, payload: Payload) -> np.ndarray:
         )
     union = inertia.combine(to_full(th), payload.mass, payload.com, payload.inertia)
     return from_full(union, th.size)
+
+
+def is_rigid_body(model: Any) -> bool:
+    """Whether ``model`` has a rigid body's state ``[r, q, v, ω]`` and input ``[F, τ]``
+    (what :class:`MujocoPlant` simulates), read from its description."""
+    return (model.nx, model.nu, model.quaternion) == (13, 6, 3)
 
 
 def substeps(dt: float, dt_fine: float) -> int:

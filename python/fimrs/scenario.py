@@ -39,6 +39,7 @@ from fimrs import inertia, models
 from fimrs._core import FimrsError
 from fimrs.events import EVENT_KINDS, Event, GoalEvent, GraspEvent, ThrusterFaultEvent
 from fimrs.models import MODEL_KINDS, ModelDescription
+from fimrs.plant import is_rigid_body
 
 if sys.version_info >= (3, 11):
     import tomllib
@@ -65,8 +66,10 @@ __all__ = [
 ]
 
 GAMMA_KINDS = ("paper", "constant", "zero", "covariance")
-#: The ``[plant] kind``: the model's own RK4, or MuJoCo (fimrs.plant).
-PLANT_KINDS = ("model", "mujoco")
+#: The ``[plant] kind`` (the model's own RK4, or MuJoCo; fimrs.plant), and whether it
+#: simulates rigid bodies only.
+_PLANT_RIGID_ONLY = {"model": False, "mujoco": True}
+PLANT_KINDS = tuple(_PLANT_RIGID_ONLY)
 
 
 class ScenarioError(FimrsError):
@@ -1032,11 +1035,11 @@ def _parse_plant(d: Mapping[str, Any], model: ModelDescription) -> PlantSpec:
     """``[plant]``: which simulator plays the truth."""
     p = _take(d, "plant", ("kind",))
     kind = _string(p, "plant", "kind", "model", PLANT_KINDS)
-    if kind == "mujoco" and (model.nx, model.nu, model.quaternion) != (13, 6, 3):
+    if _PLANT_RIGID_ONLY[kind] and not is_rigid_body(model):
         raise _err(
             "plant",
             "kind",
-            f'"mujoco" simulates a rigid body (RigidBody6: state [r, q, v, w], input [F, tau]), '
+            f'"{kind}" simulates a rigid body (RigidBody6: state [r, q, v, w], input [F, tau]), '
             f"not {model.name}",
         )
     return PlantSpec(kind=kind)

@@ -182,14 +182,24 @@ def build_plant(scenario: Scenario) -> Plant:
     """The scenario's truth: :class:`~fimrs.plant.ModelPlant` (``[plant] kind = "model"``)
     or :class:`~fimrs.plant.MujocoPlant` (``"mujoco"``, with the grasp events' payloads
     built in), with the true θ at the step ``[truth].dt``."""
-    model = scenario.build_model()
-    theta, dt = np.asarray(scenario.truth.theta), scenario.truth.dt
-    if scenario.plant.kind == "mujoco":
-        from fimrs.plant import MujocoPlant
+    return _PLANTS[scenario.plant.kind](scenario)
 
-        payloads = [e.payload for e in scenario.events if isinstance(e, GraspEvent)]
-        return MujocoPlant(model, theta, dt, payloads=payloads)
-    return ModelPlant(model, theta, dt)
+
+def _model_plant(scenario: Scenario) -> Plant:
+    theta = np.asarray(scenario.truth.theta)
+    return ModelPlant(scenario.build_model(), theta, scenario.truth.dt)
+
+
+def _mujoco_plant(scenario: Scenario) -> Plant:
+    from fimrs.plant import MujocoPlant
+
+    payloads = [e.payload for e in scenario.events if isinstance(e, GraspEvent)]
+    theta = np.asarray(scenario.truth.theta)
+    return MujocoPlant(scenario.build_model(), theta, scenario.truth.dt, payloads=payloads)
+
+
+#: The plant of each ``[plant] kind``.
+_PLANTS = {"model": _model_plant, "mujoco": _mujoco_plant}
 
 
 #: The planning-rate arrays of a result (one row per plan).
