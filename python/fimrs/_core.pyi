@@ -21,6 +21,7 @@ __all__ = [
     "info_gauss_newton",
     "UKF",
     "UKFHistory",
+    "ChangeDetector",
     "QpStage",
     "Tape",
 ]

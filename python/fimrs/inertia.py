@@ -55,6 +55,8 @@ __all__ = [
     "inertia_tensor",
     "tensor_entries",
     "combine",
+    "to_log_cholesky",
+    "from_log_cholesky",
     "check_mass",
     "as_finite",
 ]
@@ -313,6 +315,76 @@ def check_physical(theta: Any, what: str = "theta") -> np.ndarray:
             f"{th.tolist()} (smallest pseudo-inertia eigenvalue {lam:.3e})",
         )
     return th
+
+
+def from_log_cholesky(eta: Any) -> np.ndarray:
+    """The full layout of log-Cholesky coordinates (Rucker and Wensing, 2022).
+
+    ``J = U Uᵀ`` with the upper-triangular
+    ``U = e^α [[e^d1, s12, s13, t1], [0, e^d2, s23, t2], [0, 0, e^d3, t3], [0, 0, 0, 1]]``.
+    Every real vector is a physical body: ``m = e^{2α}``, ``c = t`` and the second moment
+    about the centre of mass ``m Ū Ūᵀ`` (``Ū`` the upper-left 3x3 block of ``U / e^α``)
+    positive definite.
+
+    Parameters
+    ----------
+    eta : array_like, shape (10,)
+        ``[α, d1, d2, d3, s12, s23, s13, t1, t2, t3]`` (the order of Pinocchio's
+        ``LogCholeskyParameters``).
+
+    Returns
+    -------
+    numpy.ndarray
+        Full layout ``[m, cx, cy, cz, Ixx, Iyy, Izz, Ixy, Ixz, Iyz]``.
+    """
+    e = as_finite(eta, "eta", (NFULL,))
+    alpha, d1, d2, d3, s12, s23, s13, t1, t2, t3 = e
+    m = np.exp(2.0 * alpha)
+    U = np.array([[np.exp(d1), s12, s13], [0.0, np.exp(d2), s23], [0.0, 0.0, np.exp(d3)]])
+    S_C = m * U @ U.T
+    I_C = np.trace(S_C) * np.eye(3) - S_C
+    return np.concatenate([[m, t1, t2, t3], tensor_entries(I_C)])
+
+
+def to_log_cholesky(theta: Any) -> np.ndarray:
+    """Log-Cholesky coordinates of a physical body (inverse of :func:`from_log_cholesky`).
+
+    The second moment about the centre of mass ``Σ_C = ½ tr(I_C) 1 − I_C`` is factored
+    as ``m Ū Ūᵀ`` with ``Ū`` upper triangular (a Cholesky factorization in reverse order).
+
+    Parameters
+    ----------
+    theta : array_like, shape (10,)
+        Full layout of a physical body.
+
+    Returns
+    -------
+    numpy.ndarray
+        ``[α, d1, d2, d3, s12, s23, s13, t1, t2, t3]``.
+
+    Raises
+    ------
+    fimrs.FimrsError
+        ``theta`` is not physical.
+    """
+    th = check_physical(theta)
+    m, c = th[0], th[1:4]
+    I_C = inertia_tensor(th)
+    S_C = 0.5 * np.trace(I_C) * np.eye(3) - I_C
+    rev = np.eye(3)[::-1]
+    U = rev @ np.linalg.cholesky(rev @ (S_C / m) @ rev) @ rev
+    return np.array(
+        [
+            0.5 * np.log(m),
+            np.log(U[0, 0]),
+            np.log(U[1, 1]),
+            np.log(U[2, 2]),
+            U[0, 1],
+            U[1, 2],
+            U[0, 2],
+            *c,
+        ]
+    )
 
 
 def combine(

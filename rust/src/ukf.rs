@@ -66,6 +66,7 @@
 mod chi2;
 mod consistency;
 mod detector;
+pub mod log_cholesky;
 mod physical;
 mod sigma;
 
@@ -75,7 +76,7 @@ pub use detector::{
     ChangeEvent, Detector, DetectorOptions, DetectorState, Test, DEFAULT_CHANNELS,
     DEFAULT_DETECTOR_WINDOW, DEFAULT_FALSE_ALARM_INTERVAL,
 };
-pub use physical::{to_eta, to_theta, PhysicalParameters};
+pub use physical::{chart_jacobian, to_eta, to_theta, PhysicalParameters};
 pub use sigma::{MerweWeights, DEFAULT_ALPHA, DEFAULT_BETA, DEFAULT_KAPPA};
 
 use crate::error::{check_finite, check_len, check_psd, check_spd, FimError, Result};
@@ -342,7 +343,7 @@ impl<M: PhysicalParameters> Ukf<M> {
         to_eta(&model, theta0, &mut z.as_mut_slice()[ny..]);
         let mut p = DMatrix::zeros(n, n);
         p.view_mut((0, 0), (ny, ny)).copy_from(&p_v0);
-        let p_eta = log_normal_prior(&model, theta0, &p_theta)?;
+        let p_eta = prior_eta(&model, theta0, &p_theta)?;
         p.view_mut((ny, ny), (np, np)).copy_from(&p_eta);
         let (z, p, l) = Self::finalize(z, p, "UKF prior")?;
         let pose_idx = model.pose_indices();
@@ -548,13 +549,7 @@ impl<M: PhysicalParameters> Ukf<M> {
             e += &col;
         }
         e *= w.wi;
-        let t = self.to_physical();
-        let mut p = self.q.clone();
-        for j in 0..n {
-            for i in 0..n {
-                p[(i, j)] /= t[i] * t[j];
-            }
-        }
+        let mut p = self.q_filter();
         let d = chi.columns(1, 2 * n);
         add_product(&mut p, w.wi, 2 * n, |i, c| d[(i, c)], |c, j| d[(j, c)]);
         p.ger(w.beta - w.alpha * w.alpha, &e, &e, 1.0);
@@ -566,13 +561,13 @@ impl<M: PhysicalParameters> Ukf<M> {
         Ok(())
     }
 
-    /// The filter's statistical linearization of the process, `J = D L⁻¹`, with
-    /// `D` the central differences `(χ₊ⱼ − χ₋ⱼ) / 2c` of the propagated sigma
-    /// points (columns `1..=n` and `n+1..=2n` of `chi`) and `L` the factor they
-    /// were drawn with.
+    /// The velocity rows of the filter's statistical linearization of the
+    /// process, `J_v = D_v L⁻¹`, with `D_v` the central differences
+    /// `(χ₊ⱼ − χ₋ⱼ) / 2c` of the propagated sigma points' velocities (columns
+    /// `1..=n` and `n+1..=2n` of `chi`) and `L` the factor they were drawn with.
     fn process_jacobian(&self, chi: &DMatrix<f64>, c: f64) -> Result<DMatrix<f64>> {
-        let n = self.n;
-        let dt = DMatrix::from_fn(n, n, |j, i| {
+        let (n, ny) = (self.n, self.ny);
+        let dt = DMatrix::from_fn(n, ny, |j, i| {
             (chi[(i, 1 + j)] - chi[(i, 1 + n + j)]) / (2.0 * c)
         });
         let jt = self
@@ -718,7 +713,7 @@ impl<M: PhysicalParameters> Ukf<M> {
         };
         self.model.check_physical("theta", &theta)?;
         let p_theta = check_spd("P_theta", p_theta, np)?;
-        let p_eta = log_normal_prior(&self.model, &theta, &p_theta)?;
+        let p_eta = prior_eta(&self.model, &theta, &p_theta)?;
         let mut z = self.z.clone();
         to_eta(&self.model, &theta, &mut z.as_mut_slice()[ny..]);
         let mut p = self.p.clone();
@@ -779,7 +774,7 @@ impl<M: PhysicalParameters> Ukf<M> {
         for i in 0..self.np {
             let k = self.ny + i;
             let step = z[k] - self.z[k];
-            let positive = self.model.is_positive(i);
+            let positive = self.model.is_positive(i) && self.model.elementwise();
             let sigma = self.p[(k, k)].sqrt();
             let too_far = if positive {
                 step.abs() > limit
@@ -798,7 +793,11 @@ impl<M: PhysicalParameters> Ukf<M> {
                         "the measurement would change {} {by} in one update \
                          (an outlier far outside the noise model; enable the innovation gate); \
                          the filter state is unchanged",
-                        self.model.param_name(i),
+                        if self.model.elementwise() {
+                            self.model.param_name(i).to_string()
+                        } else {
+                            format!("parameter coordinate {i}")
+                        },
                     ),
                 ));
             }
@@ -810,6 +809,11 @@ impl<M: PhysicalParameters> Ukf<M> {
     /// (the inverse of the prior's map, see [`log_normal_prior`]).
     fn physical_parameter_cov(&self, z: &DVector<f64>, p: &DMatrix<f64>) -> Vec<f64> {
         let (ny, np) = (self.ny, self.np);
+        if !self.model.elementwise() {
+            let j = chart_jacobian(&self.model, &z.as_slice()[ny..]);
+            let pt = &j * p.view((ny, ny), (np, np)) * j.transpose();
+            return pt.transpose().as_slice().to_vec();
+        }
         let mut theta = [0.0; MAXN];
         to_theta(&self.model, &z.as_slice()[ny..], &mut theta[..np]);
         let mut out = vec![0.0; np * np];
@@ -943,6 +947,39 @@ impl<M: PhysicalParameters> Ukf<M> {
         d
     }
 
+    /// `T = ∂[v, θ]/∂[v, η]` at the current mean (any chart).
+    fn to_physical_matrix(&self) -> DMatrix<f64> {
+        let (ny, np) = (self.ny, self.np);
+        let mut t = DMatrix::identity(self.n, self.n);
+        if self.model.elementwise() {
+            t.set_diagonal(&self.to_physical());
+        } else {
+            let j = chart_jacobian(&self.model, &self.z.as_slice()[ny..]);
+            t.view_mut((ny, ny), (np, np)).copy_from(&j);
+        }
+        t
+    }
+
+    /// The process noise in the filter's coordinates, `T⁻¹ Q T⁻ᵀ` at the
+    /// current mean (a diagonal scaling for an elementwise chart).
+    fn q_filter(&self) -> DMatrix<f64> {
+        let n = self.n;
+        let mut q = self.q.clone();
+        if self.model.elementwise() {
+            let t = self.to_physical();
+            for j in 0..n {
+                for i in 0..n {
+                    q[(i, j)] /= t[i] * t[j];
+                }
+            }
+            return q;
+        }
+        match self.to_physical_matrix().lu().try_inverse() {
+            Some(ti) => &ti * q * ti.transpose(),
+            None => q,
+        }
+    }
+
     /// Joint mean in physical coordinates, `[v, θ]` with `θ = g(η̂)`.
     pub fn x(&self) -> DVector<f64> {
         let mut x = self.z.clone();
@@ -961,6 +998,10 @@ impl<M: PhysicalParameters> Ukf<M> {
     /// fresh filter reports exactly its prior; equal to the delta method to first
     /// order, and positive semi-definite).
     pub fn p(&self) -> DMatrix<f64> {
+        if !self.model.elementwise() {
+            let t = self.to_physical_matrix();
+            return &t * &self.p * t.transpose();
+        }
         let d = self.to_physical();
         let mut p = self.p.component_mul(&(&d * d.transpose()));
         let (ny, np) = (self.ny, self.np);
@@ -1104,6 +1145,31 @@ fn add_product(
             }
         }
     }
+}
+
+/// The covariance of the filter's parameter coordinates `η` of a prior
+/// `(θ₀, P_θ)`: [`log_normal_prior`] for an elementwise chart, the delta method
+/// `J⁻¹ P_θ J⁻ᵀ` (`J = dθ/dη` at `η₀`) for a model's own chart.
+fn prior_eta<M: PhysicalParameters>(
+    model: &M,
+    theta0: &[f64],
+    p_theta: &DMatrix<f64>,
+) -> Result<DMatrix<f64>> {
+    if model.elementwise() {
+        return log_normal_prior(model, theta0, p_theta);
+    }
+    let np = theta0.len();
+    let mut eta = [0.0; MAXN];
+    to_eta(model, theta0, &mut eta[..np]);
+    let j = chart_jacobian(model, &eta[..np]);
+    let ji = j.lu().try_inverse().ok_or_else(|| {
+        FimError::numerical(
+            "P_theta",
+            "the parameter chart is singular at theta (a degenerate body)",
+        )
+    })?;
+    let p = &ji * p_theta * ji.transpose();
+    Ok((&p + p.transpose()) * 0.5)
 }
 
 /// The covariance of the filter's parameter coordinates `η` whose `θ` has

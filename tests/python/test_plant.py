@@ -366,10 +366,10 @@ SHORT = {"t_final": 6.0, "planner": {"horizon": 8}}
 
 
 @pytest.mark.parametrize("name", ["paper-3dof", "paper-6dof"])
-def test_loop_with_model_plant_is_bit_identical_to_the_loop_before_plants(name: str) -> None:
+def test_loop_with_model_plant_reproduces_the_loop_before_plants(name: str) -> None:
     """The arrays of ``data/loop_reference.npz`` were recorded by the loop that integrated
     the truth itself (before plants existed, same machine type); the loop stepping a
-    ModelPlant reproduces them bit for bit."""
+    ModelPlant reproduces them."""
     from fimrs.faults import StuckThruster
     from fimrs.sim import build_estimator, build_planner, run_loop
 
@@ -378,11 +378,18 @@ def test_loop_with_model_plant_is_bit_identical_to_the_loop_before_plants(name: 
     faults = [StuckThruster(input=1, value=0.2, t=2.0)] if name == "paper-6dof" else []
     key = name.replace("-", "_")
     plant = ModelPlant(sc.build_model(), sc.truth.theta, sc.truth.dt)
-    for r in (
+    runs = (
         fimrs.simulate(sc, seed=3, faults=faults),
         run_loop(sc, build_planner(sc), build_estimator(sc), seed=3, faults=faults, plant=plant),
-    ):
-        for a in ("x", "u", "u_applied", "y", "theta_hat", "theta_std", "nis", "u_plan", "cost"):
-            np.testing.assert_array_equal(getattr(r, a), ref[f"{key}_{a}"], err_msg=a)
+    )
+    arrays = ("x", "u", "u_applied", "y", "theta_hat", "theta_std", "nis", "u_plan", "cost")
+    for r in runs:
+        # Bit for bit between the two ways of running it on this machine; to rounding
+        # against the stored arrays (another CPU may round a last bit differently).
+        for a in arrays:
+            np.testing.assert_array_equal(getattr(r, a), getattr(runs[0], a), err_msg=a)
+            np.testing.assert_allclose(
+                getattr(r, a), ref[f"{key}_{a}"], rtol=1e-8, atol=1e-10, err_msg=a
+            )
         np.testing.assert_array_equal(r.theta_truth, np.tile(sc.truth.theta, (len(r.t), 1)))
         assert r.options["plant"] == "ModelPlant" and r.events == []

@@ -68,7 +68,8 @@ pub struct PyChangeDetector(pub DetectorOptions);
 impl PyChangeDetector {
     #[new]
     #[pyo3(signature = (*, false_alarm_interval=DEFAULT_FALSE_ALARM_INTERVAL,
-        window=DEFAULT_DETECTOR_WINDOW as i64, channels=DEFAULT_CHANNELS as i64, holdoff=None))]
+        window=DEFAULT_DETECTOR_WINDOW as i64, channels=DEFAULT_CHANNELS as i64, holdoff=None),
+        text_signature = "(*, false_alarm_interval=36000.0, window=50, channels=10, holdoff=None)")]
     fn py_new(
         false_alarm_interval: f64,
         window: i64,

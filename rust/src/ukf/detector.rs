@@ -234,11 +234,14 @@ impl Detector {
         self.state
     }
 
-    /// Propagate every channel's signature through the filter's process
-    /// Jacobian `j` (n × n): `e ← J e`.
-    pub fn predict(&mut self, j: &DMatrix<f64>) {
+    /// Propagate every channel's signature through the velocity rows `jv`
+    /// (ny × n) of the filter's process Jacobian: `e_v ← J_v e` (the parameter
+    /// rows of the Jacobian are the identity).
+    pub fn predict(&mut self, jv: &DMatrix<f64>) {
+        let ny = self.ny;
         for ch in &mut self.channels {
-            ch.e = j * &ch.e;
+            let ev = jv * &ch.e;
+            ch.e.rows_mut(0, ny).copy_from(&ev);
         }
     }
 
@@ -403,8 +406,7 @@ mod tests {
         let mut det = Detector::new(&opts, ny, np).unwrap();
         det.restart();
         det.channels[0].age = 0;
-        let mut j = DMatrix::zeros(ny + np, ny + np);
-        j.view_mut((ny, ny), (np, np)).fill_with_identity();
+        let mut j = DMatrix::zeros(ny, ny + np);
         j[(0, 3)] = 1.0;
         j[(1, 4)] = 2.0;
         j[(2, 3)] = 1.0;

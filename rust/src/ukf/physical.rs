@@ -32,7 +32,7 @@
 //! unexcited axes deal with the rest.
 
 use crate::error::{check_finite, check_len, FimError, Result};
-use crate::model::{Model, Planar3, RigidBody6, MAXP};
+use crate::model::{Model, Planar3, RigidBody6, Scalar, MAXP};
 
 /// A model whose parameters the UKF estimates as physically consistent values.
 ///
@@ -44,6 +44,23 @@ pub trait PhysicalParameters: Model {
     fn n_constraints(&self) -> usize;
     /// Constraint `k`: its name (error messages) and `a`, of length `nθ`.
     fn constraint(&self, k: usize) -> (&str, &[f64]);
+    /// Whether the filter's coordinates are per parameter, `η_i = log θ_i` for
+    /// a positive parameter and `θ_i` otherwise (the default). A model whose
+    /// parameters are physical only jointly (an inertia tensor, whose
+    /// pseudo-inertia must be positive definite) returns `false` and supplies
+    /// a chart `θ = chart(η)` that maps every real `η` to a physical `θ`.
+    fn elementwise(&self) -> bool {
+        true
+    }
+    /// `θ = chart(η)` of a model that is not [`elementwise`](Self::elementwise),
+    /// generic so that its Jacobian comes from dual numbers.
+    fn chart<T: Scalar>(&self, _eta: &[T], _theta: &mut [T]) {
+        unreachable!("an elementwise model has no chart")
+    }
+    /// `η = chart⁻¹(θ)` of a physical `θ` (see [`chart`](Self::chart)).
+    fn chart_inverse(&self, _theta: &[f64], _eta: &mut [f64]) {
+        unreachable!("an elementwise model has no chart")
+    }
     /// What the constrained parameters are and what kind of constraint they
     /// obey, for error messages.
     fn constraint_text(&self) -> (&str, &str) {
@@ -134,18 +151,43 @@ pub trait PhysicalParameters: Model {
 }
 
 /// The filter's coordinates: `η_i = log θ_i` for a positive parameter, `θ_i`
-/// otherwise.
-pub fn to_eta<M: Model>(model: &M, theta: &[f64], eta: &mut [f64]) {
+/// otherwise, or the model's chart (see [`PhysicalParameters::elementwise`]).
+pub fn to_eta<M: PhysicalParameters>(model: &M, theta: &[f64], eta: &mut [f64]) {
+    if !model.elementwise() {
+        return model.chart_inverse(theta, eta);
+    }
     for (i, (e, t)) in eta.iter_mut().zip(theta).enumerate() {
         *e = if model.is_positive(i) { t.ln() } else { *t };
     }
 }
 
-/// The inverse of [`to_eta`]: `θ_i = exp η_i` or `η_i`.
-pub fn to_theta<M: Model>(model: &M, eta: &[f64], theta: &mut [f64]) {
+/// The inverse of [`to_eta`]: `θ_i = exp η_i` or `η_i`, or the model's chart.
+pub fn to_theta<M: PhysicalParameters>(model: &M, eta: &[f64], theta: &mut [f64]) {
+    if !model.elementwise() {
+        return model.chart(eta, theta);
+    }
     for (i, (t, e)) in theta.iter_mut().zip(eta).enumerate() {
         *t = if model.is_positive(i) { e.exp() } else { *e };
     }
+}
+
+/// `dθ/dη` at `eta` (`nθ × nθ`) of a model's chart, by forward-mode duals.
+pub fn chart_jacobian<M: PhysicalParameters>(model: &M, eta: &[f64]) -> nalgebra::DMatrix<f64> {
+    use num_dual::Dual64;
+    let np = eta.len();
+    let mut jac = nalgebra::DMatrix::zeros(np, np);
+    let mut e = [Dual64::from(0.0); MAXP];
+    let mut t = [Dual64::from(0.0); MAXP];
+    for j in 0..np {
+        for (k, ek) in e[..np].iter_mut().enumerate() {
+            *ek = Dual64::new(eta[k], if k == j { 1.0 } else { 0.0 });
+        }
+        model.chart(&e[..np], &mut t[..np]);
+        for i in 0..np {
+            jac[(i, j)] = t[i].eps;
+        }
+    }
+    jac
 }
 
 fn dot(a: &[f64], b: &[f64]) -> f64 {
