@@ -41,5 +41,5 @@ pub use error::{FimError, Result};
 pub use fisher::{fim_stack, info_cost, Accumulate, Criterion, InfoSpec};
 pub use gauss_newton::{info_gauss_newton, GaussNewton};
 pub use integrate::{rk4, rk4_vjp, step};
-pub use model::{ForceFrame, Model, Planar3, RigidBody6, TapeModel};
+pub use model::{ForceFrame, Model, Planar3, RigidBody6, RigidBody6Full, TapeModel};
 pub use sensitivity::{propagate, rollout, Rollout};

@@ -70,17 +70,24 @@ mod sigma;
 
 pub use chi2::{chi2_cdf, chi2_quantile};
 pub use consistency::{binomial_tail, Consistency, Monitor, ALARM, DEFAULT_WINDOW};
-pub use physical::{to_eta, to_theta, PhysicalParameters};
+pub use physical::{
+    pseudo_inertia_violation, to_eta, to_theta, PhysicalParameters, PSEUDO_INERTIA_TEXT,
+};
 pub use sigma::{MerweWeights, DEFAULT_ALPHA, DEFAULT_BETA, DEFAULT_KAPPA};
 
 use crate::error::{check_finite, check_len, check_psd, check_spd, FimError, Result};
 use crate::integrate::{check_dt, rk4_interruptible};
 use crate::interrupt::Poll;
-use crate::model::{quaternion, Model, Planar3, RigidBody6, MAXN, QUATERNION_TOLERANCE};
+use crate::model::{
+    quaternion, Model, Planar3, RigidBody6, RigidBody6Full, MAXN, QUATERNION_TOLERANCE,
+};
 use nalgebra::{DMatrix, DVector, Dyn};
 
 /// The UKF of the 6DoF free flyer: `z = [v, ω, η]` (10), `y = [v, ω]` (6).
 pub type RigidBody6Ukf = Ukf<RigidBody6>;
+/// The UKF of the free flyer with full inertial parameters: `z = [v, ω, η]`
+/// (16), `y = [v, ω]` (6); `c` and the products of inertia in plain coordinates.
+pub type RigidBody6FullUkf = Ukf<RigidBody6Full>;
 /// The UKF of the planar free flyer: `z = [vx, vy, ωz, η]` (5), `y` (3).
 pub type Planar3Ukf = Ukf<Planar3>;
 

@@ -9,14 +9,17 @@
 pub mod planar3;
 pub mod quaternion;
 pub mod rigid_body6;
+pub mod rigid_body_full;
 pub mod scalar;
 pub mod tape;
 pub mod tape_model;
+pub mod vec3;
 
 use crate::error::{check_finite, check_len, FimError, Result};
 
 pub use planar3::Planar3;
 pub use rigid_body6::{ForceFrame, RigidBody6};
+pub use rigid_body_full::RigidBody6Full;
 pub use tape_model::TapeModel;
 
 /// Implements the const-generic kernels of [`Model`] for a model whose dual

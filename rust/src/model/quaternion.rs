@@ -42,6 +42,15 @@ pub fn rotate<T: Scalar>(q: &[T; 4], v: &[T]) -> [T; 3] {
     [r[0], r[1], r[2]]
 }
 
+/// Gradients of `λ · rotate(q, v)`: `(∂/∂q, ∂/∂v) = (−2 λ̃ ⊗ q ⊗ ṽ, rotate(q*, λ))`
+/// (for any `q`, unit or not, like [`rotate`]).
+#[inline(always)]
+pub fn rotate_vjp<T: Scalar>(q: &[T; 4], v: &[T; 3], lambda: &[T; 3]) -> ([T; 4], [T; 3]) {
+    let g = mul(&mul(&pure(lambda), q), &pure(v));
+    let gq = [g[0] * -2.0, g[1] * -2.0, g[2] * -2.0, g[3] * -2.0];
+    (gq, rotate(&conj(q), lambda))
+}
+
 /// Euclidean norm of a 4-vector.
 #[inline(always)]
 pub fn norm(q: &[f64]) -> f64 {

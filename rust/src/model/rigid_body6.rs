@@ -20,7 +20,7 @@ pub enum ForceFrame {
 }
 
 /// 6DoF rigid body with uncertain mass and principal inertias.
-#[derive(Clone, Copy, Debug)]
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
 pub struct RigidBody6 {
     pub force_frame: ForceFrame,
 }

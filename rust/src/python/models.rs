@@ -4,7 +4,7 @@ use super::convert::{array, read, vector, FimrsError, IntoPyResult, Substeps};
 use super::tape::PyTape;
 use crate::integrate;
 use crate::model::tape_model::Description;
-use crate::model::{ForceFrame, Model, Planar3, RigidBody6, TapeModel};
+use crate::model::{ForceFrame, Model, Planar3, RigidBody6, RigidBody6Full, TapeModel};
 use crate::sensitivity::{propagate, Rollout};
 use crate::ukf::PhysicalParameters;
 use numpy::PyArrayDyn;
@@ -15,6 +15,7 @@ use pyo3::types::PyTuple;
 #[derive(Clone, Debug)]
 pub enum AnyModel {
     RigidBody6(RigidBody6),
+    RigidBody6Full(RigidBody6Full),
     Planar3(Planar3),
     Tape(TapeModel),
 }
@@ -27,6 +28,11 @@ macro_rules! dispatch {
             $crate::python::models::AnyModel::RigidBody6($m) => {
                 #[allow(dead_code)]
                 type $M = $crate::model::RigidBody6;
+                $body
+            }
+            $crate::python::models::AnyModel::RigidBody6Full($m) => {
+                #[allow(dead_code)]
+                type $M = $crate::model::RigidBody6Full;
                 $body
             }
             $crate::python::models::AnyModel::Planar3($m) => {
@@ -49,7 +55,7 @@ impl AnyModel {
     /// Extract the model from a Python `RigidBody6` or `Planar3` object.
     pub fn from_py(obj: &Bound<'_, PyAny>) -> PyResult<Self> {
         if let Ok(m) = obj.cast::<PyRigidBody6>() {
-            return Ok(AnyModel::RigidBody6(m.get().0));
+            return Ok(m.get().0.into());
         }
         if let Ok(m) = obj.cast::<PyPlanar3>() {
             return Ok(AnyModel::Planar3(m.get().0));
@@ -251,6 +257,26 @@ macro_rules! model_methods {
                 self.$m.name().to_string()
             }
 
+            /// Raise ``FimrsError`` unless ``theta`` is a physical parameter vector:
+            /// finite, positive where ``positive`` says, the ``constraints`` hold,
+            /// and (RigidBody6 with ``inertia="full"``) a physical inertia tensor.
+            fn check_physical(&self, theta: &Bound<'_, PyAny>) -> PyResult<()> {
+                let th = vector(theta, "theta", self.$m.np())?;
+                self.$m.check_physical("theta", &th).py()
+            }
+            /// Why ``theta`` is not physical (what was expected, then what was
+            /// found), or None if it is; the text of ``check_physical``'s error.
+            fn physical_violation(&self, theta: &Bound<'_, PyAny>) -> PyResult<Option<String>> {
+                let th = vector(theta, "theta", self.$m.np())?;
+                Ok(match self.$m.check_physical("theta", &th) {
+                    Ok(()) => None,
+                    Err(crate::error::FimError::Value { expected, got, .. }) => {
+                        Some(format!("{expected} ({got})"))
+                    }
+                    Err(e) => Some(e.to_string()),
+                })
+            }
+
             /// Continuous dynamics `f(x, u, θ)`, shape `(nx,)`.
             fn f<'py>(
                 &self,
@@ -394,6 +420,19 @@ impl From<RigidBody6> for AnyModel {
         AnyModel::RigidBody6(m)
     }
 }
+impl From<RigidBody6Full> for AnyModel {
+    fn from(m: RigidBody6Full) -> Self {
+        AnyModel::RigidBody6Full(m)
+    }
+}
+impl From<RigidBodyKind> for AnyModel {
+    fn from(m: RigidBodyKind) -> Self {
+        match m {
+            RigidBodyKind::Principal(m) => m.into(),
+            RigidBodyKind::Full(m) => m.into(),
+        }
+    }
+}
 impl From<Planar3> for AnyModel {
     fn from(m: Planar3) -> Self {
         AnyModel::Planar3(m)
@@ -405,8 +444,155 @@ impl From<TapeModel> for AnyModel {
     }
 }
 
+/// The inertia models behind `fimrs.RigidBody6`: principal inertias or the full
+/// inertial parameters; each delegates to its own monomorphized kernels.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum RigidBodyKind {
+    Principal(RigidBody6),
+    Full(RigidBody6Full),
+}
+
+/// Run `$body` with `$m` bound to the model inside a [`RigidBodyKind`].
+macro_rules! each_kind {
+    ($s:expr, |$m:ident| $body:expr) => {
+        match $s {
+            RigidBodyKind::Principal($m) => $body,
+            RigidBodyKind::Full($m) => $body,
+        }
+    };
+}
+
+impl RigidBodyKind {
+    fn force_frame(&self) -> ForceFrame {
+        each_kind!(self, |m| m.force_frame)
+    }
+}
+
+impl Model for RigidBodyKind {
+    fn nx(&self) -> usize {
+        each_kind!(self, |m| m.nx())
+    }
+    fn nu(&self) -> usize {
+        each_kind!(self, |m| m.nu())
+    }
+    fn np(&self) -> usize {
+        each_kind!(self, |m| m.np())
+    }
+    fn name(&self) -> &str {
+        each_kind!(self, |m| m.name())
+    }
+    fn state_name(&self, i: usize) -> &str {
+        each_kind!(self, |m| m.state_name(i))
+    }
+    fn input_name(&self, j: usize) -> &str {
+        each_kind!(self, |m| m.input_name(j))
+    }
+    fn param_name(&self, l: usize) -> &str {
+        each_kind!(self, |m| m.param_name(l))
+    }
+    fn measured(&self) -> &[usize] {
+        each_kind!(self, |m| m.measured())
+    }
+    fn quaternion(&self) -> Option<usize> {
+        each_kind!(self, |m| m.quaternion())
+    }
+    fn angles(&self) -> &[usize] {
+        each_kind!(self, |m| m.angles())
+    }
+    fn positions(&self) -> &[usize] {
+        each_kind!(self, |m| m.positions())
+    }
+    fn cyclic(&self) -> &[usize] {
+        each_kind!(self, |m| m.cyclic())
+    }
+    fn is_positive(&self, l: usize) -> bool {
+        each_kind!(self, |m| m.is_positive(l))
+    }
+    fn structure(&self) -> u64 {
+        each_kind!(self, |m| m.structure())
+    }
+    fn f<T: crate::model::Scalar>(&self, x: &[T], u: &[T], theta: &[T], xdot: &mut [T]) {
+        each_kind!(self, |m| m.f(x, u, theta, xdot))
+    }
+    fn vjp<T: crate::model::Scalar>(
+        &self,
+        x: &[T],
+        u: &[T],
+        theta: &[T],
+        lambda: &[T],
+        gx: &mut [T],
+        gu: &mut [T],
+        gtheta: &mut [T],
+    ) {
+        each_kind!(self, |m| m.vjp(x, u, theta, lambda, gx, gu, gtheta))
+    }
+    fn rollout(
+        &self,
+        x0: &[f64],
+        u: &[f64],
+        theta: &[f64],
+        dt: f64,
+        substeps: usize,
+    ) -> crate::error::Result<Rollout> {
+        each_kind!(self, |m| m.rollout(x0, u, theta, dt, substeps))
+    }
+    fn info_cost(
+        &self,
+        x0: &[f64],
+        u: &[f64],
+        theta: &[f64],
+        dt: f64,
+        substeps: usize,
+        spec: &crate::fisher::InfoSpec,
+        with_gradient: bool,
+    ) -> crate::error::Result<(f64, Option<Vec<f64>>)> {
+        each_kind!(self, |m| m.info_cost(
+            x0,
+            u,
+            theta,
+            dt,
+            substeps,
+            spec,
+            with_gradient
+        ))
+    }
+    fn info_gauss_newton(
+        &self,
+        x0: &[f64],
+        u: &[f64],
+        theta: &[f64],
+        dt: f64,
+        substeps: usize,
+        spec: &crate::fisher::InfoSpec,
+    ) -> crate::error::Result<crate::gauss_newton::GaussNewton> {
+        each_kind!(self, |m| m.info_gauss_newton(
+            x0, u, theta, dt, substeps, spec
+        ))
+    }
+}
+
+impl PhysicalParameters for RigidBodyKind {
+    fn n_constraints(&self) -> usize {
+        each_kind!(self, |m| m.n_constraints())
+    }
+    fn constraint(&self, k: usize) -> (&str, &[f64]) {
+        each_kind!(self, |m| m.constraint(k))
+    }
+    fn constraint_text(&self) -> (&str, &str) {
+        each_kind!(self, |m| m.constraint_text())
+    }
+    fn check_physical(&self, what: &str, theta: &[f64]) -> crate::error::Result<()> {
+        each_kind!(self, |m| m.check_physical(what, theta))
+    }
+    fn project(&self, theta: &[f64], p_theta: &[f64]) -> Option<[f64; crate::model::MAXP]> {
+        each_kind!(self, |m| m.project(theta, p_theta))
+    }
+}
+
 /// The paper's 6DoF free flyer: state `[r, q(x,y,z,w), v, ω]`, input `[F, τ]`,
-/// parameters `[m, Ixx, Iyy, Izz]`.
+/// parameters `[m, Ixx, Iyy, Izz]` (`inertia="principal"`) or
+/// `[m, cx, cy, cz, Ixx, Iyy, Izz, Ixy, Ixz, Iyz]` (`inertia="full"`: the centre
+/// of mass relative to the body origin and the inertia tensor about it).
 #[pyclass(
     name = "RigidBody6",
     module = "fimrs._core",
@@ -414,13 +600,13 @@ impl From<TapeModel> for AnyModel {
     skip_from_py_object
 )]
 #[derive(Clone)]
-pub struct PyRigidBody6(pub RigidBody6);
+pub struct PyRigidBody6(pub RigidBodyKind);
 
 #[pymethods]
 impl PyRigidBody6 {
     #[new]
-    #[pyo3(signature = (force_frame="inertial"))]
-    fn py_new(force_frame: &str) -> PyResult<Self> {
+    #[pyo3(signature = (force_frame="inertial", inertia="principal"))]
+    fn py_new(force_frame: &str, inertia: &str) -> PyResult<Self> {
         let frame = match force_frame {
             "inertial" => ForceFrame::Inertial,
             "body" => ForceFrame::Body,
@@ -430,31 +616,59 @@ impl PyRigidBody6 {
                 )))
             }
         };
-        Ok(Self(RigidBody6::new(frame)))
+        let kind = match inertia {
+            "principal" => RigidBodyKind::Principal(RigidBody6::new(frame)),
+            "full" => RigidBodyKind::Full(RigidBody6Full::new(frame)),
+            other => {
+                return Err(FimrsError::new_err(format!(
+                    "inertia: expected 'principal' or 'full', got {other:?}"
+                )))
+            }
+        };
+        Ok(Self(kind))
     }
     /// `"inertial"` (`v̇ = F/m`) or `"body"` (`v̇ = R(q)F/m`).
     #[getter]
     fn force_frame(&self) -> &'static str {
-        match self.0.force_frame {
+        match self.0.force_frame() {
             ForceFrame::Inertial => "inertial",
             ForceFrame::Body => "body",
         }
     }
+    /// `"principal"` (`θ = [m, Ixx, Iyy, Izz]`) or `"full"` (`θ = [m, cx, cy, cz,
+    /// Ixx, Iyy, Izz, Ixy, Ixz, Iyz]`).
+    #[getter]
+    fn inertia(&self) -> &'static str {
+        match self.0 {
+            RigidBodyKind::Principal(_) => "principal",
+            RigidBodyKind::Full(_) => "full",
+        }
+    }
     fn __repr__(&self) -> String {
-        format!("RigidBody6(force_frame={:?})", self.force_frame())
+        match self.0 {
+            RigidBodyKind::Principal(_) => {
+                format!("RigidBody6(force_frame={:?})", self.force_frame())
+            }
+            RigidBodyKind::Full(_) => format!(
+                "RigidBody6(force_frame={:?}, inertia={:?})",
+                self.force_frame(),
+                self.inertia()
+            ),
+        }
     }
     fn __eq__(&self, other: &Bound<'_, PyAny>) -> bool {
         other
             .cast::<PyRigidBody6>()
-            .map(|o| o.get().0.force_frame == self.0.force_frame)
+            .map(|o| o.get().0 == self.0)
             .unwrap_or(false)
     }
     fn __hash__(&self) -> u64 {
-        1 + (self.0.force_frame == ForceFrame::Body) as u64
+        let full = matches!(self.0, RigidBodyKind::Full(_)) as u64;
+        1 + (self.0.force_frame() == ForceFrame::Body) as u64 + 4 * full
     }
     fn __reduce__<'py>(slf: &Bound<'py, Self>) -> PyResult<Bound<'py, PyTuple>> {
         let py = slf.py();
-        let args = PyTuple::new(py, [slf.get().force_frame()])?;
+        let args = PyTuple::new(py, [slf.get().force_frame(), slf.get().inertia()])?;
         PyTuple::new(py, [slf.get_type().into_any(), args.into_any()])
     }
 }

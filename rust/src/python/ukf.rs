@@ -6,7 +6,7 @@ use crate::model::Model;
 use crate::model::TapeModel;
 use crate::model::MAXN;
 use crate::ukf::{
-    Consistency, History, Planar3Ukf, RigidBody6Ukf, Ukf, UkfOptions, ALARM, DEFAULT_ALPHA,
+    Consistency, History, Planar3Ukf, RigidBody6FullUkf, RigidBody6Ukf, Ukf, UkfOptions, ALARM, DEFAULT_ALPHA,
     DEFAULT_GATE, DEFAULT_REACQUIRE, DEFAULT_WINDOW,
 };
 use numpy::{PyArray1, PyArrayDyn, PyArrayMethods};
@@ -17,6 +17,7 @@ use pyo3::types::PyDict;
 #[derive(Clone)]
 enum AnyUkf {
     RigidBody6(RigidBody6Ukf),
+    RigidBody6Full(RigidBody6FullUkf),
     Planar3(Planar3Ukf),
     Tape(Ukf<TapeModel>),
 }
@@ -26,6 +27,7 @@ macro_rules! with_ukf {
     ($any:expr, |$f:ident| $body:expr) => {
         match $any {
             AnyUkf::RigidBody6($f) => $body,
+            AnyUkf::RigidBody6Full($f) => $body,
             AnyUkf::Planar3($f) => $body,
             AnyUkf::Tape($f) => $body,
         }
@@ -37,8 +39,9 @@ macro_rules! with_ukf {
 ///
 /// The joint state is ``x = [v, theta]``: the model's measured (velocity)
 /// states in ``model.measured`` order, then its parameters (RigidBody6:
-/// ``[v, w, m, Ixx, Iyy, Izz]``, 10 states; Planar3: ``[vx, vy, wz, m, Izz]``,
-/// 5 states). ``predict`` propagates every sigma point with the model's RK4
+/// ``[v, w, m, Ixx, Iyy, Izz]``, 10 states, or with ``inertia="full"``
+/// ``[v, w, m, c, Ixx, Iyy, Izz, Ixy, Ixz, Iyz]``, 16 states; Planar3:
+/// ``[vx, vy, wz, m, Izz]``, 5 states). ``predict`` propagates every sigma point with the model's RK4
 /// from the given pose and the point's velocities; the parameters follow a
 /// random walk. ``update`` uses ``y = v + w``, ``w ~ N(0, R)``.
 ///
@@ -48,7 +51,9 @@ macro_rules! with_ukf {
 ///     The dynamics model.
 /// theta0 : array_like, shape (ntheta,)
 ///     Initial parameter estimate. Must be physical: positive, and for
-///     RigidBody6 the triangle inequalities ``Ixx + Iyy >= Izz`` (cyclic).
+///     RigidBody6 the triangle inequalities ``Ixx + Iyy >= Izz`` (cyclic); with
+///     ``inertia="full"`` an inertia about the centre of mass that is positive
+///     definite with eigenvalues satisfying them (``model.check_physical``).
 /// P_theta0 : array_like, shape (ntheta, ntheta)
 ///     Prior covariance of ``theta`` (symmetric positive definite).
 /// velocity0 : array_like, shape (ny,), optional
@@ -238,6 +243,9 @@ impl PyUkf {
             AnyModel::RigidBody6(m) => {
                 AnyUkf::RigidBody6(RigidBody6Ukf::new(m, &theta0, &p_theta0, &r, &opts).py()?)
             }
+            AnyModel::RigidBody6Full(m) => AnyUkf::RigidBody6Full(
+                RigidBody6FullUkf::new(m, &theta0, &p_theta0, &r, &opts).py()?,
+            ),
             AnyModel::Planar3(m) => {
                 AnyUkf::Planar3(Planar3Ukf::new(m, &theta0, &p_theta0, &r, &opts).py()?)
             }

@@ -32,7 +32,7 @@
 //! unexcited axes deal with the rest.
 
 use crate::error::{check_finite, check_len, FimError, Result};
-use crate::model::{Model, Planar3, RigidBody6, MAXP};
+use crate::model::{Model, Planar3, RigidBody6, RigidBody6Full, MAXP};
 
 /// A model whose parameters the UKF estimates as physically consistent values.
 ///
@@ -176,5 +176,72 @@ impl PhysicalParameters for Planar3 {
     }
     fn constraint(&self, _k: usize) -> (&str, &[f64]) {
         unreachable!("Planar3 has no constraints")
+    }
+}
+
+/// What a physical full inertia is, for error messages.
+pub const PSEUDO_INERTIA_TEXT: &str = "a physical rigid body: the inertia about the centre of \
+     mass positive definite with eigenvalues satisfying the triangle inequalities \
+     (a positive semi-definite second moment ½ tr(I_C) 1 − I_C)";
+
+/// Relative slack of the triangle inequality of the eigenvalues of `I_C` (their
+/// computed sum carries rounding; a flat body sits on the boundary).
+const TRIANGLE_SLACK: f64 = 1e-12;
+
+/// Why `θ = [m, c, Ixx, Iyy, Izz, Ixy, Ixz, Iyz]` of [`RigidBody6Full`] is not
+/// a physical rigid body, or `None` if it is: the one place that decides.
+///
+/// A rigid body has `m > 0` and a second moment about its centre of mass
+/// `Σ_C = ½ tr(I_C) 1 − I_C ⪰ 0`, i.e. eigenvalues `λ₁ ≤ λ₂ ≤ λ₃` of `I_C` with
+/// `λ₁ > 0` and `λ₁ + λ₂ ≥ λ₃` (the principal triangle inequalities, equality
+/// for a flat body). With `m > 0`, `Σ_C ≻ 0` is equivalent to a positive
+/// definite pseudo-inertia `[[Σ_C + m c cᵀ, m c], [m cᵀ, m]]` (its Schur
+/// complement); the boundary is accepted, as for the principal model. The
+/// centre of mass `c` may be anything.
+pub fn pseudo_inertia_violation(theta: &[f64]) -> Option<String> {
+    let [xx, yy, zz, xy, xz, yz] = [theta[4], theta[5], theta[6], theta[7], theta[8], theta[9]];
+    let i_c = nalgebra::Matrix3::new(xx, xy, xz, xy, yy, yz, xz, yz, zz);
+    let mut l: Vec<f64> = i_c.symmetric_eigenvalues().iter().copied().collect();
+    l.sort_by(f64::total_cmp);
+    let shown = format!("eigenvalues of I_C {:.6e}, {:.6e}, {:.6e}", l[0], l[1], l[2]);
+    if l[0] <= 0.0 {
+        return Some(format!("{shown} (not positive definite)"));
+    }
+    if l[0] + l[1] < l[2] - TRIANGLE_SLACK * (l[0] + l[1] + l[2]) {
+        return Some(format!(
+            "{shown} (triangle inequality violated: {:.6e} + {:.6e} < {:.6e})",
+            l[0], l[1], l[2]
+        ));
+    }
+    None
+}
+
+impl PhysicalParameters for RigidBody6Full {
+    fn n_constraints(&self) -> usize {
+        0
+    }
+    fn constraint(&self, _k: usize) -> (&str, &[f64]) {
+        unreachable!("RigidBody6Full has no linear constraints")
+    }
+    fn constraint_text(&self) -> (&str, &str) {
+        ("a rigid body", "pseudo-inertia")
+    }
+
+    /// Finite, `m > 0`, and a physical inertia about the centre of mass (see
+    /// [`pseudo_inertia_violation`]).
+    fn check_physical(&self, what: &str, theta: &[f64]) -> Result<()> {
+        check_len(what, theta, self.np())?;
+        check_finite(what, theta)?;
+        if theta[0] <= 0.0 {
+            return Err(FimError::value(
+                format!("{what}[0] (m)"),
+                "a strictly positive value",
+                theta[0],
+            ));
+        }
+        match pseudo_inertia_violation(theta) {
+            None => Ok(()),
+            Some(got) => Err(FimError::value(what, PSEUDO_INERTIA_TEXT, got)),
+        }
     }
 }

@@ -1,0 +1,91 @@
+//! Small 3-vector and symmetric 3×3 operations, generic over the scalar type.
+//!
+//! A symmetric matrix is stored by its six entries `[xx, yy, zz, xy, xz, yz]`
+//! (the order of the inertia parameters of [`super::RigidBody6Full`]).
+
+use super::Scalar;
+
+/// Copy three entries of a slice into an array.
+#[inline(always)]
+pub fn load3<T: Scalar>(s: &[T]) -> [T; 3] {
+    [s[0], s[1], s[2]]
+}
+
+/// Cross product `a × b`.
+#[inline(always)]
+pub fn cross<T: Scalar>(a: &[T; 3], b: &[T; 3]) -> [T; 3] {
+    [
+        a[1] * b[2] - a[2] * b[1],
+        a[2] * b[0] - a[0] * b[2],
+        a[0] * b[1] - a[1] * b[0],
+    ]
+}
+
+/// `a + b`.
+#[inline(always)]
+pub fn add<T: Scalar>(a: &[T; 3], b: &[T; 3]) -> [T; 3] {
+    [a[0] + b[0], a[1] + b[1], a[2] + b[2]]
+}
+
+/// `a − b`.
+#[inline(always)]
+pub fn sub<T: Scalar>(a: &[T; 3], b: &[T; 3]) -> [T; 3] {
+    [a[0] - b[0], a[1] - b[1], a[2] - b[2]]
+}
+
+/// `−a`.
+#[inline(always)]
+pub fn neg<T: Scalar>(a: &[T; 3]) -> [T; 3] {
+    [-a[0], -a[1], -a[2]]
+}
+
+/// `a · b`.
+#[inline(always)]
+pub fn dot<T: Scalar>(a: &[T; 3], b: &[T; 3]) -> T {
+    a[0] * b[0] + a[1] * b[1] + a[2] * b[2]
+}
+
+/// `S w` for a symmetric `S = [xx, yy, zz, xy, xz, yz]`.
+#[inline(always)]
+pub fn sym_mul<T: Scalar>(s: &[T; 6], w: &[T; 3]) -> [T; 3] {
+    let [xx, yy, zz, xy, xz, yz] = *s;
+    [
+        xx * w[0] + xy * w[1] + xz * w[2],
+        xy * w[0] + yy * w[1] + yz * w[2],
+        xz * w[0] + yz * w[1] + zz * w[2],
+    ]
+}
+
+/// `S⁻¹ b` for a symmetric `S` (adjugate over determinant: no branches, so
+/// every scalar type differentiates the same expression).
+#[inline(always)]
+pub fn sym_solve<T: Scalar>(s: &[T; 6], b: &[T; 3]) -> [T; 3] {
+    let [xx, yy, zz, xy, xz, yz] = *s;
+    let a00 = yy * zz - yz * yz;
+    let a11 = xx * zz - xz * xz;
+    let a22 = xx * yy - xy * xy;
+    let a01 = xz * yz - xy * zz;
+    let a02 = xy * yz - xz * yy;
+    let a12 = xy * xz - xx * yz;
+    let inv_det = (xx * a00 + xy * a01 + xz * a02).recip();
+    [
+        (a00 * b[0] + a01 * b[1] + a02 * b[2]) * inv_det,
+        (a01 * b[0] + a11 * b[1] + a12 * b[2]) * inv_det,
+        (a02 * b[0] + a12 * b[1] + a22 * b[2]) * inv_det,
+    ]
+}
+
+/// Gradient of `aᵀ S b` in the six entries of a symmetric `S`: the matrix
+/// gradient `a bᵀ` with each off-diagonal entry collecting both of its
+/// positions, `(i, j)` and `(j, i)`.
+#[inline(always)]
+pub fn sym_outer<T: Scalar>(a: &[T; 3], b: &[T; 3]) -> [T; 6] {
+    [
+        a[0] * b[0],
+        a[1] * b[1],
+        a[2] * b[2],
+        a[0] * b[1] + a[1] * b[0],
+        a[0] * b[2] + a[2] * b[0],
+        a[1] * b[2] + a[2] * b[1],
+    ]
+}
