@@ -100,6 +100,10 @@ class _Model:
     @property
     def name(self) -> str:
         """The model's name."""
+    def check_physical(self, theta: ArrayLike) -> None:
+        """Raise ``FimrsError`` unless ``theta`` is a physical parameter vector."""
+    def physical_violation(self, theta: ArrayLike) -> str | None:
+        """Why ``theta`` is not physical (expected, then found), or None if it is."""
     def f(self, x: ArrayLike, u: ArrayLike, theta: ArrayLike) -> NDArray[np.float64]:
         """Continuous dynamics ``f(x, u, theta)``, shape ``(nx,)``."""
     def step(
@@ -128,11 +132,25 @@ class RigidBody6(_Model):
     State ``[r(3), q(4: x, y, z, w), v(3), omega(3)]``, input ``[F(3), tau(3)]``,
     parameters ``[m, Ixx, Iyy, Izz]``. ``force_frame="body"`` rotates ``F`` from the
     body frame (``v' = R(q) F / m``).
+
+    ``inertia="full"``: parameters ``[m, cx, cy, cz, Ixx, Iyy, Izz, Ixy, Ixz, Iyz]``,
+    the centre of mass ``c`` relative to the body origin (the tracked point, where
+    ``F`` and ``tau`` act) in body axes and the inertia tensor about the centre of mass
+    in body axes by its entries (``Ixy`` is its ``(0, 1)`` entry, ``-∫xy dm``).
+    Newton-Euler about the origin: ``I_C w' = tau - c x F_b - w x (I_C w)``,
+    ``v' = F / m + R (c x w' - w x (w x c))``. ``c`` and the products may be of either
+    sign; ``check_physical`` requires a physical inertia tensor.
     """
 
-    def __new__(cls, force_frame: Literal["inertial", "body"] = "inertial") -> Self: ...
+    def __new__(
+        cls,
+        force_frame: Literal["inertial", "body"] = "inertial",
+        inertia: Literal["principal", "full"] = "principal",
+    ) -> Self: ...
     @property
     def force_frame(self) -> Literal["inertial", "body"]: ...
+    @property
+    def inertia(self) -> Literal["principal", "full"]: ...
 
 @final
 class Planar3(_Model):

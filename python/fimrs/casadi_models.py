@@ -38,7 +38,46 @@ def quat_mul(p: Any, q: Any) -> Any:
     )
 
 
+def _rotate(q: Any, v: Any) -> Any:
+    """``q ⊗ (v, 0) ⊗ q*`` (``R(q) v`` for a unit ``q``, scaled by ``|q|²`` otherwise)."""
+    qc = ca.vertcat(-q[0], -q[1], -q[2], q[3])
+    return quat_mul(quat_mul(q, ca.vertcat(v, 0)), qc)[0:3]
+
+
+def _sym_solve(s: Any, b: Any) -> Any:
+    """``S⁻¹ b`` for a symmetric ``S`` given by ``[xx, yy, zz, xy, xz, yz]`` (adjugate)."""
+    xx, yy, zz, xy, xz, yz = s
+    adj = ca.vertcat(
+        ca.horzcat(yy * zz - yz * yz, xz * yz - xy * zz, xy * yz - xz * yy),
+        ca.horzcat(xz * yz - xy * zz, xx * zz - xz * xz, xy * xz - xx * yz),
+        ca.horzcat(xy * yz - xz * yy, xy * xz - xx * yz, xx * yy - xy * xy),
+    )
+    det = xx * adj[0, 0] + xy * adj[0, 1] + xz * adj[0, 2]
+    return ca.mtimes(adj, b) / det
+
+
+def _rigid_body6_full(model: ModelDescription, x: Any, u: Any, th: Any) -> Any:
+    """The full inertial parameters: Newton-Euler about the body origin (see
+    :class:`fimrs.RigidBody6`)."""
+    q, v, w = x[3:7], x[7:10], x[10:13]
+    m, c = th[0], th[1:4]
+    s = [th[i] for i in range(4, 10)]
+    xx, yy, zz, xy, xz, yz = s
+    i_c = ca.vertcat(ca.horzcat(xx, xy, xz), ca.horzcat(xy, yy, yz), ca.horzcat(xz, yz, zz))
+    qd = 0.5 * quat_mul(q, ca.vertcat(w, 0))
+    F = u[0:3]
+    if model.force_frame == "body":
+        Fb, Fw = F, _rotate(q, F)
+    else:
+        Fb, Fw = _rotate(ca.vertcat(-q[0], -q[1], -q[2], q[3]), F), F
+    wd = _sym_solve(s, u[3:6] - ca.cross(c, Fb) - ca.cross(w, ca.mtimes(i_c, w)))
+    a_rel = ca.cross(c, wd) - ca.cross(w, ca.cross(w, c))
+    return ca.vertcat(v, qd, Fw / m + _rotate(q, a_rel), wd)
+
+
 def _rigid_body6(model: ModelDescription, x: Any, u: Any, th: Any) -> Any:
+    if getattr(model, "inertia", "principal") == "full":
+        return _rigid_body6_full(model, x, u, th)
     q, v, w = x[3:7], x[7:10], x[10:13]
     m, inertia = th[0], th[1:4]
     qd = 0.5 * quat_mul(q, ca.vertcat(w, 0))
@@ -70,7 +109,7 @@ def casadi_dynamics(model: ModelDescription) -> ca.Function:
     model : ModelDescription
         A model defined in casadi (a :class:`fimrs.CasadiModel`: its ``function``), or a
         built-in model with a casadi twin in :data:`CASADI_DYNAMICS` (by its ``name``; a
-        RigidBody6's ``force_frame`` is honoured).
+        RigidBody6's ``force_frame`` and ``inertia`` are honoured).
 
     Returns
     -------

@@ -63,7 +63,7 @@ class ModelDescription(Protocol):
 
 #: The built-in models: kind name -> (constructor, names of its keyword options).
 BUILTIN_MODELS: dict[str, tuple[Callable[..., Any], tuple[str, ...]]] = {
-    "RigidBody6": (RigidBody6, ("force_frame",)),
+    "RigidBody6": (RigidBody6, ("force_frame", "inertia")),
     "Planar3": (Planar3, ()),
 }
 #: Names of the built-in models (the ``[model] kind`` of a scenario).
@@ -150,6 +150,10 @@ def nonphysical(model: ModelDescription, theta: Sequence[float]) -> str | None:
     Every entry must be finite, the entries in ``model.positive`` positive, and every
     constraint ``(name, a)`` of ``model.constraints`` must hold: ``a @ theta >= 0``
     (compared as the sum of the positive terms against the sum of the negative ones).
+    A model with a ``physical_violation`` method (the fimrs models) is asked last, for
+    what its description cannot state (``RigidBody6(inertia="full")``: an inertia
+    tensor that is positive definite with eigenvalues satisfying the triangle
+    inequalities).
     """
     th = [float(v) for v in theta]
     if not all(math.isfinite(v) for v in th) or any(th[i] <= 0 for i in model.positive):
@@ -161,4 +165,5 @@ def nonphysical(model: ModelDescription, theta: Sequence[float]) -> str | None:
         if lhs < rhs:
             what = _CONSTRAINT_TEXT.get(model.name, "physical parameters")
             return f"{what} ({name}: {_fmt_side(pos)} < {_fmt_side(neg)})"
-    return None
+    check = getattr(model, "physical_violation", None)
+    return check(th) if callable(check) else None

@@ -297,6 +297,11 @@ def _merge(base: dict[str, Any], changes: Mapping[str, Any]) -> dict[str, Any]:
 PYTHON_KIND = "python"
 #: The ``[model]`` keys of a model defined by a Python file.
 _PYTHON_KEYS = ("path", "factory", "options")
+#: The ``[model]`` options of the built-in models: key -> (default, choices, what it is).
+_BUILTIN_OPTIONS: dict[str, tuple[str, tuple[str, ...], str]] = {
+    "force_frame": ("inertial", ("inertial", "body"), "force frame"),
+    "inertia": ("principal", ("principal", "full"), "inertia option"),
+}
 
 
 @dataclass(frozen=True)
@@ -310,6 +315,9 @@ class ModelSpec:
         Planar3), or ``"python"`` for a model made by a function in a Python file.
     force_frame : {"inertial", "body"}
         Frame in which the commanded force acts, for the models with that option.
+    inertia : {"principal", "full"}
+        For RigidBody6: principal inertias (``theta = [m, Ixx, Iyy, Izz]``) or the full
+        inertial parameters (``theta = [m, cx, cy, cz, Ixx, Iyy, Izz, Ixy, Ixz, Iyz]``).
     path : str or None
         For ``kind = "python"``: the Python file, absolute (in the file, relative to the
         scenario file's directory).
@@ -329,6 +337,7 @@ class ModelSpec:
 
     kind: str
     force_frame: str = "inertial"
+    inertia: str = "principal"
     path: str | None = None
     factory: str = "make_model"
     options: dict[str, Any] = field(default_factory=dict, hash=False)
@@ -337,13 +346,16 @@ class ModelSpec:
         """Construct a fresh fimrs model object (the factory's model, for a Python file)."""
         if self.path is not None:
             return _python_model(self.path, self.factory, self.options)
-        return models.build_model(self.kind, force_frame=self.force_frame)
+        return models.build_model(self.kind, **self._options())
 
     def describe(self) -> Model:
         """A shared model object of this kind, for reading its description."""
         if self.path is not None:
             return _python_model(self.path, self.factory, self.options)
-        return models.describe(self.kind, force_frame=self.force_frame)
+        return models.describe(self.kind, **self._options())
+
+    def _options(self) -> dict[str, str]:
+        return {"force_frame": self.force_frame, "inertia": self.inertia}
 
     def keys(self) -> tuple[str, ...]:
         """The ``[model]`` keys this model takes besides ``kind``."""
@@ -451,10 +463,12 @@ class TruthSpec:
     Attributes
     ----------
     theta : tuple of float
-        True parameters in the model's order (``[m, Ixx, Iyy, Izz]`` or ``[m, Izz]``):
-        physical as the model describes it (``positive`` and ``constraints``: for
-        RigidBody6 principal inertias of a rigid body, ``Ixx + Iyy >= Izz`` and its cyclic
-        permutations).
+        True parameters in the model's order (``[m, Ixx, Iyy, Izz]`` or ``[m, Izz]``;
+        ``[m, cx, cy, cz, Ixx, Iyy, Izz, Ixy, Ixz, Iyz]`` for RigidBody6 with
+        ``inertia = "full"``): physical as the model describes it (``positive`` and
+        ``constraints``: for RigidBody6 principal inertias of a rigid body, ``Ixx + Iyy >=
+        Izz`` and its cyclic permutations; with full inertia, an inertia tensor that is
+        positive definite with eigenvalues satisfying them).
     dt : float
         Fine RK4 step of the truth simulation (s); must divide the measurement interval.
     """
@@ -821,7 +835,7 @@ def _parse_state(d: Mapping[str, Any], where: str, model: ModelDescription) -> S
 
 def _parse_model(d: Mapping[str, Any], base: Path | None) -> ModelSpec:
     """``[model]``: a built-in ``kind`` (with its options) or a Python file's factory."""
-    m = _take(d, "model", ("kind", "force_frame", *_PYTHON_KEYS))
+    m = _take(d, "model", ("kind", *_BUILTIN_OPTIONS, *_PYTHON_KEYS))
     kind = _string(m, "model", "kind", None, (*MODEL_KINDS, PYTHON_KIND))
     if kind in MODEL_KINDS:
         extra = [k for k in _PYTHON_KEYS if k in m]
@@ -829,15 +843,15 @@ def _parse_model(d: Mapping[str, Any], base: Path | None) -> ModelSpec:
             raise _err("model", extra[0], f'only for kind = "{PYTHON_KIND}", not {kind}')
         model = ModelSpec(
             kind=kind,
-            force_frame=_string(m, "model", "force_frame", "inertial", ("inertial", "body")),
+            **{k: _string(m, "model", k, d0, ch) for k, (d0, ch, _) in _BUILTIN_OPTIONS.items()},
         )
-        if "force_frame" in m and "force_frame" not in models.model_options(kind):
-            raise _err("model", "force_frame", f"{kind} has no force frame")
+        for k, (_, _, what) in _BUILTIN_OPTIONS.items():
+            if k in m and k not in models.model_options(kind):
+                raise _err("model", k, f"{kind} has no {what}")
         return model
-    if "force_frame" in m:
-        raise _err(
-            "model", "force_frame", f'a model of kind = "{PYTHON_KIND}" sets it in its factory'
-        )
+    for k in _BUILTIN_OPTIONS:
+        if k in m:
+            raise _err("model", k, f'a model of kind = "{PYTHON_KIND}" sets it in its factory')
     rel = _string(m, "model", "path", None)
     path = Path(rel).expanduser()
     if not path.is_absolute():
