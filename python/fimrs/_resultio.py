@@ -265,7 +265,10 @@ def check_shapes(
         "u_applied": (T1 - 1, dims["nu"]),
         "theta_truth": (T1, dims["ntheta"]),
         "x_goal": (T1, dims["nx"]),
+        "theta_cov": (T1, dims["ntheta"], dims["ntheta"]),
     }
+    for k in ("glr", "glr_threshold", "nis_sum", "nis_threshold"):
+        expected[k] = (T1 - 1,)
     for k in ("gamma", "cost", "tracking_cost", "info_cost", "solve_time", "iterations"):
         expected[k] = (K,)
     for k, shape in expected.items():

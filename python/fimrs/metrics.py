@@ -6,6 +6,9 @@ description (:mod:`fimrs.models`): a quaternion gives ``vec(q_g^* ⊗ q)`` (scal
 ``e = [r − r_g, vec(q_g^* ⊗ q), v − v_g, ω − ω_g]``, for Planar3
 ``e = [px, py, wrap(ψ), vx, vy, ωz] − goal``. Besides ``‖e‖₂`` (the paper's tracking-error
 norm) the metrics use physical errors: position in m, attitude angle in degrees.
+
+The metrics of parameter changes (detection delay, false alarms, recovery within
+tolerance, NEES) live in :mod:`fimrs.change_metrics` and are re-exported here.
 """
 
 from __future__ import annotations
@@ -17,6 +20,7 @@ from typing import Any
 
 import numpy as np
 
+from fimrs.change_metrics import change_metrics, result_change_metrics
 from fimrs.models import (
     ModelDescription,
     angular_velocities,
@@ -35,6 +39,8 @@ __all__ = [
     "metrics_table",
     "estimator_health",
     "health_warnings",
+    "change_metrics",
+    "result_change_metrics",
 ]
 
 

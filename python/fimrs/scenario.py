@@ -2,8 +2,11 @@
 
 A scenario is a TOML file (the shipped ones live in ``fimrs/scenarios/``) with the
 sections ``[model]``, ``[truth]``, ``[start]``, ``[goal]``, ``[goal_region]``,
-``[estimator]``, ``[planner]`` and ``[planner.gamma]``, the optional ``[plant]`` and
-``[[events]]`` (see :mod:`fimrs.events`), plus the top-level keys ``name``,
+``[estimator]``, ``[planner]`` and ``[planner.gamma]``, the optional ``[plant]``,
+``[[events]]`` (see :mod:`fimrs.events`), ``[estimator.detector]`` (a detector of
+unannounced parameter changes, :class:`DetectorSpec`), ``[metrics]`` (when an estimate
+counts as recovered after a change, :class:`ToleranceSpec`) and ``[claims]`` (thresholds
+that ``fimrs compare`` checks, :class:`ClaimsSpec`), plus the top-level keys ``name``,
 ``description`` and ``t_final``. :func:`load_scenario` turns it into a frozen
 :class:`Scenario`; every unknown key and every bad value raises a :class:`ScenarioError`
 that names the key (``[planner].horizon: expected a positive integer, got -3``).
@@ -57,6 +60,9 @@ __all__ = [
     "PlannerSpec",
     "PlantSpec",
     "PLANT_KINDS",
+    "DetectorSpec",
+    "ToleranceSpec",
+    "ClaimsSpec",
     "Scenario",
     "load_scenario",
     "list_scenarios",
@@ -579,6 +585,9 @@ class EstimatorSpec:
         Sigma-point parameters; None keeps ``fimrs.UKF``'s defaults.
     substeps : int
         RK4 substeps of the UKF process model.
+    detector : DetectorSpec or None
+        The change detector (``[estimator.detector]``), or None for a UKF that assumes
+        constant parameters.
     """
 
     rate_hz: float
@@ -592,6 +601,103 @@ class EstimatorSpec:
     beta: float | None = None
     kappa: float | None = None
     substeps: int = 1
+    detector: DetectorSpec | None = None
+
+
+@dataclass(frozen=True)
+class DetectorSpec:
+    """The UKF's detector of unannounced parameter changes (``fimrs.ChangeDetector``).
+
+    In the file, the table ``[estimator.detector]`` gives the false-alarm rate as exactly
+    one of ``false_alarm_interval`` (mean number of measurements between false alarms, the
+    detector's own unit) or ``false_alarm_per_hour`` (mean false alarms per hour, converted
+    with ``[estimator].rate_hz``: ``interval = 3600 rate_hz / per_hour``); the scenario
+    stores the interval.
+
+    Attributes
+    ----------
+    false_alarm_interval : float
+        Mean number of measurements between false alarms (at least 1; default 36000, one
+        an hour at 10 Hz).
+    window : int
+        Window of the NIS test and the longest onset the GLR looks back (measurements).
+    channels : int
+        Staggered GLR onsets within the window (at most ``window``).
+    holdoff : int or None
+        Measurements without alarms after an alarm or an announced change (None: ``window``).
+    """
+
+    false_alarm_interval: float = 36000.0
+    window: int = 50
+    channels: int = 10
+    holdoff: int | None = None
+
+    def build(self) -> Any:
+        """The ``fimrs.ChangeDetector`` of these settings."""
+        from fimrs import ChangeDetector
+
+        return ChangeDetector(
+            false_alarm_interval=self.false_alarm_interval,
+            window=self.window,
+            channels=self.channels,
+            holdoff=self.holdoff,
+        )
+
+
+@dataclass(frozen=True)
+class ToleranceSpec:
+    """When an estimate counts as recovered after a parameter change (``[metrics]``).
+
+    Every parameter must be within its tolerance and within ``sigma_tol`` of its own σ
+    (``|θ̂ − θ| < sigma_tol σ``) for the estimate to count as back
+    (:func:`fimrs.metrics.change_metrics`).
+
+    Attributes
+    ----------
+    mass_rel_tol : float
+        The mass ``m``: relative error (fraction; default 0.02, 2%).
+    com_tol : float
+        The centre of mass ``cx, cy, cz``: absolute error (m; default 0.01).
+    inertia_rel_tol : float
+        Every inertia entry (``I..``): absolute error as a fraction of the truth's largest
+        principal moment (default 0.05).
+    sigma_tol : float
+        Error in σ of the estimator (default 3).
+    detection_window : float
+        A detection within this time after a change is the change's (s; default 10); any
+        other detection is a false alarm.
+    """
+
+    mass_rel_tol: float = 0.02
+    com_tol: float = 0.01
+    inertia_rel_tol: float = 0.05
+    sigma_tol: float = 3.0
+    detection_window: float = 10.0
+
+
+@dataclass(frozen=True)
+class ClaimsSpec:
+    """Thresholds of the claims that ``fimrs compare`` checks on a scenario with grasps
+    (``[claims]``; a claim without its threshold is not checked).
+
+    Attributes
+    ----------
+    detection_delay : float or None
+        Every grasp detected within this time (s) in the runs with a detector.
+    recovery_time : float or None
+        With detection and information weighting, every parameter back within its
+        tolerance (``[metrics]``) within this time (s) after each grasp.
+    false_alarms : int or None
+        At most this many false alarms in each run with a detector.
+    nees : float or None
+        With detection and information weighting, the parameters' mean NEES per parameter
+        over the run at most this (1 for a consistent estimator).
+    """
+
+    detection_delay: float | None = None
+    recovery_time: float | None = None
+    false_alarms: int | None = None
+    nees: float | None = None
 
 
 @dataclass(frozen=True)
@@ -703,6 +809,8 @@ class Scenario:
     planner: PlannerSpec
     plant: PlantSpec = field(default_factory=PlantSpec)
     events: tuple[Event, ...] = ()
+    metrics: ToleranceSpec = field(default_factory=ToleranceSpec)
+    claims: ClaimsSpec = field(default_factory=ClaimsSpec)
 
     # ---------------------------------------------------------------- derived quantities
 
@@ -800,6 +908,8 @@ _TOP = (
     "planner",
     "plant",
     "events",
+    "metrics",
+    "claims",
 )
 
 
@@ -938,10 +1048,12 @@ def _parse(data: Mapping[str, Any], name: str | None, base: Path | None = None) 
             "beta",
             "kappa",
             "substeps",
+            "detector",
         ),
     )
+    rate_hz = _number(e, "estimator", "rate_hz", positive=True)
     estimator = EstimatorSpec(
-        rate_hz=_number(e, "estimator", "rate_hz", positive=True),
+        rate_hz=rate_hz,
         theta0=_theta(e, "estimator", "theta0", desc),
         theta_std0=_std_vector(e, "estimator", "theta_std0", nth),
         velocity_noise_std=_noise_std(e, "estimator", "velocity_noise_std"),
@@ -954,6 +1066,7 @@ def _parse(data: Mapping[str, Any], name: str | None, base: Path | None = None) 
         beta=_optional_number(e, "estimator", "beta"),
         kappa=_optional_number(e, "estimator", "kappa"),
         substeps=_integer(e, "estimator", "substeps", 1),
+        detector=_parse_detector(e["detector"], rate_hz) if "detector" in e else None,
     )
 
     p = _take(
@@ -1028,6 +1141,69 @@ def _parse(data: Mapping[str, Any], name: str | None, base: Path | None = None) 
         planner=planner,
         plant=_parse_plant(top.get("plant", {}), desc),
         events=_parse_events(top.get("events", []), t_final, desc),
+        metrics=_parse_tolerances(top.get("metrics", {})),
+        claims=_parse_claims(top.get("claims", {})),
+    )
+
+
+_DETECTOR = "estimator.detector"
+
+
+def _parse_detector(d: Any, rate_hz: float) -> DetectorSpec:
+    """``[estimator.detector]``: the false-alarm rate (in measurements or per hour), the
+    window, the GLR's channels and the hold-off."""
+    keys = ("false_alarm_interval", "false_alarm_per_hour", "window", "channels", "holdoff")
+    d = _take(d, _DETECTOR, keys)
+    if "false_alarm_interval" in d and "false_alarm_per_hour" in d:
+        raise _err(
+            _DETECTOR,
+            "false_alarm_per_hour",
+            "expected at most one of 'false_alarm_interval' (measurements) and "
+            "'false_alarm_per_hour'",
+        )
+    if "false_alarm_per_hour" in d:
+        per_hour = _number(d, _DETECTOR, "false_alarm_per_hour", positive=True)
+        interval = 3600.0 * rate_hz / per_hour
+        key = "false_alarm_per_hour"
+    else:
+        interval = _number(d, _DETECTOR, "false_alarm_interval", 36000.0, positive=True)
+        key = "false_alarm_interval"
+    if interval < 1.0:
+        raise _err(
+            _DETECTOR, key, f"expected at most one false alarm per measurement, got {interval:g}"
+        )
+    window = _integer(d, _DETECTOR, "window", 50, minimum=2)
+    channels = _integer(d, _DETECTOR, "channels", 10)
+    if channels > window:
+        raise _err(
+            _DETECTOR, "channels", f"expected at most window = {window} channels, got {channels}"
+        )
+    holdoff = _integer(d, _DETECTOR, "holdoff", 0, minimum=0) if "holdoff" in d else None
+    return DetectorSpec(
+        false_alarm_interval=interval, window=window, channels=channels, holdoff=holdoff
+    )
+
+
+def _parse_tolerances(d: Any) -> ToleranceSpec:
+    """``[metrics]``: the tolerances of a recovered estimate after a parameter change."""
+    names = [f.name for f in dataclasses.fields(ToleranceSpec)]
+    d = _take(d, "metrics", names)
+    default = ToleranceSpec()
+    return ToleranceSpec(
+        **{k: _number(d, "metrics", k, getattr(default, k), positive=True) for k in names}
+    )
+
+
+def _parse_claims(d: Any) -> ClaimsSpec:
+    """``[claims]``: the thresholds of the claims of a comparison with grasps."""
+    d = _take(d, "claims", [f.name for f in dataclasses.fields(ClaimsSpec)])
+    return ClaimsSpec(
+        detection_delay=_optional_number(d, "claims", "detection_delay", positive=True),
+        recovery_time=_optional_number(d, "claims", "recovery_time", positive=True),
+        false_alarms=(
+            _integer(d, "claims", "false_alarms", 0, minimum=0) if "false_alarms" in d else None
+        ),
+        nees=_optional_number(d, "claims", "nees", positive=True),
     )
 
 

@@ -26,6 +26,7 @@ Three rates nest (all fixed by the :class:`~fimrs.scenario.Scenario`):
 
 from __future__ import annotations
 
+import math
 import os
 import platform
 import time
@@ -38,7 +39,14 @@ import numpy as np
 
 from fimrs.events import EventRunner, GraspEvent
 from fimrs.faults import Fault, FaultSet
-from fimrs.metrics import estimator_health, goal_errors, health_warnings, in_goal_region, summarize
+from fimrs.metrics import (
+    estimator_health,
+    goal_errors,
+    health_warnings,
+    in_goal_region,
+    result_change_metrics,
+    summarize,
+)
 from fimrs.plant import ModelPlant, Plant
 from fimrs.scenario import Scenario
 
@@ -160,7 +168,8 @@ def _ukf_process_noise(scenario: Scenario) -> np.ndarray:
 
 def build_estimator(scenario: Scenario) -> Estimator:
     """The scenario's ``fimrs.UKF``, started at the initial guess and the (known) start
-    velocity with the measurement noise as its uncertainty."""
+    velocity with the measurement noise as its uncertainty, with the scenario's
+    ``fimrs.ChangeDetector`` if it has ``[estimator.detector]``."""
     from fimrs import UKF
 
     e = scenario.estimator
@@ -175,6 +184,8 @@ def build_estimator(scenario: Scenario) -> Estimator:
     for name in ("alpha", "beta", "kappa"):
         if getattr(e, name) is not None:
             kwargs[name] = getattr(e, name)
+    if e.detector is not None:
+        kwargs["detector"] = e.detector.build()
     return UKF(model, np.asarray(e.theta0), scenario.P_theta0, **kwargs)
 
 
@@ -201,6 +212,11 @@ def _mujoco_plant(scenario: Scenario) -> Plant:
 #: The plant of each ``[plant] kind``.
 _PLANTS = {"model": _model_plant, "mujoco": _mujoco_plant}
 
+
+#: The detector's statistics recorded per measurement (``UKF.detector_state`` keys).
+_DETECTOR_KEYS = ("glr", "glr_threshold", "nis_sum", "nis_threshold")
+#: The optional arrays of parameter changes: the estimator's covariance, the detector's.
+_CHANGE_ARRAYS = ("theta_cov", *_DETECTOR_KEYS)
 
 #: The planning-rate arrays of a result (one row per plan).
 _PLAN_ARRAYS = (
@@ -237,8 +253,17 @@ class SimResult:
     The truth over time: ``theta_truth (T+1, nθ)`` (the plant's parameters at each sample;
     they change at a grasp) and ``x_goal (T+1, nx)`` (the goal in effect); ``events`` lists
     what the scenario's events did and when (dicts with ``t``, ``t_event``, ``kind`` and
-    the details). :attr:`theta_true` is the initial truth ``[truth].theta``. Results saved
-    before these existed load with them empty (and :attr:`errors` uses the scenario's goal).
+    the details). :attr:`theta_true` is the initial truth ``[truth].theta``.
+
+    Parameter changes: ``theta_cov (T+1, nθ, nθ)`` (the estimator's ``P_θ``); the change
+    detector's statistics after each measurement ``glr, glr_threshold, nis_sum,
+    nis_threshold (T,)`` (``UKF.detector_state``; NaN without a detector, and ``nis_sum``
+    until its window is full); ``detections`` lists its alarms (the dicts of
+    ``UKF.events`` with ``t``, the time of the measurement that raised it, and ``sample``,
+    its index in ``t``).
+
+    Results saved before any of these existed load with them empty (and :attr:`errors`
+    uses the scenario's goal).
     """
 
     scenario: Scenario
@@ -268,6 +293,12 @@ class SimResult:
     theta_truth: np.ndarray = field(default_factory=lambda: np.zeros((0, 0)))
     x_goal: np.ndarray = field(default_factory=lambda: np.zeros((0, 0)))
     events: list[dict[str, Any]] = field(default_factory=list)
+    theta_cov: np.ndarray = field(default_factory=lambda: np.zeros((0, 0, 0)))
+    glr: np.ndarray = field(default_factory=lambda: np.zeros(0))
+    glr_threshold: np.ndarray = field(default_factory=lambda: np.zeros(0))
+    nis_sum: np.ndarray = field(default_factory=lambda: np.zeros(0))
+    nis_threshold: np.ndarray = field(default_factory=lambda: np.zeros(0))
+    detections: list[dict[str, Any]] = field(default_factory=list)
 
     _ARRAYS = (
         "t",
@@ -280,7 +311,15 @@ class SimResult:
         *_PLAN_ARRAYS,
     )
     #: Arrays saved when present; results written before they existed load without them.
-    _OPTIONAL_ARRAYS = ("gated", "dropped", "consistent", "u_applied", "theta_truth", "x_goal")
+    _OPTIONAL_ARRAYS = (
+        "gated",
+        "dropped",
+        "consistent",
+        "u_applied",
+        "theta_truth",
+        "x_goal",
+        *_CHANGE_ARRAYS,
+    )
 
     @property
     def theta_true(self) -> np.ndarray:
@@ -338,6 +377,7 @@ class SimResult:
             "status": self.status,
             "metrics": self.metrics,
             "events": self.events,
+            "detections": self.detections,
         }
         names = self._ARRAYS + self._OPTIONAL_ARRAYS
         arrays = {k: np.asarray(getattr(self, k)) for k in names}
@@ -389,6 +429,7 @@ class SimResult:
             status=list(meta["status"]),
             metrics=meta["metrics"],
             events=list(meta.get("events", [])),
+            detections=list(meta.get("detections", [])),
             **arrays,
         )
 
@@ -420,6 +461,10 @@ class _Series:
     nis: list[float] = field(default_factory=list)
     gated: list[bool] = field(default_factory=list)
     dropped: list[bool] = field(default_factory=list)
+    cov: list[np.ndarray] = field(default_factory=list)
+    detector: list[tuple[float, ...]] = field(default_factory=list)
+    #: The sample (index in ``t``) of each estimator update, gated ones included.
+    update_sample: list[int] = field(default_factory=list)
 
 
 def _estimate(estimator: Estimator, u: np.ndarray, dt: float, pose: np.ndarray, y: np.ndarray):
@@ -429,6 +474,31 @@ def _estimate(estimator: Estimator, u: np.ndarray, dt: float, pose: np.ndarray, 
     if not np.all(np.isfinite(y)):
         return False, True
     return estimator.update(y) is False, False
+
+
+def _detector_state(estimator: Estimator) -> tuple[float, ...]:
+    """The detector's statistics (:data:`_DETECTOR_KEYS`), NaN without a detector."""
+    state = getattr(estimator, "detector_state", None)
+    if not state:
+        return (math.nan,) * len(_DETECTOR_KEYS)
+    return tuple(float(state[k]) for k in _DETECTOR_KEYS)
+
+
+def _detections(estimator: Estimator, ser: _Series, n_before: int) -> list[dict[str, Any]]:
+    """The detector's alarms of this run with the time and sample of the measurement
+    update that raised each (updates before the run, ``n_before`` of them, excluded)."""
+    out = []
+    for event in getattr(estimator, "events", []):
+        k = int(event["update"]) - n_before
+        if 0 <= k < len(ser.update_sample):
+            i = ser.update_sample[k]
+            out.append({**_jsonable(event), "t": float(ser.t[i]), "sample": i})
+    return out
+
+
+def _jsonable(d: dict[str, Any]) -> dict[str, Any]:
+    """A dict of numbers, strings and lists of numbers, as plain Python values."""
+    return {k: (np.asarray(v).tolist() if not isinstance(v, str) else v) for k, v in d.items()}
 
 
 def _consistent(estimator: Estimator) -> bool:
@@ -501,6 +571,8 @@ def run_loop(
     _record_truth(ser, plant, events)
     ser.theta.append(np.array(estimator.theta))
     ser.std.append(np.array(estimator.theta_std))
+    ser.cov.append(np.array(estimator.P_theta, dtype=float))
+    n_before = int(getattr(estimator, "n_updates", 0))
     rec: dict[str, list[Any]] = {k: [] for k in _PLAN_SERIES}
     n_plan = int(round(sc.t_final / sc.planner.dt))
 
@@ -533,9 +605,8 @@ def run_loop(
     finally:
         bar.close()
     options = {**(options or {}), "update": update, "seed": seed, "plant": type(plant).__name__}
-    result = _result(sc, model, ser, rec, options=options)
-    result.events = events.log
-    return result
+    detections = _detections(estimator, ser, n_before)
+    return _result(sc, model, ser, rec, options=options, events=events.log, detections=detections)
 
 
 def _stop(sc: Scenario, model: Any, x: np.ndarray, events: EventRunner) -> bool:
@@ -597,17 +668,29 @@ def _record(
     ser.y.append(y)
     ser.theta.append(np.array(estimator.theta))
     ser.std.append(np.array(estimator.theta_std))
+    ser.cov.append(np.array(estimator.P_theta, dtype=float))
     ser.nis.append(float(estimator.nis))
     ser.gated.append(gated)
     ser.dropped.append(dropped)
+    ser.detector.append(_detector_state(estimator))
+    if not dropped:
+        ser.update_sample.append(len(ser.t) - 1)
 
 
 def _result(
-    sc: Scenario, model: Any, ser: _Series, rec: dict[str, list[Any]], options: dict[str, Any]
+    sc: Scenario,
+    model: Any,
+    ser: _Series,
+    rec: dict[str, list[Any]],
+    options: dict[str, Any],
+    events: list[dict[str, Any]],
+    detections: list[dict[str, Any]],
 ) -> SimResult:
     """Assemble the SimResult and its metrics."""
-    nu, nm = model.nu, len(model.measured)
+    nu, nm, nth = model.nu, len(model.measured), model.ntheta
     arrays = {k: np.asarray(v) for k, v in rec.items() if k != "status"}
+    stats = np.asarray(ser.detector, dtype=float).reshape(-1, len(_DETECTOR_KEYS))
+    arrays.update({k: stats[:, j].copy() for j, k in enumerate(_DETECTOR_KEYS)})
     result = SimResult(
         scenario=sc,
         options={**options, "machine": machine()},
@@ -623,7 +706,10 @@ def _result(
         dropped=np.asarray(ser.dropped, dtype=bool),
         theta_truth=np.asarray(ser.truth).reshape(len(ser.t), -1),
         x_goal=np.asarray(ser.goal).reshape(len(ser.t), -1),
+        theta_cov=np.asarray(ser.cov, dtype=float).reshape(len(ser.t), nth, nth),
         status=rec["status"],
+        events=events,
+        detections=detections,
         **arrays,
     )
     result.metrics = summarize(
@@ -651,7 +737,14 @@ def _result(
         ny=nm,
     )
     result.metrics["warnings"] = health_warnings(result.metrics["estimator"])
+    if _tracks_changes(sc):
+        result.metrics["changes"] = result_change_metrics(result)
     return result
+
+
+def _tracks_changes(sc: Scenario) -> bool:
+    """The scenario's parameters change (a grasp) or its estimator watches for changes."""
+    return sc.estimator.detector is not None or any(isinstance(e, GraspEvent) for e in sc.events)
 
 
 def simulate(
