@@ -65,9 +65,7 @@ def _largest_moment(theta: np.ndarray, names: Sequence[str]) -> np.ndarray:
     return np.linalg.eigvalsh(J)[:, -1]
 
 
-def parameter_tolerances(
-    theta_truth: np.ndarray, names: Sequence[str], tol: Any
-) -> np.ndarray:
+def parameter_tolerances(theta_truth: np.ndarray, names: Sequence[str], tol: Any) -> np.ndarray:
     """The absolute tolerance of each parameter at each sample, ``(T+1, nθ)``.
 
     Parameters
@@ -215,7 +213,8 @@ def change_metrics(
     det = np.sort(np.asarray(detection_times, dtype=float))
     starts = [int(i) for i in change_samples(truth)]
     ends = [*starts[1:], len(t)]
-    changes = [_one_change(t, ok, a, b, det, tol.detection_window) for a, b in zip(starts, ends)]
+    spans = zip(starts, ends, strict=True)
+    changes = [_one_change(t, ok, a, b, det, tol.detection_window) for a, b in spans]
     windows = [(c["t"], c["t"] + tol.detection_window) for c in changes]
     false = [float(d) for d in det if not any(lo <= d <= hi for lo, hi in windows)]
     n = nees(hat, truth, theta_cov, std)
