@@ -203,7 +203,9 @@ def change_metrics(
         ``detection_delay_max_s`` and ``recovery_time_max_s`` over the changes (None if
         any missed); ``detections``, ``false_alarms`` (detections outside every change's
         window) and their times ``false_alarm_times_s``; ``nees_mean`` (mean NEES over
-        the run, expected nθ) and ``nees_mean_per_parameter`` (expected 1);
+        the run, expected nθ), ``nees_mean_per_parameter`` (expected 1) and
+        ``nees_outside_changes_per_parameter`` (the same without the samples within
+        ``detection_window`` after a change, where no estimator can be consistent yet);
         ``within_tolerance_final``, and ``error_over_tolerance_final`` per parameter.
     """
     t = np.asarray(t, dtype=float)
@@ -218,6 +220,9 @@ def change_metrics(
     windows = [(c["t"], c["t"] + tol.detection_window) for c in changes]
     false = [float(d) for d in det if not any(lo <= d <= hi for lo, hi in windows)]
     n = nees(hat, truth, theta_cov, std)
+    calm = np.ones(len(t), dtype=bool)
+    for lo, hi in windows:
+        calm &= (t < lo) | (t > hi)
     bound = parameter_tolerances(truth[-1:], names, tol)[0]
     return {
         "changes": changes,
@@ -228,6 +233,9 @@ def change_metrics(
         "false_alarm_times_s": false,
         "nees_mean": _opt(float(np.mean(n))),
         "nees_mean_per_parameter": _opt(float(np.mean(n)) / truth.shape[1]),
+        "nees_outside_changes_per_parameter": (
+            _opt(float(np.mean(n[calm])) / truth.shape[1]) if calm.any() else None
+        ),
         "within_tolerance_final": bool(ok[-1]),
         "error_over_tolerance_final": dict(
             zip(names, map(float, np.abs(hat[-1] - truth[-1]) / bound), strict=True)

@@ -5,6 +5,7 @@
     fimrs scenarios
     fimrs run paper-6dof [--no-info] [--no-update] [--seed N] [--planner rti|sqp] [--out DIR]
     fimrs compare paper-6dof [--out DIR]          # the paper's T1 and T2, report.md + figures
+    fimrs compare payload-grasp [--out DIR]       # grasps: detection, information, announced
     fimrs montecarlo paper-6dof --runs 20 [--jobs 2] [--out DIR]
 
 Every command that takes a scenario also takes ``--set KEY=VALUE`` (repeatable) to override a
@@ -46,7 +47,7 @@ from fimrs._output import (  # re-exported: OUTPUT_PATTERNS, as before the split
 )
 from fimrs.campaign import CampaignInterrupted, RunError, _print_summary, montecarlo
 from fimrs.compare import (  # re-exported: RUNS and _warnings_section, as before the split
-    COMPARE_FIGURES,
+    COMPARE_FIGURES,  # noqa: F401
     RUNS,  # noqa: F401
     _compare_report,
     _compare_runs,
@@ -54,6 +55,7 @@ from fimrs.compare import (  # re-exported: RUNS and _warnings_section, as befor
     _warnings_section,  # noqa: F401
     _write_compare,
     compare,
+    figure_names,
 )
 from fimrs.metrics import metrics_table
 from fimrs.scenario import Scenario, ScenarioError, list_scenarios, load_scenario, tomllib
@@ -148,7 +150,7 @@ def _cmd_compare(args: argparse.Namespace) -> int:
     results, walls = _compare_runs(
         sc, seed=args.seed, planner=args.planner, progress=not args.quiet
     )
-    figs = () if args.no_plots else COMPARE_FIGURES
+    figs = () if args.no_plots else figure_names(sc)
     text = _compare_report(sc, results, walls, seed=args.seed, planner=args.planner, figs=figs)
     print(text, flush=True)
     with out.writing() as d:
@@ -238,7 +240,11 @@ def _parser() -> argparse.ArgumentParser:
     _common_args(p, flags=True)
     p.add_argument("--no-plots", action="store_true")
     p.set_defaults(func=_cmd_run)
-    p = sub.add_parser("compare", help="the paper's T1 and T2; writes report.md")
+    p = sub.add_parser(
+        "compare",
+        help="the paper's T1 and T2 (with grasp events: change detection vs announced); "
+        "writes report.md",
+    )
     _common_args(p, flags=False)
     p.add_argument("--no-plots", action="store_true")
     p.set_defaults(func=_cmd_compare)

@@ -4,6 +4,10 @@ Four closed loops (:data:`RUNS`: information or γ = 0, updating or frozen model
 scenario and seed; the report holds their metrics table, the paper's claims checked
 against those metrics, each run's estimator warnings, and the figures
 (:data:`COMPARE_FIGURES`).
+
+A scenario with grasp events (its parameters change during the run) gets the comparison
+of :mod:`fimrs.compare_changes` instead: detection with and without information, a
+constant-parameter UKF, and announced grasps, with the claims of its ``[claims]`` table.
 """
 
 from __future__ import annotations
@@ -14,11 +18,13 @@ from collections.abc import Sequence
 from pathlib import Path
 from typing import Any
 
+from fimrs import compare_changes as changes
 from fimrs._output import _plots, _write_text
+from fimrs.change_report import change_report
 from fimrs.metrics import metrics_table
 from fimrs.scenario import Scenario
 
-__all__ = ["compare", "RUNS", "COMPARE_FIGURES"]
+__all__ = ["compare", "RUNS", "COMPARE_FIGURES", "figure_names"]
 
 
 #: The four runs of ``compare``: label → (information weighting, model updating).
@@ -124,17 +130,27 @@ COMPARE_FIGURES = (
 )
 
 
+def figure_names(sc: Scenario) -> tuple[str, ...]:
+    """The figures that ``compare`` writes for ``sc``."""
+    return changes.CHANGE_FIGURES if changes.has_grasps(sc) else COMPARE_FIGURES
+
+
 def _slug(label: str) -> str:
-    """A run label as a file name: ``"γ=0, frozen"`` → ``"gamma0-frozen"``."""
-    return label.replace("γ=0", "gamma0").replace(", ", "-")
+    """A run label as a file name: ``"γ=0, frozen"`` → ``"gamma0-frozen"``,
+    ``"constant θ"`` → ``"constant-theta"``."""
+    slug = label.replace("γ=0", "gamma0").replace(", ", "-")
+    return slug.replace("θ", "theta").replace(" ", "-")
 
 
 def _compare_runs(
     sc: Scenario, *, seed: int, planner: str, progress: bool
 ) -> tuple[dict[str, Any], dict[str, float]]:
-    """The four runs of :data:`RUNS` and their wall times."""
+    """The four runs of :data:`RUNS` (of :data:`fimrs.compare_changes.CHANGE_RUNS` for a
+    scenario with grasps) and their wall times."""
     from fimrs.sim import simulate
 
+    if changes.has_grasps(sc):
+        return changes.change_runs(sc, seed=seed, planner=planner, progress=progress)
     results, walls = {}, {}
     for label, (info, update) in RUNS.items():
         t0 = time.perf_counter()
@@ -146,7 +162,9 @@ def _compare_runs(
 
 
 def _compare_figures(results: dict[str, Any]) -> dict[str, Any]:
-    """The figures of :data:`COMPARE_FIGURES`, by file name, in that order."""
+    """The figures of :func:`figure_names`, by file name, in that order."""
+    if changes.has_grasps(next(iter(results.values())).scenario):
+        return changes.change_figures(results)
     p = _plots()
     t1 = {k: results[k] for k in ("info, updating", "γ=0, updating")}
     t2 = {k: results[k] for k in ("info, updating", "info, frozen")}
@@ -173,6 +191,11 @@ def _compare_report(
 ) -> str:
     """The text of ``report.md``: setup, metrics table, claims, warnings, figures."""
     metrics = {k: r.metrics for k, r in results.items()}
+    if changes.has_grasps(sc):
+        warnings = _warnings_section(metrics)
+        return change_report(
+            sc, results, walls, seed=seed, planner=planner, figs=figs, warnings=warnings
+        )
     lines = [
         f"# fimrs compare {sc.name}",
         "",
@@ -236,6 +259,10 @@ def compare(
     """Run the paper's T1 (information vs γ = 0, both updating) and T2 (updating vs frozen
     model, both with information) and write ``out/report.md``; returns the report text.
 
+    A scenario with grasp events runs :data:`fimrs.compare_changes.CHANGE_RUNS` instead
+    (change detection with and without information, a constant-parameter UKF, announced
+    grasps) and checks the claims of its ``[claims]`` table.
+
     The four runs are saved under ``out/runs/``, with ``metrics.json`` and (if ``plots``)
     the figures; nothing is written before all runs have finished.
 
@@ -258,7 +285,7 @@ def compare(
         The text of ``report.md``.
     """
     results, walls = _compare_runs(sc, seed=seed, planner=planner, progress=progress)
-    figs = COMPARE_FIGURES if plots else ()
+    figs = figure_names(sc) if plots else ()
     text = _compare_report(sc, results, walls, seed=seed, planner=planner, figs=figs)
     _write_compare(Path(out), results, text, plots)
     return text
