@@ -214,7 +214,7 @@ def change_metrics(
     ok = within_tolerance(hat, std, truth, names, tol)
     det = np.sort(np.asarray(detection_times, dtype=float))
     starts = [int(i) for i in change_samples(truth)]
-    ends = [*starts[1:], len(t)]
+    ends = [*starts[1:], len(t)] if starts else []
     spans = zip(starts, ends, strict=True)
     changes = [_one_change(t, ok, a, b, det, tol.detection_window) for a, b in spans]
     windows = [(c["t"], c["t"] + tol.detection_window) for c in changes]
