@@ -84,6 +84,9 @@ class Estimator(Protocol):
 
     # An announced grasp event also calls
     # ``reset_parameters(theta=None, P_theta=...)`` (keep θ̂, restart P_θ).
+    # Read when present (a change detector, fimrs.UKF's): ``detector_state`` (a dict or
+    # None), ``events`` (its alarms, each with the index ``update`` of the measurement
+    # update that raised it, gated updates included) and ``n_updates``.
 
 
 def _gamma_schedule(scenario: Scenario, info: bool) -> Any:
