@@ -82,13 +82,18 @@ def parameter_tolerances(theta_truth: np.ndarray, names: Sequence[str], tol: Any
     out = np.empty_like(truth)
     moment = _largest_moment(truth, names)
     for j, kind in enumerate(parameter_kinds(names)):
-        if kind == "com":
-            out[:, j] = tol.com_tol
-        elif kind == "inertia":
-            out[:, j] = tol.inertia_rel_tol * moment
-        else:
-            out[:, j] = tol.mass_rel_tol * np.abs(truth[:, j])
+        out[:, j] = _TOLERANCES[kind](truth[:, j], moment, tol)
     return out
+
+
+#: The absolute tolerance of a parameter of each kind: (its truth, the largest principal
+#: moment, the tolerances) -> bound.
+_TOLERANCES = {
+    "mass": lambda value, moment, tol: tol.mass_rel_tol * np.abs(value),
+    "com": lambda value, moment, tol: np.full_like(value, tol.com_tol),
+    "inertia": lambda value, moment, tol: tol.inertia_rel_tol * moment,
+    "other": lambda value, moment, tol: tol.mass_rel_tol * np.abs(value),
+}
 
 
 def change_samples(theta_truth: np.ndarray) -> np.ndarray:
