@@ -68,6 +68,7 @@ mod consistency;
 mod detector;
 pub mod log_cholesky;
 mod physical;
+mod replay;
 mod sigma;
 
 pub use chi2::{chi2_cdf, chi2_quantile};
@@ -248,7 +249,20 @@ pub struct Ukf<M: PhysicalParameters> {
     p_eta_reopen: DMatrix<f64>,
     detector: Option<Detector>,
     events: Vec<ChangeEvent>,
+    /// The last steps, to re-filter from a detected change's onset (with a detector).
+    history: Option<replay::StepLog>,
 }
+
+/// The bookkeeping a replay must not change.
+type Counters = (
+    usize,
+    usize,
+    usize,
+    usize,
+    usize,
+    Monitor,
+    Option<Innovation>,
+);
 
 /// Prefix the `what` of an error with the batch step it happened at.
 fn at_step(e: FimError, k: usize) -> FimError {
@@ -360,6 +374,10 @@ impl<M: PhysicalParameters> Ukf<M> {
             Some(d) => Some(Detector::new(d, ny, np)?),
             None => None,
         };
+        let history = opts
+            .detector
+            .as_ref()
+            .map(|d| replay::StepLog::new(d.window + d.window / d.channels + 2));
         Ok(Self {
             ny,
             np,
@@ -386,6 +404,7 @@ impl<M: PhysicalParameters> Ukf<M> {
             p_eta_reopen: p_eta,
             detector,
             events: Vec::new(),
+            history,
         })
     }
 
@@ -525,6 +544,7 @@ impl<M: PhysicalParameters> Ukf<M> {
         self.model.check_input("u", u)?;
         check_dt(dt, self.substeps)?;
         let x0 = self.pose_state(pose)?;
+        self.record_predict(u, dt, pose);
         let n = self.n;
         let w = self.weights;
         let c = w.scale().sqrt();
@@ -593,6 +613,8 @@ impl<M: PhysicalParameters> Ukf<M> {
         let ny = self.ny;
         check_len("y", y, ny)?;
         check_finite("y", y)?;
+        self.record_measurement(y);
+        let run_before = self.run_gated;
         let nu = DVector::from_fn(ny, |i, _| y[i] - self.z[i]);
         let chol = self.innovation_factor(&self.p)?;
         let nis = nu.dot(&chol.solve(&nu));
@@ -607,9 +629,19 @@ impl<M: PhysicalParameters> Ukf<M> {
             projected: false,
             reacquired,
         };
+        let mut alarm: Option<ChangeEvent>;
         if !innovation.accepted {
             self.n_gated += 1;
             self.run_gated += 1;
+            let (update, cap) = (self.n_updates, self.gate.map_or(f64::INFINITY, |g| g.1));
+            alarm = self
+                .detector
+                .as_mut()
+                .and_then(|d| d.gated(update, nis, cap));
+            if let Some(event) = alarm.as_mut() {
+                // The run of rejections began with the change.
+                event.onset = self.run_gated + 1;
+            }
         } else {
             // Re-acquisition: scale the velocity rows and columns by √(NIS/ny).
             let scaled;
@@ -627,22 +659,25 @@ impl<M: PhysicalParameters> Ukf<M> {
             self.z = z;
             self.p = p;
             self.l = l;
-            let update = self.n_updates;
-            if let Some(event) = self
-                .detector
-                .as_mut()
-                .and_then(|d| d.update(update, &nu, nis, &chol, &kt))
-            {
-                self.reopen();
-                self.events.push(event);
-            }
             self.n_projected += projected as usize;
             self.n_reacquired += reacquired as usize;
             self.run_gated = 0;
+            let update = self.n_updates;
+            alarm = self
+                .detector
+                .as_mut()
+                .and_then(|d| d.update(update, &nu, nis, &chol, &kt));
+            if let Some(event) = alarm.as_mut().filter(|_| run_before > 0) {
+                // Accepted after a run of rejections: the run began with the change.
+                event.onset = run_before + 1;
+            }
         }
         self.n_updates += 1;
         self.monitor.record(nis, exceeded);
         self.last = Some(innovation);
+        if let Some(event) = alarm {
+            self.respond(event);
+        }
         Ok(innovation)
     }
 
@@ -691,6 +726,30 @@ impl<M: PhysicalParameters> Ukf<M> {
         let projected = self.project(&mut z, &p);
         let (z, p, l) = Self::finalize(z, p, "UKF update")?;
         Ok((z, p, l, projected, kt))
+    }
+
+    fn counters(&self) -> Counters {
+        (
+            self.n_gated,
+            self.n_projected,
+            self.n_updates,
+            self.n_reacquired,
+            self.run_gated,
+            self.monitor.clone(),
+            self.last,
+        )
+    }
+
+    fn set_counters(&mut self, c: Counters) {
+        (
+            self.n_gated,
+            self.n_projected,
+            self.n_updates,
+            self.n_reacquired,
+            self.run_gated,
+            self.monitor,
+            self.last,
+        ) = c;
     }
 
     /// Re-open the parameter covariance after a detected change: add the

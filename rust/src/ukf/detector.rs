@@ -26,7 +26,10 @@
 //! Alongside, the sum of the last `W` normalized innovations squared is
 //! `χ²(W ny)` under no change: a test against any inconsistency, whatever its
 //! direction (an unmodelled disturbance, a wrong noise level), that needs no
-//! signature.
+//! signature. A measurement the gate rejects enters it capped at the gate's
+//! threshold (capping only lowers the sum, so the false-alarm bound stands): a
+//! lone outlier barely moves it, a run of rejections after a large change
+//! raises it within a few measurements.
 //!
 //! Why a GLR and not a CUSUM on the NIS: the NIS discards the direction of the
 //! bias. A jump that biases one channel by `b σ` per measurement raises the NIS
@@ -110,7 +113,9 @@ pub struct ChangeEvent {
     pub test: Test,
     pub statistic: f64,
     pub threshold: f64,
-    /// Measurements since the onset of the alarming channel (the window for the NIS test).
+    /// Measurements back to the estimated onset: the alarming GLR channel's
+    /// start plus the channels' stagger, the run of rejected measurements that
+    /// raised the NIS test, or the NIS window.
     pub onset: usize,
     /// Estimated jump of the filter's parameter coordinates `Δη̂` (GLR only; empty otherwise).
     pub jump: Vec<f64>,
@@ -275,15 +280,8 @@ impl Detector {
                 ch.restart();
             }
         }
-        if self.nis.len() == self.opts.window {
-            self.nis.pop_front();
-        }
-        self.nis.push_back(nis);
-        let nis_sum = if self.nis.len() == self.opts.window {
-            self.nis.iter().sum()
-        } else {
-            f64::NAN
-        };
+        self.push_nis(nis);
+        let nis_sum = self.nis_sum();
         self.holdoff = self.holdoff.saturating_sub(1);
         self.state = DetectorState {
             glr: best.0,
@@ -295,13 +293,15 @@ impl Detector {
         if self.holdoff > 0 {
             return None;
         }
+        let stagger = self.opts.window / self.opts.channels;
         let event = if best.0 > self.glr_threshold {
             Some(ChangeEvent {
                 update,
                 test: Test::Glr,
                 statistic: best.0,
                 threshold: self.glr_threshold,
-                onset: best.1,
+                // The jump came at most a stagger before the channel's start.
+                onset: best.1 + stagger,
                 jump: best.2.as_slice().to_vec(),
             })
         } else if nis_sum > self.nis_threshold {
@@ -320,6 +320,47 @@ impl Detector {
             self.restart();
         }
         event
+    }
+
+    /// Account for a measurement the filter's gate rejected: it enters the NIS
+    /// window capped at the gate's threshold `cap` (so a lone gross outlier
+    /// adds no more than a borderline measurement, while a run of rejections,
+    /// the mark of a prediction gone wrong, soon raises the NIS test). The GLR
+    /// channels skip it, as the filter does. Returns an alarm, if any.
+    pub fn gated(&mut self, update: usize, nis: f64, cap: f64) -> Option<ChangeEvent> {
+        self.push_nis(nis.min(cap));
+        let nis_sum = self.nis_sum();
+        self.holdoff = self.holdoff.saturating_sub(1);
+        self.state.nis_sum = nis_sum;
+        self.state.holdoff = self.holdoff;
+        if self.holdoff > 0 || !(nis_sum > self.nis_threshold) {
+            return None;
+        }
+        self.restart();
+        Some(ChangeEvent {
+            update,
+            test: Test::Nis,
+            statistic: nis_sum,
+            threshold: self.nis_threshold,
+            onset: self.opts.window,
+            jump: Vec::new(),
+        })
+    }
+
+    fn push_nis(&mut self, nis: f64) {
+        if self.nis.len() == self.opts.window {
+            self.nis.pop_front();
+        }
+        self.nis.push_back(nis);
+    }
+
+    /// Sum of the NIS window, NaN until it is full.
+    fn nis_sum(&self) -> f64 {
+        if self.nis.len() == self.opts.window {
+            self.nis.iter().sum()
+        } else {
+            f64::NAN
+        }
     }
 
     /// Forget everything (after an alarm or a parameter reset) and hold off.
