@@ -2,9 +2,14 @@
 #![allow(clippy::needless_range_loop)]
 
 use fimrs::model::MAXN;
-use fimrs::{Accumulate, Criterion, ForceFrame, InfoSpec, Model, Planar3, RigidBody6};
+use fimrs::{
+    Accumulate, Criterion, ForceFrame, InfoSpec, Model, Planar3, RigidBody6, RigidBody6Full,
+};
 use nalgebra::{Const, U1};
 use num_dual::DualSVec64;
+
+/// Full inertial parameters: mass, an off-origin centre of mass, products of inertia.
+const FULL: [f64; 10] = [9.7, 0.12, -0.07, 0.05, 7.0, 7.5, 10.0, 0.4, -0.3, 0.25];
 
 fn rb_state() -> Vec<f64> {
     let (s, c) = (0.3f64.sin(), 0.3f64.cos());
@@ -71,6 +76,9 @@ fn vjp_matches_dual_jacobian() {
     let th = [9.7, 7.0, 7.5, 10.0];
     check_vjp::<_, 23>(&RigidBody6::new(ForceFrame::Inertial), &x, &u, &th);
     check_vjp::<_, 23>(&RigidBody6::new(ForceFrame::Body), &x, &u, &th);
+    for frame in [ForceFrame::Inertial, ForceFrame::Body] {
+        check_vjp::<_, 29>(&RigidBody6Full::new(frame), &x, &u, &FULL);
+    }
     check_vjp::<_, 11>(
         &Planar3,
         &[0.1, 0.2, 0.3, 0.4, 0.5, 0.6],
@@ -154,6 +162,14 @@ fn info_gradient_matches_finite_differences() {
                 acc,
             );
             info_gradient_fd(
+                &RigidBody6Full::new(ForceFrame::Inertial),
+                &rb_state(),
+                &FULL,
+                6,
+                crit,
+                acc,
+            );
+            info_gradient_fd(
                 &Planar3,
                 &[0.1, 0.2, 0.3, 0.0, 0.0, 0.0],
                 &[9.7, 10.0],
@@ -214,5 +230,8 @@ fn compressed_rollout_matches_full_dual_jacobian() {
     let th6 = [9.7, 7.0, 7.5, 10.0];
     check_rollout::<_, 23>(&RigidBody6::new(ForceFrame::Inertial), &rb_state(), &th6);
     check_rollout::<_, 23>(&RigidBody6::new(ForceFrame::Body), &rb_state(), &th6);
+    for frame in [ForceFrame::Inertial, ForceFrame::Body] {
+        check_rollout::<_, 29>(&RigidBody6Full::new(frame), &rb_state(), &FULL);
+    }
     check_rollout::<_, 11>(&Planar3, &[0.1, 0.2, 0.3, 0.4, 0.5, 0.6], &[9.7, 10.0]);
 }

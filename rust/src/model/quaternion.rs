@@ -42,13 +42,49 @@ pub fn rotate<T: Scalar>(q: &[T; 4], v: &[T]) -> [T; 3] {
     [r[0], r[1], r[2]]
 }
 
-/// Gradients of `λ · rotate(q, v)`: `(∂/∂q, ∂/∂v) = (−2 λ̃ ⊗ q ⊗ ṽ, rotate(q*, λ))`
-/// (for any `q`, unit or not, like [`rotate`]).
+/// The matrix of `v ↦ rotate(q, v)`, rows first: `|q|² R(q/|q|)`, quadratic in `q`
+/// (`R(q)ᵀ` is the matrix of `rotate(q*, ·)`).
 #[inline(always)]
-pub fn rotate_vjp<T: Scalar>(q: &[T; 4], v: &[T; 3], lambda: &[T; 3]) -> ([T; 4], [T; 3]) {
-    let g = mul(&mul(&pure(lambda), q), &pure(v));
-    let gq = [g[0] * -2.0, g[1] * -2.0, g[2] * -2.0, g[3] * -2.0];
-    (gq, rotate(&conj(q), lambda))
+pub fn matrix<T: Scalar>(q: &[T; 4]) -> [[T; 3]; 3] {
+    let [x, y, z, w] = *q;
+    let (xx, yy, zz, ww) = (x * x, y * y, z * z, w * w);
+    let (xy, xz, yz, wx, wy, wz) = (x * y, x * z, y * z, w * x, w * y, w * z);
+    [
+        [ww + xx - yy - zz, (xy - wz) * 2.0, (xz + wy) * 2.0],
+        [(xy + wz) * 2.0, ww - xx + yy - zz, (yz - wx) * 2.0],
+        [(xz - wy) * 2.0, (yz + wx) * 2.0, ww - xx - yy + zz],
+    ]
+}
+
+/// `ṽ ⊗ q` for a pure quaternion `ṽ = (v, 0)` (the product without its zero terms).
+#[inline(always)]
+pub fn pure_mul<T: Scalar>(v: &[T; 3], q: &[T; 4]) -> [T; 4] {
+    let [qx, qy, qz, qw] = *q;
+    [
+        v[0] * qw + v[1] * qz - v[2] * qy,
+        -v[0] * qz + v[1] * qw + v[2] * qx,
+        v[0] * qy - v[1] * qx + v[2] * qw,
+        -(v[0] * qx + v[1] * qy + v[2] * qz),
+    ]
+}
+
+/// `q ⊗ ṽ` for a pure quaternion `ṽ = (v, 0)` (the product without its zero terms).
+#[inline(always)]
+pub fn mul_pure<T: Scalar>(q: &[T; 4], v: &[T; 3]) -> [T; 4] {
+    let [qx, qy, qz, qw] = *q;
+    [
+        qw * v[0] + qy * v[2] - qz * v[1],
+        qw * v[1] - qx * v[2] + qz * v[0],
+        qw * v[2] + qx * v[1] - qy * v[0],
+        -(qx * v[0] + qy * v[1] + qz * v[2]),
+    ]
+}
+
+/// `∂/∂q [λ · rotate(q, v)] = −2 λ̃ ⊗ q ⊗ ṽ` (for any `q`, like [`rotate`]).
+#[inline(always)]
+pub fn rotate_grad_q<T: Scalar>(q: &[T; 4], v: &[T; 3], lambda: &[T; 3]) -> [T; 4] {
+    let g = mul_pure(&pure_mul(lambda, q), v);
+    [g[0] * -2.0, g[1] * -2.0, g[2] * -2.0, g[3] * -2.0]
 }
 
 /// Euclidean norm of a 4-vector.

@@ -33,8 +33,10 @@
 //! so that with `c = 0` and no products of inertia the map is the principal
 //! model's to rounding.)
 
-use super::quaternion::{conj, load, mul, pure, rotate, rotate_vjp};
-use super::vec3::{add, cross, dot, load3, neg, sub, sym_mul, sym_outer, sym_solve};
+use super::quaternion::{conj, load, matrix, mul, mul_pure, rotate_grad_q};
+use super::vec3::{
+    add, cross, dot, load3, mat_mul, mat_t_mul, neg, sub, sym_mul, sym_outer, sym_solve,
+};
 use super::{ForceFrame, Model, Scalar};
 
 /// 6DoF rigid body with uncertain mass, centre of mass and full inertia tensor.
@@ -71,15 +73,15 @@ impl<T: Scalar> Params<T> {
         Self {
             m: theta[0],
             c: load3(&theta[1..4]),
-            inertia: [
-                theta[4], theta[5], theta[6], theta[7], theta[8], theta[9],
-            ],
+            inertia: [theta[4], theta[5], theta[6], theta[7], theta[8], theta[9]],
         }
     }
 }
 
 /// The intermediate values of `f` that its VJP reuses.
 struct Forward<T> {
+    /// The matrix of `rotate(q, ·)`, `R(q)` for a unit `q`.
+    r: [[T; 3]; 3],
     /// Force in the body frame `F_b`.
     fb: [T; 3],
     /// Force in the world frame.
@@ -98,10 +100,11 @@ impl RigidBody6Full {
     /// Forward pass of the translational and rotational dynamics.
     #[inline(always)]
     fn forward<T: Scalar>(&self, q: &[T; 4], w: &[T; 3], u: &[T], p: &Params<T>) -> Forward<T> {
+        let r = matrix(q);
         let f = load3(&u[..3]);
         let (fb, fw) = match self.force_frame {
-            ForceFrame::Inertial => (rotate(&conj(q), &f), f),
-            ForceFrame::Body => (f, rotate(q, &f)),
+            ForceFrame::Inertial => (mat_t_mul(&r, &f), f),
+            ForceFrame::Body => (f, mat_mul(&r, &f)),
         };
         let h = sym_mul(&p.inertia, w);
         let b = sub(&sub(&load3(&u[3..6]), &cross(&p.c, &fb)), &cross(w, &h));
@@ -109,6 +112,7 @@ impl RigidBody6Full {
         let s = cross(w, &p.c);
         let a_rel = sub(&cross(&p.c, &wd), &cross(w, &s));
         Forward {
+            r,
             fb,
             fw,
             h,
@@ -148,14 +152,15 @@ impl Model for RigidBody6Full {
         let w = load3(&x[10..13]);
         let p = Params::load(theta);
         xdot[..3].copy_from_slice(&x[7..10]);
-        let qd = mul(&q, &pure(&w));
+        let qd = mul_pure(&q, &w);
         for i in 0..4 {
             xdot[3 + i] = qd[i] * 0.5;
         }
         let fwd = self.forward(&q, &w, u, &p);
-        let ra = rotate(&q, &fwd.a_rel);
+        let ra = mat_mul(&fwd.r, &fwd.a_rel);
+        let inv_m = p.m.recip();
         for i in 0..3 {
-            xdot[7 + i] = fwd.fw[i] / p.m + ra[i];
+            xdot[7 + i] = fwd.fw[i] * inv_m + ra[i];
             xdot[10 + i] = fwd.wd[i];
         }
     }
@@ -186,7 +191,7 @@ impl Model for RigidBody6Full {
             &offset_vjp(&w, &p, &fwd, &abar, &mut g),
         );
         let fb_bar = rotation_vjp(&w, &p, &fwd, &wd_bar, &mut g);
-        self.body_force_vjp(&q, u, &fb_bar, &mut g);
+        self.body_force_vjp(&q, &fwd.r, u, &fb_bar, &mut g);
         for i in 0..4 {
             gx[3 + i] += g.q[i];
         }
@@ -242,7 +247,7 @@ fn add_to<T: Scalar, const N: usize>(acc: &mut [T; N], v: &[T; N]) {
 #[inline(always)]
 fn attitude_vjp<T: Scalar>(q: &[T; 4], w: &[T; 3], lq: &[T], gx: &mut [T]) {
     let lq = load(lq);
-    let gq = mul(&lq, &conj(&pure(w)));
+    let gq = mul_pure(&lq, &neg(w));
     let gw = mul(&conj(q), &lq);
     for i in 0..4 {
         gx[3 + i] += gq[i] * 0.5;
@@ -321,30 +326,43 @@ impl RigidBody6Full {
         g: &mut Grad<T>,
     ) -> [T; 3] {
         let inv_m = p.m.recip();
-        let (gq, abar) = rotate_vjp(q, &fwd.a_rel, lv);
-        add_to(&mut g.q, &gq);
+        let abar = mat_t_mul(&fwd.r, lv);
         g.m -= dot(lv, &fwd.fw) * inv_m * inv_m;
-        let fw_bar = [lv[0] * inv_m, lv[1] * inv_m, lv[2] * inv_m];
-        match self.force_frame {
-            ForceFrame::Inertial => add_to(&mut g.f, &fw_bar),
-            ForceFrame::Body => {
-                let (gq, gf) = rotate_vjp(q, &load3(&u[..3]), &fw_bar);
-                add_to(&mut g.q, &gq);
-                add_to(&mut g.f, &gf);
+        // λ·R(q)v has q-gradient rotate_grad_q(q, v, λ): one for R a_rel (+ R F / m)
+        let rotated = match self.force_frame {
+            ForceFrame::Inertial => {
+                add_to(&mut g.f, &[lv[0] * inv_m, lv[1] * inv_m, lv[2] * inv_m]);
+                fwd.a_rel
             }
-        }
+            ForceFrame::Body => {
+                add_to(
+                    &mut g.f,
+                    &[abar[0] * inv_m, abar[1] * inv_m, abar[2] * inv_m],
+                );
+                let f = load3(&u[..3]);
+                add(&fwd.a_rel, &[f[0] * inv_m, f[1] * inv_m, f[2] * inv_m])
+            }
+        };
+        add_to(&mut g.q, &rotate_grad_q(q, &rotated, lv));
         abar
     }
 
-    /// `F_b = rotate(q*, F)` (inertial) or `F` (body): adds the adjoints of `q`
-    /// and the force input from that of `F_b`.
+    /// `F_b = R(q)ᵀ F` (inertial) or `F` (body): adds the adjoints of `q` and
+    /// the force input from that of `F_b` (`F̄_bᵀ Rᵀ F = Fᵀ R F̄_b`).
     #[inline(always)]
-    fn body_force_vjp<T: Scalar>(&self, q: &[T; 4], u: &[T], fb_bar: &[T; 3], g: &mut Grad<T>) {
+    fn body_force_vjp<T: Scalar>(
+        &self,
+        q: &[T; 4],
+        r: &[[T; 3]; 3],
+        u: &[T],
+        fb_bar: &[T; 3],
+        g: &mut Grad<T>,
+    ) {
         match self.force_frame {
             ForceFrame::Inertial => {
-                let (gp, gf) = rotate_vjp(&conj(q), &load3(&u[..3]), fb_bar);
-                add_to(&mut g.q, &conj(&gp));
-                add_to(&mut g.f, &gf);
+                let f = load3(&u[..3]);
+                add_to(&mut g.q, &rotate_grad_q(q, fb_bar, &f));
+                add_to(&mut g.f, &mat_mul(r, fb_bar));
             }
             ForceFrame::Body => add_to(&mut g.f, fb_bar),
         }
@@ -354,7 +372,7 @@ impl RigidBody6Full {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::model::vec3::sub;
+    use crate::model::quaternion::rotate;
     use crate::model::RigidBody6;
     use nalgebra::{Const, U1};
     use num_dual::DualSVec64;
@@ -417,7 +435,10 @@ mod tests {
             let got: Vec<f64> = gx.into_iter().chain(gu).chain(gt).collect();
             for c in 0..D {
                 let err = (got[c] - expect[c]).abs();
-                assert!(err < 1e-12 * (1.0 + expect[c].abs()), "{frame:?} {c}: {err:e}");
+                assert!(
+                    err < 1e-12 * (1.0 + expect[c].abs()),
+                    "{frame:?} {c}: {err:e}"
+                );
             }
         }
     }
@@ -530,7 +551,10 @@ mod tests {
         let tri = [1.0, 0.0, 0.0, 0.0, 1.0, 1.0, 3.0, 0.0, 0.0, 0.0];
         let e = m.check_physical("theta", &tri).unwrap_err().to_string();
         assert!(e.contains("triangle inequality"), "{e}");
-        assert!(e.starts_with("theta: expected a physical rigid body"), "{e}");
+        assert!(
+            e.starts_with("theta: expected a physical rigid body"),
+            "{e}"
+        );
         let mut neg = TH;
         neg[0] = -1.0;
         assert!(m.check_physical("theta", &neg).is_err());

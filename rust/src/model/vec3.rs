@@ -89,3 +89,19 @@ pub fn sym_outer<T: Scalar>(a: &[T; 3], b: &[T; 3]) -> [T; 6] {
         a[1] * b[2] + a[2] * b[1],
     ]
 }
+
+/// `R v` for a 3×3 matrix given by rows.
+#[inline(always)]
+pub fn mat_mul<T: Scalar>(r: &[[T; 3]; 3], v: &[T; 3]) -> [T; 3] {
+    [dot(&r[0], v), dot(&r[1], v), dot(&r[2], v)]
+}
+
+/// `Rᵀ v` for a 3×3 matrix given by rows.
+#[inline(always)]
+pub fn mat_t_mul<T: Scalar>(r: &[[T; 3]; 3], v: &[T; 3]) -> [T; 3] {
+    [
+        r[0][0] * v[0] + r[1][0] * v[1] + r[2][0] * v[2],
+        r[0][1] * v[0] + r[1][1] * v[1] + r[2][1] * v[2],
+        r[0][2] * v[0] + r[1][2] * v[1] + r[2][2] * v[2],
+    ]
+}

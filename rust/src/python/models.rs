@@ -565,9 +565,8 @@ impl Model for RigidBodyKind {
         substeps: usize,
         spec: &crate::fisher::InfoSpec,
     ) -> crate::error::Result<crate::gauss_newton::GaussNewton> {
-        each_kind!(self, |m| m.info_gauss_newton(
-            x0, u, theta, dt, substeps, spec
-        ))
+        each_kind!(self, |m| m
+            .info_gauss_newton(x0, u, theta, dt, substeps, spec))
     }
 }
 

@@ -6,8 +6,8 @@ use crate::model::Model;
 use crate::model::TapeModel;
 use crate::model::MAXN;
 use crate::ukf::{
-    Consistency, History, Planar3Ukf, RigidBody6FullUkf, RigidBody6Ukf, Ukf, UkfOptions, ALARM, DEFAULT_ALPHA,
-    DEFAULT_GATE, DEFAULT_REACQUIRE, DEFAULT_WINDOW,
+    Consistency, History, Planar3Ukf, RigidBody6FullUkf, RigidBody6Ukf, Ukf, UkfOptions, ALARM,
+    DEFAULT_ALPHA, DEFAULT_GATE, DEFAULT_REACQUIRE, DEFAULT_WINDOW,
 };
 use numpy::{PyArray1, PyArrayDyn, PyArrayMethods};
 use pyo3::prelude::*;

@@ -203,7 +203,10 @@ pub fn pseudo_inertia_violation(theta: &[f64]) -> Option<String> {
     let i_c = nalgebra::Matrix3::new(xx, xy, xz, xy, yy, yz, xz, yz, zz);
     let mut l: Vec<f64> = i_c.symmetric_eigenvalues().iter().copied().collect();
     l.sort_by(f64::total_cmp);
-    let shown = format!("eigenvalues of I_C {:.6e}, {:.6e}, {:.6e}", l[0], l[1], l[2]);
+    let shown = format!(
+        "eigenvalues of I_C {:.6e}, {:.6e}, {:.6e}",
+        l[0], l[1], l[2]
+    );
     if l[0] <= 0.0 {
         return Some(format!("{shown} (not positive definite)"));
     }
