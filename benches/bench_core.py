@@ -11,7 +11,9 @@ in one process, interleaved:
 Baselines: casadi SX Functions of the same expressions (``fimrs.casadi_models``;
 Jacobians and the reverse-mode gradient by casadi's AD), and numpy (vectorized
 complex-step derivatives: exact to rounding, the usual way to get derivatives
-from plain numpy code). Run: ``python benches/bench_core.py``.
+from plain numpy code). A second table times the rollout and the information cost of
+``RigidBody6(inertia="full")`` (10 parameters: mass, centre of mass, inertia tensor)
+against casadi SX. Run: ``python benches/bench_core.py``.
 """
 
 from __future__ import annotations
@@ -36,6 +38,10 @@ PRIOR = np.eye(4)
 W = 10.0  # measurements per interval
 X0 = np.array([1.0, -0.5, 0.5, 0.35355339, 0.35355339, 0.0, 0.8660254, 0, 0, 0, 0, 0, 0])
 U = 0.1 * np.sin(0.37 * np.arange(N * 6)).reshape(N, 6)
+FULL = fimrs.RigidBody6(inertia="full")
+#: The paper's truth with the centre of mass 5 cm off the origin and small products.
+THETA_FULL = np.array([9.7, 0.05, -0.03, 0.02, 7.0, 7.0, 10.0, 0.2, -0.1, 0.15])
+PRIOR_FULL = np.eye(10)
 
 
 # ---------------------------------------------------------------- numpy
@@ -172,15 +178,16 @@ def rk4_aug_np(x, phi, u, th, dt=DT):
 
 
 # ---------------------------------------------------------------- casadi
-def casadi_functions():
-    step = casadi_rk4_step(MODEL, DT)
-    x, u, th = ca.SX.sym("x", 13), ca.SX.sym("u", 6), ca.SX.sym("t", 4)
+def casadi_functions(model=MODEL, prior=PRIOR):
+    nt = model.ntheta
+    step = casadi_rk4_step(model, DT)
+    x, u, th = ca.SX.sym("x", 13), ca.SX.sym("u", 6), ca.SX.sym("t", nt)
     y = step(x, u, th)
     step_jac = ca.Function(
         "sj", [x, u, th], [y, ca.jacobian(y, x), ca.jacobian(y, u), ca.jacobian(y, th)]
     )
     Us = ca.SX.sym("U", N, 6)
-    xs, phi = ca.SX(X0), ca.SX.zeros(13, 4)
+    xs, phi = ca.SX(X0), ca.SX.zeros(13, nt)
     outs = [xs]
     As, Bs, Ts, phis = [], [], [], [phi]
     for k in range(N):
@@ -197,11 +204,11 @@ def casadi_functions():
         [Us, th],
         [ca.horzcat(*outs), ca.vertcat(*As), ca.vertcat(*Bs), ca.vertcat(*Ts), ca.vertcat(*phis)],
     )
-    F = ca.SX(PRIOR)
+    F = ca.SX(prior)
     J = 0
     sinv = np.linalg.inv(SIGMA)
     for k in range(N):
-        F = F + W * casadi_fim_increment(MODEL, phis[k + 1], sinv)
+        F = F + W * casadi_fim_increment(model, phis[k + 1], sinv)
         J += ca.trace(ca.inv(F))
     info = ca.Function("info", [Us, th], [J, ca.gradient(J, Us)])
     return ca.Function("step", [x, u, th], [step(x, u, th)]), rollout, info
@@ -264,5 +271,36 @@ def main() -> None:
         print(f"{name:34s} {tr:8.1f}us {tc:8.1f}us {tn:8.1f}us {tc / tr:9.1f}x {tn / tr:9.1f}x")
 
 
+def full_inertia() -> None:
+    """fimrs vs casadi SX on the model with full inertial parameters."""
+    _, croll, cinfo = casadi_functions(FULL, PRIOR_FULL)
+    r = FULL.rollout(X0, U, THETA_FULL, DT)
+    _, A, _, _, phi = (np.array(m) for m in croll(U, THETA_FULL))
+    assert np.allclose(r.A.reshape(-1, 13), A, atol=1e-10)
+    assert np.allclose(r.phi.reshape(-1, 10), phi, atol=1e-10)
+    J, g = fimrs.info_cost(FULL, X0, U, THETA_FULL, DT, SIGMA, PRIOR_FULL, weights=W)
+    Jc, gc = cinfo(U, THETA_FULL)
+    assert abs(J - float(Jc)) < 1e-9 * J and np.allclose(g, np.array(gc), rtol=1e-7, atol=1e-12)
+    cases = {
+        "rollout with derivatives (N=40)": (
+            lambda: FULL.rollout(X0, U, THETA_FULL, DT),
+            lambda: croll(U, THETA_FULL),
+            (15, 50),
+        ),
+        "info_cost with gradient (N=40)": (
+            lambda: fimrs.info_cost(FULL, X0, U, THETA_FULL, DT, SIGMA, PRIOR_FULL, weights=W),
+            lambda: cinfo(U, THETA_FULL),
+            (9, 20),
+        ),
+    }
+    print('\nRigidBody6(inertia="full"), 10 parameters')
+    print(f"{'kernel':34s} {'fimrs':>10s} {'casadi SX':>10s} {'vs casadi':>10s}")
+    for name, (fr, fc, (rep, num)) in cases.items():
+        tr = median_us(fr, rep, num * 4)
+        tc = median_us(fc, rep, num)
+        print(f"{name:34s} {tr:8.1f}us {tc:8.1f}us {tc / tr:9.1f}x")
+
+
 if __name__ == "__main__":
     main()
+    full_inertia()

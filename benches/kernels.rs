@@ -1,14 +1,32 @@
 //! Criterion benches of the core kernels on the paper's 6DoF setup
-//! (RigidBody6, N = 40, dt = 1 s).
+//! (RigidBody6, N = 40, dt = 1 s), and the rollout and information cost of the
+//! free flyer with full inertial parameters (`RigidBody6Full`, 10 parameters).
 
 use criterion::{criterion_group, criterion_main, Criterion};
-use fimrs::{Accumulate, Criterion as Crit, ForceFrame, InfoSpec, Model, RigidBody6};
+use fimrs::{
+    Accumulate, Criterion as Crit, ForceFrame, InfoSpec, Model, RigidBody6, RigidBody6Full,
+};
 use std::hint::black_box;
 
 const N: usize = 40;
 
 fn setup() -> (RigidBody6, Vec<f64>, Vec<f64>, Vec<f64>, InfoSpec) {
     let model = RigidBody6::new(ForceFrame::Inertial);
+    let (x0, u) = start();
+    let theta = vec![9.7, 7.0, 7.0, 10.0];
+    (model, x0, u, theta, spec(4))
+}
+
+/// The full model on the same start and inputs: the paper's truth with a centre of
+/// mass 5 cm off the origin and small products of inertia.
+fn setup_full() -> (RigidBody6Full, Vec<f64>, Vec<f64>, Vec<f64>, InfoSpec) {
+    let (x0, u) = start();
+    let theta = vec![9.7, 0.05, -0.03, 0.02, 7.0, 7.0, 10.0, 0.2, -0.1, 0.15];
+    let model = RigidBody6Full::new(ForceFrame::Inertial);
+    (model, x0, u, theta, spec(10))
+}
+
+fn start() -> (Vec<f64>, Vec<f64>) {
     let (s, c) = (0.5f64.sin(), 0.5f64.cos());
     let x0 = vec![
         1.0,
@@ -28,18 +46,23 @@ fn setup() -> (RigidBody6, Vec<f64>, Vec<f64>, Vec<f64>, InfoSpec) {
     let u: Vec<f64> = (0..N * 6)
         .map(|i| 0.1 * ((i as f64) * 0.37).sin())
         .collect();
-    let theta = vec![9.7, 7.0, 7.0, 10.0];
+    (x0, u)
+}
+
+/// The A-criterion over the horizon, `Σ = 1e-4 I`, unit prior information, ten
+/// measurements per interval, for `np` parameters.
+fn spec(np: usize) -> InfoSpec {
     let mut sigma = vec![0.0; 36];
     for i in 0..6 {
         sigma[i * 7] = 1e-4;
     }
-    let mut prior = vec![0.0; 16];
-    for i in 0..4 {
-        prior[i * 5] = 1.0;
+    let mut prior = vec![0.0; np * np];
+    for i in 0..np {
+        prior[i * (np + 1)] = 1.0;
     }
-    let spec = InfoSpec::new(
+    InfoSpec::new(
         RigidBody6::default().measured(),
-        4,
+        np,
         N,
         &sigma,
         Some(&prior),
@@ -49,8 +72,7 @@ fn setup() -> (RigidBody6, Vec<f64>, Vec<f64>, Vec<f64>, InfoSpec) {
         None,
         None,
     )
-    .unwrap();
-    (model, x0, u, theta, spec)
+    .unwrap()
 }
 
 fn kernels(c: &mut Criterion) {
@@ -87,5 +109,19 @@ fn kernels(c: &mut Criterion) {
     });
 }
 
-criterion_group!(benches, kernels);
+fn full_inertia(c: &mut Criterion) {
+    let (model, x0, u, theta, spec) = setup_full();
+    c.bench_function("full inertia: rollout with derivatives N=40", |b| {
+        b.iter(|| model.rollout(black_box(&x0), &u, &theta, 1.0, 1).unwrap())
+    });
+    c.bench_function("full inertia: info_cost with gradient N=40", |b| {
+        b.iter(|| {
+            model
+                .info_cost(black_box(&x0), &u, &theta, 1.0, 1, &spec, true)
+                .unwrap()
+        })
+    });
+}
+
+criterion_group!(benches, kernels, full_inertia);
 criterion_main!(benches);
