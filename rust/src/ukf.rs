@@ -767,6 +767,20 @@ impl<M: PhysicalParameters> Ukf<M> {
         }
     }
 
+    /// Restart the parameter covariance at the current mean, as an announced
+    /// change does: the re-open covariance, uncorrelated with the velocities.
+    fn restart_parameters(&mut self) {
+        let (ny, np) = (self.ny, self.np);
+        let mut p = self.p.clone();
+        p.view_mut((0, ny), (ny, np)).fill(0.0);
+        p.view_mut((ny, 0), (np, ny)).fill(0.0);
+        p.view_mut((ny, ny), (np, np)).copy_from(&self.p_eta_reopen);
+        match Self::finalize(self.z.clone(), p, "UKF restart") {
+            Ok((z, p, l)) => (self.z, self.p, self.l) = (z, p, l),
+            Err(_) => self.reopen(),
+        }
+    }
+
     /// An announced change of the parameters (a grasp, a tool change): the
     /// parameter estimate becomes `theta` (kept when `None`) with covariance
     /// `p_theta` (physical coordinates, row-major `nθ × nθ`), uncorrelated with

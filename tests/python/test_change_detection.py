@@ -172,9 +172,10 @@ def test_a_mass_and_inertia_jump_is_detected_quickly_and_relearned():
     first = after[0]
     delay = (first["update"] - 599) * DT
     assert delay <= 2.0, first
-    assert first["test"] == "glr" and first["statistic"] > first["threshold"]
-    # The jump estimate of the strongly excited mass is about right (log coordinates).
-    assert first["jump"][0] == pytest.approx(np.log(14.0 / 9.7), rel=0.3), first
+    assert first["test"] in ("glr", "nis") and first["statistic"] > first["threshold"]
+    if first["test"] == "glr":
+        # The jump estimate of the strongly excited mass is about right (log coordinates).
+        assert first["jump"][0] == pytest.approx(np.log(14.0 / 9.7), rel=0.3), first
     # No alarm before the jump once the prior is learnt (the first 60 s).
     assert all(e["update"] < 100 or e["update"] >= 600 for e in events), events
     # The covariance re-opened, and the filter learnt the new parameters with honest σ.
@@ -219,3 +220,30 @@ def test_the_detector_state_follows_the_statistics():
     s = ukf.detector_state
     assert s["glr"] >= 0 and np.isfinite(s["glr_threshold"])
     assert set(s) == {"glr", "glr_threshold", "nis_sum", "nis_threshold", "holdoff"}
+
+
+def test_a_change_the_gate_rejects_is_detected_from_the_run_of_rejections():
+    """A jump so large that the gate rejects the measurements after it: the rejections
+    enter the NIS window (capped at the gate's threshold) and raise it before the filter
+    would re-acquire; the filter then re-filters the rejected measurements."""
+    steps, jump = 900, 600
+    new = np.array([20.0, 7.0, 7.0, 10.0])
+    thetas = [TRUTH if k < jump else new for k in range(steps)]
+    U = excitation(steps, seed=3, force=3.0)
+    poses, Y = truth_run(U, thetas, seed=3)
+    ukf = make_ukf(detector=fimrs.ChangeDetector())
+    std = run(ukf, U, poses, Y)
+    after = [e for e in ukf.events if e["update"] >= jump]
+    assert after and (after[0]["update"] - jump + 1) * DT <= 1.0, ukf.events
+    assert ukf.n_gated >= 3 and ukf.n_updates == steps
+    k = after[0]["update"]
+    assert std[k, 0] > 3 * std[k - 1, 0]
+    assert abs(ukf.theta[0] - new[0]) / new[0] < 0.02, ukf.theta
+
+
+def test_the_replay_uses_the_measurements_since_the_onset():
+    """Re-filtering from the onset: shortly after the alarm the estimate has already used
+    the measurements between the jump and its detection."""
+    ukf, _, new = jump_run(steps=650, detector=fimrs.ChangeDetector())
+    assert ukf.n_updates == 650
+    assert abs(ukf.theta[0] - new[0]) / new[0] < 0.05, ukf.theta

@@ -146,7 +146,7 @@ impl Model for RigidBody6Full {
         2 + self.force_frame as u64
     }
 
-    #[inline(always)]
+    #[inline]
     fn f<T: Scalar>(&self, x: &[T], u: &[T], theta: &[T], xdot: &mut [T]) {
         let q = load(&x[3..7]);
         let w = load3(&x[10..13]);
@@ -165,7 +165,7 @@ impl Model for RigidBody6Full {
         }
     }
 
-    #[inline(always)]
+    #[inline]
     fn vjp<T: Scalar>(
         &self,
         x: &[T],

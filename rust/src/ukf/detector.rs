@@ -310,7 +310,8 @@ impl Detector {
                 test: Test::Nis,
                 statistic: nis_sum,
                 threshold: self.nis_threshold,
-                onset: self.opts.window,
+                // The GLR channel that fits best dates the change better than the window.
+                onset: (best.1 + stagger).min(self.opts.window),
                 jump: Vec::new(),
             })
         } else {

@@ -104,7 +104,7 @@ impl<M: PhysicalParameters> Ukf<M> {
         let counters = self.counters();
         let detector = self.detector.take();
         (self.z, self.p, self.l) = (first.z.clone(), first.p.clone(), first.l.clone());
-        self.reopen();
+        self.restart_parameters();
         if let Some(h) = self.history.as_mut() {
             h.replaying = true;
         }
