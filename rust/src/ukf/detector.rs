@@ -334,7 +334,9 @@ impl Detector {
         self.holdoff = self.holdoff.saturating_sub(1);
         self.state.nis_sum = nis_sum;
         self.state.holdoff = self.holdoff;
-        if self.holdoff > 0 || !(nis_sum > self.nis_threshold) {
+        // NaN (window not yet full) is no alarm.
+        let exceeded = nis_sum > self.nis_threshold;
+        if self.holdoff > 0 || !exceeded {
             return None;
         }
         self.restart();
