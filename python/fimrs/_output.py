@@ -157,3 +157,13 @@ def _plots() -> Any:
     from fimrs import plots
 
     return plots
+
+
+def _wall_time_line(walls: dict[str, float]) -> str:
+    """A report's line of wall times per run."""
+    return "Wall time per run: " + ", ".join(f"{k} {v:.1f} s" for k, v in walls.items()) + "."
+
+
+def _figures_section(figs: list[str]) -> list[str]:
+    """A report's "Figures" section of markdown image links (none: no section)."""
+    return ["## Figures", ""] + [f"![{f[:-4]}]({f})" for f in figs] + [""] if figs else []

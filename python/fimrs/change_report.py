@@ -6,6 +6,7 @@ from __future__ import annotations
 from collections.abc import Sequence
 from typing import Any
 
+from fimrs._output import _figures_section, _wall_time_line
 from fimrs.compare_changes import CHANGE_RUNS, grasp_times
 from fimrs.scenario import Scenario
 
@@ -158,7 +159,7 @@ def change_report(
         "",
         change_table(metrics, _param_names(sc)),
         "",
-        "Wall time per run: " + ", ".join(f"{k} {v:.1f} s" for k, v in walls.items()) + ".",
+        _wall_time_line(walls),
         "",
         "## Claims",
         "",
@@ -168,6 +169,4 @@ def change_report(
         "",
         *warnings,
     ]
-    if figs:
-        lines += ["## Figures", ""] + [f"![{f[:-4]}]({f})" for f in figs] + [""]
-    return "\n".join(lines)
+    return "\n".join(lines + _figures_section(list(figs)))

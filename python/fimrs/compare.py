@@ -19,7 +19,7 @@ from pathlib import Path
 from typing import Any
 
 from fimrs import compare_changes as changes
-from fimrs._output import _plots, _write_text
+from fimrs._output import _figures_section, _plots, _wall_time_line, _write_text
 from fimrs.change_report import change_report
 from fimrs.metrics import metrics_table
 from fimrs.scenario import Scenario
@@ -212,7 +212,7 @@ def _compare_report(
         "",
         metrics_table(metrics, _param_names(sc)),
         "",
-        "Wall time per run: " + ", ".join(f"{k} {v:.1f} s" for k, v in walls.items()) + ".",
+        _wall_time_line(walls),
         "",
         "## Claims",
         "",
@@ -223,9 +223,7 @@ def _compare_report(
         "",
         *_warnings_section(metrics),
     ]
-    if figs:
-        lines += ["## Figures", ""] + [f"![{f[:-4]}]({f})" for f in figs] + [""]
-    return "\n".join(lines)
+    return "\n".join(lines + _figures_section(list(figs)))
 
 
 def _warnings_section(metrics: dict[str, dict[str, Any]]) -> list[str]:
