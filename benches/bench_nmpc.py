@@ -65,6 +65,19 @@ def start_state() -> np.ndarray:
     return x
 
 
+#: The planner of ``run_loop`` that IPOPT solves from the driver's plan (``u_guess``).
+POLISH = "ipopt (from driver)"
+
+
+def keep(r: dict, plan) -> None:
+    """Record one plan's time, cost, iterations, status and timing."""
+    r["time"].append(plan.solve_time)
+    r["cost"].append(plan.cost)
+    r["iters"].append(plan.iterations)
+    r["status"].append(str(plan.status))
+    r["timing"].append(plan.timing)
+
+
 def run_loop(driver: str, planners: dict, steps: int, model, estimator: str) -> dict:
     """A closed loop driven by ``planners[driver]``; every planner solves at every state.
 
@@ -73,22 +86,22 @@ def run_loop(driver: str, planners: dict, steps: int, model, estimator: str) -> 
     the UKF: ``P_θ⁻¹`` gains the Fisher information of every executed interval (one-interval
     sensitivities, 10 measurements) and ``θ̂`` approaches the truth as ``σ`` shrinks,
     ``θ̂ = θ + (θ0 − θ) σ/σ0``, so γ's information pull fades as in the updating loop.
+    A planner under the key :data:`POLISH` solves each state from the driver's plan.
     """
-    rec = {k: {"time": [], "cost": [], "iters": [], "status": [], "timing": []} for k in planners}
+    polish = planners.pop(POLISH, None)
+    names = [*planners, *([POLISH] if polish is not None else [])]
+    rec = {k: {"time": [], "cost": [], "iters": [], "status": [], "timing": []} for k in names}
     x = start_state()
     theta, P = THETA0.copy(), P0.copy()
     sigma = problem()["Sigma"]
     for k in range(steps):
         for name, pl in planners.items():
             plan = pl.solve(x, theta, P, t=float(k))
-            r = rec[name]
-            r["time"].append(plan.solve_time)
-            r["cost"].append(plan.cost)
-            r["iters"].append(plan.iterations)
-            r["status"].append(str(plan.status))
-            r["timing"].append(plan.timing)
+            keep(rec[name], plan)
             if name == driver:
-                u0 = plan.u0
+                u0, U_driver = plan.u0, plan.u
+        if polish is not None:  # IPOPT started from the driver's plan
+            keep(rec[POLISH], polish.solve(x, theta, P, t=float(k), u_guess=U_driver))
         if estimator == "proxy":
             roll = model.rollout(x, u0[None, :], theta, 1.0)
             F = fimrs.fisher_information(roll, sigma, np.linalg.inv(P), weights=10.0)[0]
@@ -141,6 +154,18 @@ def report(title: str, rec: dict, reference: str | None) -> dict[str, float]:
     return med
 
 
+def best_ipopt_ratio(rec: dict, name: str) -> None:
+    """Per-step ``J_name / min(J_ipopt, J_ipopt from the driver's plan)``."""
+    best = np.minimum(rec["ipopt"]["cost"], rec[POLISH]["cost"])
+    ratio = np.array(rec[name]["cost"]) / best
+    print(
+        f"\n{name} cost / the better IPOPT solve (its own warm start, or started from "
+        f"{name}'s plan), per step: median {np.median(ratio):.4f}, p90 "
+        f"{np.percentile(ratio, 90):.4f}, max {np.max(ratio):.4f}, min {np.min(ratio):.4f} "
+        "(target: median <= 1.01)"
+    )
+
+
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     ap.add_argument("--steps", type=int, default=30)
@@ -187,7 +212,8 @@ def main() -> None:
     if not args.no_ipopt:
         t0 = time.perf_counter()
         planners["ipopt"] = fimrs.reference.CasadiNMPC(model, **problem())
-        print(f"CasadiNMPC build: {time.perf_counter() - t0:.2f} s")
+        planners[POLISH] = fimrs.reference.CasadiNMPC(model, **problem())
+        print(f"CasadiNMPC build: {time.perf_counter() - t0:.2f} s (x2)")
     rec_a = run_loop("sqp", planners, args.steps, model, args.estimator)
     # loop B: driven by fimrs rti (its own warm starts along its own trajectory)
     planners_b: dict[str, object] = {
@@ -205,9 +231,10 @@ def main() -> None:
     med_a = report("loop A, driven by fimrs sqp", rec_a, None if args.no_ipopt else "ipopt")
     med_b = report("loop B, driven by fimrs rti", rec_b, "sqp (ref)")
     if not args.no_ipopt:
+        best_ipopt_ratio(rec_a, "sqp")
         print("\nspeed-up over warm-started IPOPT (ratio of medians):")
         for name, m in [*med_a.items(), *med_b.items()]:
-            if name not in ("ipopt", "sqp (ref)"):
+            if name not in ("ipopt", "sqp (ref)", POLISH):
                 print(f"  {name:14s} {med_a['ipopt'] / m:6.1f}x")
     if args.scenario:
         scenario_loop(args.scenario, with_ipopt=args.scenario_ipopt)

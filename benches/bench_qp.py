@@ -1,5 +1,10 @@
 """Benchmark: the NMPC's QP backends, Rust ``QpStage`` against Python ``HorizonQP`` groups.
 
+Four variants of the same planner: ``rust`` (the default: the Rust stage assembles the
+QPs and solves the groups on two threads), ``rust-serial`` (Rust assembly, one thread),
+``rust-numpy`` (numpy assembly, Rust update and solve on one thread: the path before the
+Rust assembly) and ``python`` (numpy assembly, one Clarabel Python solver per group).
+
 The paper's 6DoF problem (the settings of ``bench_nmpc.py``) in an RTI loop with the
 estimate frozen at the poor initial guess (the information term keeps pulling, so every
 step is an active RTI step). Both backends plan at every state, interleaved step by step
@@ -13,6 +18,8 @@ figure (preemption inflates the wall times). Run
 from __future__ import annotations
 
 import argparse
+import os
+import platform
 import statistics
 import time
 
@@ -21,15 +28,25 @@ from bench_nmpc import P0, THETA0, problem, start_state
 
 import fimrs
 
+VARIANTS = ("rust", "rust-serial", "rust-numpy", "python")
+
+
+def variant(model, name: str) -> fimrs.NMPC:
+    """The RTI planner of one variant (see the module docstring)."""
+    nmpc = fimrs.NMPC(model, mode="rti", qp_backend=name.split("-")[0], **problem())
+    if name in ("rust-serial", "rust-numpy"):
+        nmpc._stage.parallel = False
+    if name == "rust-numpy":
+        nmpc._assembles = False
+    return nmpc
+
 
 def run(steps: int, loops: int) -> dict[str, dict[str, list]]:
     """Per backend: wall and CPU times and the timing dicts of the warm steps."""
     model = fimrs.RigidBody6("inertial")
-    rec: dict[str, dict[str, list]] = {
-        b: {"wall": [], "cpu": [], "timing": []} for b in ("rust", "python")
-    }
+    rec: dict[str, dict[str, list]] = {b: {"wall": [], "cpu": [], "timing": []} for b in VARIANTS}
     for _ in range(loops):
-        planners = {b: fimrs.NMPC(model, mode="rti", qp_backend=b, **problem()) for b in rec}
+        planners = {b: variant(model, b) for b in rec}
         x = start_state()
         for k in range(steps):
             plans = {}
@@ -51,6 +68,8 @@ def main() -> None:
     ap.add_argument("--steps", type=int, default=30)
     ap.add_argument("--loops", type=int, default=3)
     args = ap.parse_args()
+    cpus, py = os.cpu_count(), platform.python_version()
+    print(f"machine: {platform.platform()}, {cpus} CPUs, Python {py}")
     rec = run(args.steps, args.loops)
 
     def ms(v: list[float]) -> float:
@@ -60,11 +79,19 @@ def main() -> None:
     for b, r in rec.items():
         parts = {k: ms([t[k] for t in r["timing"]]) for k in r["timing"][0]}
         print(
-            f"  {b:7s} wall {ms(r['wall']):7.3f}  cpu {ms(r['cpu']):7.3f}  "
+            f"  {b:11s} wall {ms(r['wall']):7.3f}  cpu {ms(r['cpu']):7.3f}  "
             + ", ".join(f"{k} {v:.3f}" for k, v in parts.items())
         )
     for key in ("wall", "cpu"):
-        print(f"  rust / python ({key}): {ms(rec['rust'][key]) / ms(rec['python'][key]):.2f}")
+        base = ms(rec["python"][key])
+        print(
+            f"  / python ({key}): "
+            + ", ".join(f"{b} {ms(rec[b][key]) / base:.2f}" for b in VARIANTS if b != "python")
+        )
+    print(
+        "  rust / rust-numpy (wall, the Rust assembly and two threads against the path "
+        f"before them): {ms(rec['rust']['wall']) / ms(rec['rust-numpy']['wall']):.2f}"
+    )
 
 
 if __name__ == "__main__":

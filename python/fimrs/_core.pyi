@@ -459,8 +459,12 @@ class QpStage:
         Soft-bounded error-state indices: slacks ``s >= 0`` with the linear cost
         ``soft_weight`` and rows ``δx − s <= soft_hi``, ``−δx − s <= −soft_lo``,
         ``−s <= 0`` after the rate rows (the layout of :class:`fimrs.qp.HorizonQP`).
+    parallel : bool, optional
+        Solve the groups on two threads, split by size (the results do not depend on
+        it); also the attribute :attr:`parallel`.
     """
 
+    parallel: bool
     def __new__(
         cls,
         horizon: int,
@@ -477,6 +481,7 @@ class QpStage:
         lift_rank: int = 0,
         rate_limits: bool = False,
         soft: ArrayLike | None = None,
+        parallel: bool = True,
     ) -> Self: ...
     def solve(
         self,
@@ -550,13 +555,18 @@ class QpStage:
         Q_terminal: ArrayLike | None = None,
         centers: ArrayLike | None = None,
         radii: ArrayLike | None = None,
+        *,
+        X_ref: ArrayLike | None = None,
+        U_ref: ArrayLike | None = None,
+        attitude_error: str = "rotvec",
     ) -> None:
         """Set the objective that :meth:`assemble` builds the QP data from.
 
         Parameters
         ----------
         model : RigidBody6, Planar3 or TapeModel
-            The dynamics (selects the error-state coordinates).
+            The dynamics; its description (``quaternion``, ``angles``, ``positions``)
+            selects the error-state coordinates.
         goal : array_like, shape (nx,)
         Q : array_like, shape (ne, ne)
             Error weight.
@@ -570,6 +580,12 @@ class QpStage:
             Keep-out centers (required when ``n_keep_out > 0``).
         radii : array_like, shape (S,), optional
             Keep-out radii.
+        X_ref : array_like, shape (N, nx), optional
+            Targets of the nodes ``x_1..x_N`` (default: the goal).
+        U_ref : array_like, shape (N, nu), optional
+            Input reference (default: zero).
+        attitude_error : {"rotvec", "quaternion"}, optional
+            The attitude error of a model with a quaternion.
         """
     def assemble(
         self,
@@ -598,6 +614,28 @@ class QpStage:
         trust : float
             Trust region as a fraction of the input range.
         """
+    def solve_at(
+        self,
+        x: ArrayLike,
+        A: ArrayLike,
+        B: ArrayLike,
+        U: ArrayLike,
+        g_info: ArrayLike,
+        rho: float,
+        trust: float,
+    ) -> tuple[NDArray[np.float64], float, int, bool, str, NDArray[np.float64]]:
+        """:meth:`assemble` then :meth:`solve_assembled` in one call.
+
+        Returns ``(dU, objective, iterations, ok, status, gradient)``: the first five as
+        :meth:`solve` (``status`` is ``"NonFiniteData"`` and nothing is solved when the
+        assembled data is not finite), then the reduced gradient ``∇_U J`` ``(N, nu)``
+        of the QP model at ``δU = 0``.
+        """
+    def tracking(self, X: ArrayLike, U: ArrayLike) -> float:
+        """The objective's tracking cost at states ``X (N+1, nx)`` and inputs ``U (N, nu)``."""
+    @property
+    def reduced_gradient(self) -> NDArray[np.float64]:
+        """The reduced gradient ``∇_U J`` of the last :meth:`assemble`, ``(N, nu)``."""
     def solve_assembled(self) -> tuple[NDArray[np.float64], float, int, bool, str]:
         """Solve the data of the last :meth:`assemble`; returns as :meth:`solve`."""
     @property

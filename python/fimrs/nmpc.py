@@ -103,7 +103,8 @@ class Plan:
         Wall time of the call (s).
     timing : dict of str to float
         Seconds spent in ``rollout`` (rollout and information gradient),
-        ``qp_assembly``, ``qp_solve`` and ``line_search``.
+        ``qp_assembly`` (numpy assembly; zero when the Rust stage assembles the QP),
+        ``qp_solve`` (with the Rust assembly when it is used) and ``line_search``.
     violation : float
         Keep-out violation ``Σ max(0, radius − |r_k − c|)`` of the nodes (0 when clear).
     message : str
@@ -141,7 +142,7 @@ class _Warm:
     rho: float
     trust: float
     X: np.ndarray | None = None  # predicted states of the plan
-    qp: tuple | None = None  # (H, Hu, At, Bt) of its last linearization
+    qp: tuple | None = None  # its last linearization: the arguments of NMPC._qp_data
 
 
 #: Models of the information term's curvature in the QP.
@@ -297,9 +298,12 @@ class NMPC:
         The penalty weight of ``x_max`` (above the constraint's multiplier the bound
         holds exactly wherever it can).
     qp_backend : {"rust", "python"}, optional
-        Update and solve the QP groups with the Rust :class:`fimrs._core.QpStage` (one
-        call per iteration), or with one Python :class:`fimrs.qp.HorizonQP` per group (the
-        same QPs and Clarabel settings; slower). The QP data is assembled in numpy.
+        Assemble, update and solve the QP groups with the Rust
+        :class:`fimrs._core.QpStage` (one call per iteration, the groups on two threads),
+        or with one Python :class:`fimrs.qp.HorizonQP` per group (the same QPs and
+        Clarabel settings, assembled in numpy; slower). With input-rate limits, soft
+        state bounds or the Gauss-Newton lift, the Rust stage solves QPs assembled in
+        numpy.
 
     Notes
     -----
@@ -500,10 +504,40 @@ class NMPC:
             "rate_limits": p.du_max is not None,
             "soft": None if p.soft is None else p.soft.tangent,
         }
+        # the Rust stage assembles its QPs itself unless they have optional blocks
+        self._objective_of: tuple | None = None
+        self._assembles = not (blocks["lift_rank"] or blocks["rate_limits"]) and p.soft is None
         if self.qp_backend == "rust":
             self._stage = QpStage(p.N, defs, *pats, tol=self.qp_tol, **blocks)
             return [_Group(sx, su) for sx, su in defs]
+        self._assembles = False
         return [HorizonQP(p.N, sx, su, *pats, tol=self.qp_tol, **blocks) for sx, su in defs]
+
+    def _sync_objective(self) -> bool:
+        """Give the Rust stage the problem's objective if it changed; False if the stage
+        does not assemble its QPs (Python backend, or optional QP blocks)."""
+        if not self._assembles:
+            return False
+        p = self.problem
+        of = (p.goal, p.X_ref, p.U_ref, p.Q, p.R, p.Q_terminal, p.u_min, p.u_max, p.keep_out,
+              p.attitude_error)  # fmt: skip
+        if self._objective_of is None or any(
+            a is not b for a, b in zip(of, self._objective_of, strict=True)
+        ):
+            centers = np.array([ko.center for ko in p.keep_out]).reshape(-1, p.pos.size)
+            radii = np.array([ko.radius for ko in p.keep_out])
+            self._stage.set_objective(
+                p.model, p.goal, p.Q, p.R, p.u_min, p.u_max, p.Q_terminal, centers, radii,
+                X_ref=p.X_ref, U_ref=p.U_ref, attitude_error=p.attitude_error,
+            )  # fmt: skip
+            self._objective_of = of
+        return True
+
+    def _tracking(self, X: np.ndarray, U: np.ndarray) -> float:
+        """The tracking cost of ``(X, U)`` (:meth:`fimrs.problem.Problem.tracking`)."""
+        if self._sync_objective():
+            return self._stage.tracking(X, U)
+        return self.problem.tracking(X, U)
 
     @property
     def groups(self) -> list[tuple[np.ndarray, np.ndarray]]:
@@ -647,9 +681,8 @@ class NMPC:
         )
         if self.globalize and gamma > 0 and (cold or poor):
             best = self._better(best, self._homotopy(x, theta, prior, gamma, U0, deadline))
-        qp = None if best.qp_data is None else tuple(best.qp_data[i] for i in (0, 2, 4, 5))
         self._warm = _Warm(
-            float(t), best.it.U.copy(), best.it.J, best.rho, best.trust, best.it.X, qp
+            float(t), best.it.U.copy(), best.it.J, best.rho, best.trust, best.it.X, best.lin
         )
         return self._plan(best, gamma, t_start)
 
@@ -681,7 +714,9 @@ class NMPC:
         p, m, w = self.problem, self.problem.model, self._warm
         k = p.elapsed_intervals(t, w.t)
         U = p.shifted(w.U, k)
-        H, Hu, At, Bt = (np.concatenate([a[k:], np.repeat(a[-1:], k, axis=0)]) for a in w.qp)
+        data = self._qp_data(*w.qp)
+        H, Hu, At, Bt = (data[i] for i in (0, 2, 4, 5))
+        H, At, Bt = (np.concatenate([a[k:], np.repeat(a[-1:], k, axis=0)]) for a in (H, At, Bt))
         K = lqr_gains(H, Hu, At, Bt)
         Xref = np.concatenate([w.X[k:], np.repeat(w.X[-1:], k, axis=0)])
         xj = np.asarray(x, dtype=float)
@@ -892,4 +927,4 @@ class NMPC:
         p = self.problem
         x, theta, prior = p.check(x, theta, P_theta)
         gamma = p.gamma(self._valid_time(t), x, P_theta)
-        return p.evaluate(x, p.check_inputs(U), theta, prior, gamma)
+        return p.evaluate(x, p.check_inputs(U), theta, prior, gamma, self._tracking)

@@ -384,10 +384,16 @@ class Problem:
             gradient=gradient,
         )
 
-    def evaluate(self, x0, U, theta, prior, gamma: float) -> tuple[float, float, float]:
-        """``(J, tracking, Σ crit)`` of inputs ``U`` (``J = tracking + γ Σ crit``)."""
+    def evaluate(
+        self, x0, U, theta, prior, gamma: float, tracking=None
+    ) -> tuple[float, float, float]:
+        """``(J, tracking, Σ crit)`` of inputs ``U`` (``J = tracking + γ Σ crit``).
+
+        ``tracking(X, U)`` replaces :meth:`tracking` (e.g. a planner's Rust evaluation of
+        the same cost, so that its plans and this evaluation agree to the last bit).
+        """
         X = self.model.propagate(x0, U, theta, self.dt, self.substeps)
-        track = self.tracking(X, U)
+        track = (self.tracking if tracking is None else tracking)(X, U)
         info, _ = self.information(x0, U, theta, prior)
         return track + gamma * info, track, info
 

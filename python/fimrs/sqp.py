@@ -81,7 +81,8 @@ class SQPState:
     probed: bool = False
     iterations: int = 0
     qp_iterations: int = 0
-    qp_data: tuple | None = None
+    qp_data: tuple | None = None  # the numpy-assembled QP (None when Rust assembles it)
+    lin: tuple | None = None  # the last QP's linearization: NMPC._qp_data's arguments
     lift: np.ndarray | None = None
     crossed: bool = False
     message: str = ""
@@ -145,7 +146,7 @@ class SQP:
             X = m.propagate(self.x, U, self.theta, p.dt, p.substeps)
         except NumericalError:
             return None
-        track = p.tracking(X, U)
+        track = self.planner._tracking(X, U)
         try:
             info = float(p.information(self.x, U, self.theta, self.prior)[0])
         except NumericalError:
@@ -216,34 +217,48 @@ class SQP:
 
     def propose(self, s: SQPState) -> Proposal | None:
         """Solve the QP at the current linearization; ``None`` if the QP failed or its
-        data is not finite (then ``s.message`` says so and nothing is solved)."""
+        data is not finite (then ``s.message`` says so and nothing is solved).
+
+        The Rust stage assembles and solves the QP in one call when it can (no optional
+        QP blocks); otherwise the QP is assembled in numpy (:meth:`fimrs.NMPC._qp_data`).
+        """
         pl = self.planner
+        s.lin = (s.roll, s.it.U, s.g_info, s.rho, s.trust, s.lift)
         t1 = time.perf_counter()
-        data = s.qp_data = pl._qp_data(s.roll, s.it.U, s.g_info, s.rho, s.trust, s.lift)
-        t2 = time.perf_counter()
-        s.timing["qp_assembly"] += t2 - t1
-        if not all_finite(data):
-            s.message = NONFINITE_QP
-            return None
-        dU, value, its, ok = pl._solve_qps(data, s.it.U)
+        if pl._sync_objective():
+            r = s.roll
+            dU, value, its, ok, status, grad = pl._stage.solve_at(
+                r.x, r.A, r.B, s.it.U, s.g_info, s.rho, s.trust
+            )
+            s.qp_data = None
+            if status == "NonFiniteData":
+                s.message = NONFINITE_QP
+                return None
+        else:
+            data = s.qp_data = pl._qp_data(*s.lin)
+            s.timing["qp_assembly"] += time.perf_counter() - t1
+            if not all_finite(data):
+                s.message = NONFINITE_QP
+                return None
+            t1 = time.perf_counter()
+            dU, value, its, ok = pl._solve_qps(data, s.it.U)
+            grad = None if self.problem.keep_out else reduced_gradient(data)
         s.qp_iterations += its
-        s.timing["qp_solve"] += time.perf_counter() - t2
+        s.timing["qp_solve"] += time.perf_counter() - t1
         if not ok:
             return None
         # predicted decrease of J (the proximal term is not part of J's model)
         pred = -(value - s.rho * float(np.sum(dU * dU)))
-        chi = self.stationarity(s.it.U, data)
-        return Proposal(dU, pred, chi)
+        return Proposal(dU, pred, self.stationarity(s.it.U, grad))
 
-    def stationarity(self, U: np.ndarray, qp_data) -> float:
-        """``χ``: the projected gradient w.r.t. the input bounds, in half-range units.
+    def stationarity(self, U: np.ndarray, grad: np.ndarray | None) -> float:
+        """``χ``: the projected gradient ``grad`` w.r.t. the input bounds, in half-range units.
 
         With keep-out constraints, whose multipliers it does not see, it is not a
         stationarity measure and is reported as 0 (the predicted decrease decides).
         """
-        if self.problem.keep_out:
+        if self.problem.keep_out or grad is None:
             return 0.0
-        grad = reduced_gradient(qp_data)
         return float(np.max(np.abs(self.problem.clip(U - grad * self.half**2) - U) / self.half))
 
     def probe(self, s: SQPState, prop: Proposal) -> bool:

@@ -267,12 +267,12 @@ def test_failed_line_search_returns_the_best_plan(monkeypatch):
     model = fimrs.Planar3()
     nmpc = fimrs.NMPC(model, max_iter=4, **planar_setup(0.0, horizon=10))
     guess = np.full((10, 3), 0.01)
-    real = nmpc.problem.tracking
+    real = nmpc._tracking
 
     def tracking(X, U):  # any change of the inputs looks worse than the guess
         return real(X, U) + (0.0 if np.array_equal(U, guess) else 1e6)
 
-    monkeypatch.setattr(nmpc.problem, "tracking", tracking)
+    monkeypatch.setattr(nmpc, "_tracking", tracking)
     plan = nmpc.solve(PLANAR_START, THETA0_3, np.eye(2), u_guess=guess, t=0.0)
     assert plan.status == Status.LINE_SEARCH_FAILED
     np.testing.assert_array_equal(plan.u, guess)

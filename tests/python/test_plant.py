@@ -384,12 +384,15 @@ def test_loop_with_model_plant_reproduces_the_loop_before_plants(name: str) -> N
     )
     arrays = ("x", "u", "u_applied", "y", "theta_hat", "theta_std", "nis", "u_plan", "cost")
     for r in runs:
-        # Bit for bit between the two ways of running it on this machine; to rounding
-        # against the stored arrays (another CPU may round a last bit differently).
+        # Bit for bit between the two ways of running it on this machine; close to the
+        # stored arrays: the planner's QP assembly and tracking cost have moved from numpy
+        # to Rust since they were recorded (the same formulas, summed in another order),
+        # and the closed loop amplifies those last-bit differences to about 1e-6 relative
+        # (another CPU may also round a last bit differently).
         for a in arrays:
             np.testing.assert_array_equal(getattr(r, a), getattr(runs[0], a), err_msg=a)
             np.testing.assert_allclose(
-                getattr(r, a), ref[f"{key}_{a}"], rtol=1e-8, atol=1e-10, err_msg=a
+                getattr(r, a), ref[f"{key}_{a}"], rtol=1e-5, atol=1e-8, err_msg=a
             )
         np.testing.assert_array_equal(r.theta_truth, np.tile(sc.truth.theta, (len(r.t), 1)))
         assert r.options["plant"] == "ModelPlant" and r.events == []

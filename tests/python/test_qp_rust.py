@@ -3,12 +3,15 @@ on real SQP subproblems, its failure reporting, shape errors and in-place update
 
 from __future__ import annotations
 
+import math
+
 import numpy as np
 import pytest
 from scipy.spatial.transform import Rotation
 
 import fimrs
 from fimrs._core import QpStage
+from fimrs.sqp import reduced_gradient
 
 SIGMA6 = np.diag(np.full(6, 0.005**2))
 SIGMA3 = np.diag(np.full(3, 0.005**2))
@@ -127,17 +130,18 @@ def test_rust_stage_matches_python_groups(case):
 NAMES = ("H", "h", "Hu", "g", "At", "Bt", "lo", "hi", "ko_normals", "ko_rhs")
 
 
-@pytest.mark.parametrize("case", sorted(CASES))
-def test_rust_assembly_matches_python(case):
-    # the Rust assembly implements the quaternion-vector-part attitude error
-    rust, py, x0, theta = planners(case, attitude_error="quaternion")
+def reference(nmpc: fimrs.NMPC, x0, theta, seed: int) -> tuple[np.ndarray, np.ndarray]:
+    """A dynamically consistent ``(X_ref (N, nx), U_ref (N, nu))`` of random inputs."""
+    p = nmpc.problem
+    U = p.clip(0.2 * np.random.default_rng(100 + seed).standard_normal((p.N, p.model.nu)))
+    return p.model.propagate(x0, U, theta, p.dt, p.substeps)[1:], U
+
+
+def check_assembly(rust: fimrs.NMPC, py: fimrs.NMPC, x0, theta, cases) -> None:
+    """The Rust assembly, its reduced gradient and tracking cost equal numpy's."""
     p = rust.problem
-    centers = np.array([ko.center for ko in p.keep_out]).reshape(-1, p.pos.size)
-    radii = np.array([ko.radius for ko in p.keep_out])
-    rust._stage.set_objective(
-        p.model, p.goal, p.Q, p.R, p.u_min, p.u_max, p.Q_terminal, centers, radii
-    )
-    for seed, (rho, trust) in enumerate([(1.0, 1.0), (0.3, 0.5), (3.0, 0.2)]):
+    assert rust._sync_objective()
+    for seed, (rho, trust) in enumerate(cases):
         roll, U, g = linearization(py, x0, theta, seed)
         data = py._qp_data(roll, U, g, rho, trust)[:10]
         rust._stage.assemble(roll.x, roll.A, roll.B, U, g, rho, trust)
@@ -146,11 +150,121 @@ def test_rust_assembly_matches_python(case):
                 assert got is None, name
             else:
                 np.testing.assert_allclose(got, want, rtol=1e-12, atol=1e-12, err_msg=name)
+        np.testing.assert_allclose(
+            rust._stage.reduced_gradient, reduced_gradient(data), rtol=1e-12, atol=1e-12
+        )
+        assert rust._stage.tracking(roll.x, U) == pytest.approx(p.tracking(roll.x, U), rel=1e-12)
         dU, value, its, ok, _ = rust._stage.solve_assembled()
         dU_py, value_py, its_py, ok_py = py._solve_qps(data, U)
         assert ok and ok_py and its == its_py
         np.testing.assert_allclose(dU, dU_py, rtol=0, atol=1e-7)
         assert value == pytest.approx(value_py, rel=1e-7, abs=1e-9)
+
+
+ASSEMBLY_CASES = [(1.0, 1.0), (0.3, 0.5), (3.0, 0.2)]
+
+
+@pytest.mark.parametrize("attitude", ["rotvec", "quaternion"])
+@pytest.mark.parametrize("case", sorted(CASES))
+def test_rust_assembly_matches_python(case, attitude):
+    rust, py, x0, theta = planners(case, attitude_error=attitude)
+    check_assembly(rust, py, x0, theta, ASSEMBLY_CASES)
+
+
+@pytest.mark.parametrize("case", sorted(CASES))
+def test_rust_assembly_tracks_a_reference(case):
+    rust, py, x0, theta = planners(case)
+    X_ref, U_ref = reference(rust, x0, theta, 0)
+    for nmpc in (rust, py):
+        nmpc.set_reference(X_ref, U_ref)
+    check_assembly(rust, py, x0, theta, ASSEMBLY_CASES[:2])
+    # the stage follows the problem: back to the constant goal
+    for nmpc in (rust, py):
+        nmpc.set_reference(None, None)
+    check_assembly(rust, py, x0, theta, ASSEMBLY_CASES[:1])
+
+
+def offset_quaternion_model() -> fimrs.CasadiModel:
+    """A body whose quaternion sits at ``x[1:5]``: ``x = [p, q, ω, v]``, ``u = [F, τ]``."""
+    import casadi as ca
+
+    x, u, th = ca.SX.sym("x", 9), ca.SX.sym("u", 4), ca.SX.sym("theta", 2)
+    q, w = x[1:5], x[5:8]
+    qdot = 0.5 * ca.vertcat(
+        q[3] * w[0] + q[1] * w[2] - q[2] * w[1],
+        q[3] * w[1] + q[2] * w[0] - q[0] * w[2],
+        q[3] * w[2] + q[0] * w[1] - q[1] * w[0],
+        -(q[0] * w[0] + q[1] * w[1] + q[2] * w[2]),
+    )
+    xdot = ca.vertcat(x[8], qdot, u[1:4] / th[1], u[0] / th[0])
+    return fimrs.CasadiModel(
+        x, u, th, xdot, measured=[5, 6, 7, 8], quaternion=1, positions=(0,), name="offset-q"
+    )
+
+
+@pytest.mark.parametrize("attitude", ["rotvec", "quaternion"])
+def test_rust_assembly_of_a_quaternion_inside_the_state(attitude):
+    model = offset_quaternion_model()
+    kw = dict(
+        horizon=12, dt=0.5, Q=np.ones(8), R=np.full(4, 0.01), u_min=-1.0, u_max=1.0,
+        Sigma=np.diag(np.full(4, 0.01**2)), gamma=0.5, info_scale="nominal",
+        Q_terminal=np.full(8, 5.0), attitude_error=attitude,
+    )  # fmt: skip
+    rust = fimrs.NMPC(model, **kw)
+    py = fimrs.NMPC(model, qp_backend="python", **kw)
+    x0 = np.zeros(9)
+    x0[0], x0[1:5] = 0.7, Rotation.from_rotvec([0.4, -1.9, 0.8]).as_quat()
+    theta = np.array([3.0, 0.5])
+    check_assembly(rust, py, x0, theta, ASSEMBLY_CASES)
+    X_ref, U_ref = reference(rust, x0, theta, 1)
+    for nmpc in (rust, py):
+        nmpc.set_reference(X_ref, U_ref)
+    check_assembly(rust, py, x0, theta, ASSEMBLY_CASES[:1])
+
+
+@pytest.mark.parametrize("case", sorted(CASES))
+def test_parallel_and_serial_group_solves_are_identical(case):
+    rust, py, x0, theta = planners(case)
+    serial = planners(case)[0]
+    serial._stage.parallel = False
+    assert rust._stage.parallel and "parallel=True" in repr(rust._stage)
+    assert not serial._stage.parallel
+    for seed in range(2):  # created, then updated
+        _, data = qp_data(py, x0, theta, seed)
+        a, b = rust._stage.solve(*data), serial._stage.solve(*data)
+        assert a[1:] == b[1:]
+        np.testing.assert_array_equal(a[0], b[0])
+
+
+def test_non_finite_assembled_data_is_reported():
+    rust, py, x0, theta = planners("paper-6dof")
+    assert rust._sync_objective()
+    roll, U, g = linearization(py, x0, theta, 0)
+    g = g.copy()
+    g[3, 1] = np.inf
+    dU, value, its, ok, status, grad = rust._stage.solve_at(roll.x, roll.A, roll.B, U, g, 1.0, 1.0)
+    assert (ok, status, its) == (False, "NonFiniteData", 0) and np.all(dU == 0.0)
+    assert math.isnan(value) and grad.shape == U.shape
+
+
+def test_plans_use_the_rust_assembly_and_match_numpy():
+    # the Rust backend assembles in Rust (no numpy assembly time); the plans equal the
+    # Python backend's, which assembles in numpy
+    model = fimrs.RigidBody6("inertial")
+    kw, x0, theta = rb6("inertial")
+    P = np.diag(np.full(4, 9.0))
+    rust = fimrs.NMPC(model, mode="rti", **kw)
+    py = fimrs.NMPC(model, mode="rti", qp_backend="python", **kw)
+    X_ref, U_ref = reference(rust, x0, theta, 2)
+    for t in range(3):
+        if t == 2:  # a reference between solves
+            for nmpc in (rust, py):
+                nmpc.set_reference(X_ref, U_ref)
+        a, b = rust.solve(x0, theta, P, t=float(t)), py.solve(x0, theta, P, t=float(t))
+        assert a.timing["qp_assembly"] == 0.0 < b.timing["qp_assembly"]
+        assert a.status == b.status and a.qp_iterations == b.qp_iterations
+        np.testing.assert_allclose(a.u, b.u, rtol=0, atol=1e-7)
+        assert a.cost == pytest.approx(b.cost, rel=1e-9)
 
 
 @pytest.mark.parametrize("case", sorted(CASES))

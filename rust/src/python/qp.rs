@@ -5,8 +5,8 @@ use super::convert::{array, read, scalar_or_vector, square, vector, FimrsError, 
 use super::models::AnyModel;
 use crate::model::Model;
 use crate::qp::{
-    BlockData, Blocks, ErrorKind, Linearization, Objective, Patterns, QpData, QpSettings, QpStage,
-    StageDims, StageOutcome,
+    Attitude, BlockData, Blocks, ErrorKind, Linearization, Objective, Patterns, QpData, QpSettings,
+    QpStage, StageDims, StageOutcome,
 };
 use numpy::ndarray::Array2;
 use numpy::{AllowTypeChange, IntoPyArray, PyArray1, PyArray2, PyArrayLikeDyn};
@@ -16,6 +16,16 @@ use pyo3::types::PyTuple;
 
 /// `(dU, objective, iterations, ok, status)` of one stage solve.
 type SolveResult<'py> = (Bound<'py, PyArray2<f64>>, f64, u32, bool, String);
+
+/// `(dU, objective, iterations, ok, status, gradient)` of an assembled solve.
+type StepResult<'py> = (
+    Bound<'py, PyArray2<f64>>,
+    f64,
+    u32,
+    bool,
+    String,
+    Bound<'py, PyArray2<f64>>,
+);
 
 /// One group's `(sx, su)` as integer arrays.
 type GroupIndices<'py> = (Bound<'py, PyArray1<i64>>, Bound<'py, PyArray1<i64>>);
@@ -188,6 +198,9 @@ fn result(py: Python<'_>, n: usize, nu: usize, out: StageOutcome) -> SolveResult
 ///     and soft state of a group (after ``w``), with the linear cost
 ///     ``soft_weight``, and the rows ``δx − s <= soft_hi``,
 ///     ``−δx − s <= −soft_lo``, ``−s <= 0`` after the rate rows.
+/// parallel : bool, optional
+///     Solve the groups on two threads (split by size; the results do not
+///     depend on it). Also settable as the attribute ``parallel``.
 ///
 /// Notes
 /// -----
@@ -203,9 +216,9 @@ pub struct PyQpStage {
 #[pymethods]
 impl PyQpStage {
     #[new]
-    #[pyo3(signature = (horizon, groups, Hx_pat, Hu_pat, A_pat, B_pat, pos, n_keep_out=0, *, tol=1e-6, max_iter=100, lift_rank=0, rate_limits=false, soft=None))]
+    #[pyo3(signature = (horizon, groups, Hx_pat, Hu_pat, A_pat, B_pat, pos, n_keep_out=0, *, tol=1e-6, max_iter=100, lift_rank=0, rate_limits=false, soft=None, parallel=true))]
     #[pyo3(
-        text_signature = "(horizon, groups, Hx_pat, Hu_pat, A_pat, B_pat, pos, n_keep_out=0, *, tol=1e-06, max_iter=100, lift_rank=0, rate_limits=False, soft=None)"
+        text_signature = "(horizon, groups, Hx_pat, Hu_pat, A_pat, B_pat, pos, n_keep_out=0, *, tol=1e-06, max_iter=100, lift_rank=0, rate_limits=False, soft=None, parallel=True)"
     )]
     #[allow(non_snake_case, clippy::too_many_arguments)]
     fn py_new(
@@ -222,6 +235,7 @@ impl PyQpStage {
         lift_rank: usize,
         rate_limits: bool,
         soft: Option<&Bound<'_, PyAny>>,
+        parallel: bool,
     ) -> PyResult<Self> {
         if horizon == 0 {
             return Err(FimrsError::new_err(
@@ -287,9 +301,9 @@ impl PyQpStage {
                 None => Vec::new(),
             },
         };
-        Ok(Self {
-            inner: QpStage::with_blocks(dims, &pat, &defs, settings, blocks).py()?,
-        })
+        let mut inner = QpStage::with_blocks(dims, &pat, &defs, settings, blocks).py()?;
+        inner.set_parallel(parallel);
+        Ok(Self { inner })
     }
 
     /// Solve every group's QP for the input steps of one SQP iteration.
@@ -441,8 +455,9 @@ impl PyQpStage {
     ///
     /// Parameters
     /// ----------
-    /// model : RigidBody6 or Planar3
-    ///     The dynamics (selects the error-state coordinates).
+    /// model : model
+    ///     The dynamics; its description (``quaternion``, ``angles``,
+    ///     ``positions``) selects the error-state coordinates.
     /// goal : array_like, shape (nx,)
     ///     Goal state.
     /// Q : array_like, shape (ne, ne)
@@ -457,7 +472,14 @@ impl PyQpStage {
     ///     Keep-out centers (required when ``n_keep_out > 0``).
     /// radii : array_like, shape (S,), optional
     ///     Keep-out radii.
-    #[pyo3(signature = (model, goal, Q, R, u_min, u_max, Q_terminal=None, centers=None, radii=None))]
+    /// X_ref : array_like, shape (N, nx), optional
+    ///     Targets of the nodes ``x_1..x_N`` (default: the goal).
+    /// U_ref : array_like, shape (N, nu), optional
+    ///     Input reference (default: zero).
+    /// attitude_error : {"rotvec", "quaternion"}, optional
+    ///     The attitude error of a model with a quaternion: the rotation
+    ///     vector of the error quaternion or its vector part.
+    #[pyo3(signature = (model, goal, Q, R, u_min, u_max, Q_terminal=None, centers=None, radii=None, *, X_ref=None, U_ref=None, attitude_error="rotvec"))]
     #[allow(non_snake_case, clippy::too_many_arguments)]
     fn set_objective(
         &mut self,
@@ -470,9 +492,21 @@ impl PyQpStage {
         Q_terminal: Option<&Bound<'_, PyAny>>,
         centers: Option<&Bound<'_, PyAny>>,
         radii: Option<&Bound<'_, PyAny>>,
+        X_ref: Option<&Bound<'_, PyAny>>,
+        U_ref: Option<&Bound<'_, PyAny>>,
+        attitude_error: &str,
     ) -> PyResult<()> {
         let d = self.inner.dims();
-        let (kind, pos) = error_kind(&AnyModel::from_py(model)?)?;
+        let attitude = match attitude_error {
+            "rotvec" => Attitude::RotationVector,
+            "quaternion" => Attitude::VectorPart,
+            other => {
+                return Err(FimrsError::new_err(format!(
+                    "attitude_error: expected one of ('rotvec', 'quaternion'), got '{other}'"
+                )))
+            }
+        };
+        let (kind, pos) = error_kind(&AnyModel::from_py(model)?, attitude)?;
         let (nx, ne) = kind.dims();
         let (centers, radii) = match (given(centers), given(radii)) {
             (Some(c), Some(r)) => (
@@ -487,9 +521,15 @@ impl PyQpStage {
                 )))
             }
         };
+        let reference = |o: Option<&Bound<'_, PyAny>>, what: &str, m: usize| match given(o) {
+            Some(a) => Ok(read(a, what, &[Some(d.horizon), Some(m)])?.0),
+            None => Ok::<_, PyErr>(Vec::new()),
+        };
         let obj = Objective {
             kind,
             goal: vector(goal, "goal", nx)?,
+            targets: reference(X_ref, "X_ref", nx)?,
+            u_ref: reference(U_ref, "U_ref", d.nu)?,
             q: square(Q, "Q", ne)?,
             q_terminal: match given(Q_terminal) {
                 Some(qt) => square(qt, "Q_terminal", ne)?,
@@ -507,8 +547,8 @@ impl PyQpStage {
 
     /// Assemble the QP data of one SQP iteration from a rollout (Gauss-Newton
     /// tracking terms in error-state coordinates, input terms, bounds
-    /// intersected with the trust region, linearized keep-out half-spaces);
-    /// :meth:`solve_assembled` solves it.
+    /// intersected with the trust region, linearized keep-out half-spaces,
+    /// and the reduced gradient); :meth:`solve_assembled` solves it.
     ///
     /// Parameters
     /// ----------
@@ -537,7 +577,12 @@ impl PyQpStage {
         trust: f64,
     ) -> PyResult<()> {
         let d = self.inner.dims();
-        let nx = if d.ne == 12 { 13 } else { d.ne };
+        let Some(obj) = self.inner.objective() else {
+            return Err(FimrsError::new_err(
+                "QpStage: expected an objective (set_objective), got none",
+            ));
+        };
+        let nx = obj.kind.nx;
         let (n, nu) = (d.horizon, d.nu);
         let x = Input::new(x, "x", &[n + 1, nx])?;
         let a = Input::new(A, "A", &[n, nx, nx])?;
@@ -554,6 +599,77 @@ impl PyQpStage {
             trust,
         };
         self.inner.assemble(&lin).py()
+    }
+
+    /// :meth:`assemble` then :meth:`solve_assembled` in one call.
+    ///
+    /// Returns
+    /// -------
+    /// dU, objective, iterations, ok, status
+    ///     As :meth:`solve`; ``status`` is ``"NonFiniteData"`` (and ``ok``
+    ///     False, nothing solved) when the assembled data is not finite.
+    /// gradient : ndarray, shape (N, nu)
+    ///     The reduced gradient ``∇_U J`` of the QP model at ``δU = 0``.
+    #[pyo3(signature = (x, A, B, U, g_info, rho, trust))]
+    #[allow(non_snake_case, clippy::too_many_arguments)]
+    fn solve_at<'py>(
+        &mut self,
+        py: Python<'py>,
+        x: &Bound<'py, PyAny>,
+        A: &Bound<'py, PyAny>,
+        B: &Bound<'py, PyAny>,
+        U: &Bound<'py, PyAny>,
+        g_info: &Bound<'py, PyAny>,
+        rho: f64,
+        trust: f64,
+    ) -> PyResult<StepResult<'py>> {
+        self.assemble(x, A, B, U, g_info, rho, trust)?;
+        let d = self.inner.dims();
+        let grad = Array2::from_shape_vec((d.horizon, d.nu), self.inner.arrays().grad.clone())
+            .expect("the gradient has N x nu entries")
+            .into_pyarray(py);
+        if !self.inner.arrays().is_finite() {
+            let du = Array2::zeros((d.horizon, d.nu)).into_pyarray(py);
+            return Ok((du, f64::NAN, 0, false, "NonFiniteData".into(), grad));
+        }
+        let (du, value, its, ok, status) = self.solve_assembled(py)?;
+        Ok((du, value, its, ok, status, grad))
+    }
+
+    /// The tracking cost ``Σ_k e_kᵀ Q e_k + Δu_kᵀ R Δu_k`` (+ the terminal
+    /// term) of the objective at states ``X (N+1, nx)`` and inputs
+    /// ``U (N, nu)``: ``e_k`` the error of ``x_{k+1}`` to its target,
+    /// ``Δu_k = u_k − u_ref,k``.
+    #[pyo3(signature = (X, U))]
+    #[allow(non_snake_case)]
+    fn tracking(&self, X: &Bound<'_, PyAny>, U: &Bound<'_, PyAny>) -> PyResult<f64> {
+        let d = self.inner.dims();
+        let Some(obj) = self.inner.objective() else {
+            return Err(FimrsError::new_err(
+                "QpStage: expected an objective (set_objective), got none",
+            ));
+        };
+        let x = Input::new(X, "X", &[d.horizon + 1, obj.kind.nx])?;
+        let u = Input::new(U, "U", &[d.horizon, d.nu])?;
+        self.inner.tracking(x.slice(), u.slice()).py()
+    }
+
+    /// The reduced gradient of the last :meth:`assemble`, ``(N, nu)``.
+    #[getter]
+    fn reduced_gradient<'py>(&self, py: Python<'py>) -> Bound<'py, PyAny> {
+        let d = self.inner.dims();
+        array(py, self.inner.arrays().grad.clone(), &[d.horizon, d.nu]).into_any()
+    }
+
+    /// Whether the groups are solved on two threads.
+    #[getter]
+    fn get_parallel(&self) -> bool {
+        self.inner.parallel()
+    }
+
+    #[setter]
+    fn set_parallel(&mut self, parallel: bool) {
+        self.inner.set_parallel(parallel);
     }
 
     /// Solve the data of the last :meth:`assemble`; returns as :meth:`solve`.
@@ -668,7 +784,7 @@ impl PyQpStage {
         let d = self.inner.dims();
         let b = self.inner.blocks();
         format!(
-            "QpStage(horizon={}, ne={}, nu={}, groups={}, n_keep_out={}, lift_rank={}, rate_limits={}, soft={:?})",
+            "QpStage(horizon={}, ne={}, nu={}, groups={}, n_keep_out={}, lift_rank={}, rate_limits={}, soft={:?}, parallel={})",
             d.horizon,
             d.ne,
             d.nu,
@@ -676,35 +792,33 @@ impl PyQpStage {
             d.n_keep_out,
             b.lift_rank,
             if b.rate_limits { "True" } else { "False" },
-            b.soft
+            b.soft,
+            if self.inner.parallel() { "True" } else { "False" }
         )
     }
 }
 
-/// The error-state maths of a model and its position indices: a model without
-/// a quaternion is its own error state (angles wrapped); one with the
-/// RigidBody6 layout uses the attitude tangent space.
-fn error_kind(any: &AnyModel) -> PyResult<(ErrorKind, Vec<usize>)> {
+/// The error-state maths of a model (its quaternion, angles and attitude
+/// error) and its position indices.
+fn error_kind(any: &AnyModel, attitude: Attitude) -> PyResult<(ErrorKind, Vec<usize>)> {
     crate::dispatch!(any, |m: M| {
-        let pos = m.positions().to_vec();
-        match m.quaternion() {
-            None => Ok((
-                ErrorKind::Plain {
-                    nx: m.nx(),
-                    angles: m.angles().iter().map(|&i| 1u64 << i).sum(),
-                },
-                pos,
-            )),
-            Some(3)
-                if m.nx() == 13 && pos == [0, 1, 2] && m.measured() == [7, 8, 9, 10, 11, 12] =>
-            {
-                Ok((ErrorKind::RigidBody6, pos))
-            }
-            Some(q) => Err(FimrsError::new_err(format!(
-                "model: the Rust QP assembly supports models without a quaternion and the \
-                 RigidBody6 state layout [r, q, v, w]; got a quaternion at x[{q}] of {} states",
-                m.nx()
-            ))),
+        let nx = m.nx();
+        if nx > 64 {
+            return Err(FimrsError::new_err(format!(
+                "model: the Rust QP assembly supports up to 64 states, got {nx}"
+            )));
         }
+        let kind = ErrorKind {
+            nx,
+            quaternion: m.quaternion(),
+            angles: m.angles().iter().map(|&i| 1u64 << i).sum(),
+            attitude,
+        };
+        let q = kind.quaternion;
+        let tangent = |i: usize| match q {
+            Some(q) if i >= q => i - 1,
+            _ => i,
+        };
+        Ok((kind, m.positions().iter().map(|&i| tangent(i)).collect()))
     })
 }

@@ -15,7 +15,7 @@ pub mod pattern;
 pub mod solver;
 pub mod stage;
 
-pub use assembly::{ErrorKind, Linearization, Objective, QpArrays};
+pub use assembly::{Attitude, ErrorKind, Linearization, Objective, QpArrays};
 pub use data::{BlockData, Blocks, Patterns, QpData, StageDims};
 pub use horizon::HorizonQp;
 pub use pattern::CscPattern;

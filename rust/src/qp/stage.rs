@@ -1,6 +1,6 @@
 //! All the groups of one NMPC's SQP subproblem, solved in one call.
 
-use super::assembly::{assemble, Linearization, Objective, QpArrays};
+use super::assembly::{assemble, tracking, Linearization, Objective, QpArrays};
 use super::data::{Blocks, Patterns, QpData, StageDims};
 use super::horizon::HorizonQp;
 use super::solver::{QpOutcome, QpSettings};
@@ -32,6 +32,8 @@ pub struct QpStage {
     /// The objective the stage assembles its data from, if set.
     objective: Option<Objective>,
     arrays: QpArrays,
+    /// Solve the groups on two threads (when there are at least two).
+    parallel: bool,
 }
 
 impl QpStage {
@@ -82,6 +84,7 @@ impl QpStage {
             blocks,
             objective: None,
             arrays: QpArrays::default(),
+            parallel: true,
         })
     }
 
@@ -130,6 +133,34 @@ impl QpStage {
         self.objective.is_some()
     }
 
+    /// The objective of [`QpStage::assemble`], if set.
+    pub fn objective(&self) -> Option<&Objective> {
+        self.objective.as_ref()
+    }
+
+    /// Solve the groups on two threads (`true`, the default) or in turn.
+    /// The results are the same: each group is its own QP.
+    pub fn set_parallel(&mut self, parallel: bool) {
+        self.parallel = parallel;
+    }
+
+    /// Whether the groups are solved on two threads.
+    pub fn parallel(&self) -> bool {
+        self.parallel
+    }
+
+    /// The tracking cost of the objective at states `x` (`(N+1, nx)`) and
+    /// inputs `u` (`(N, nu)`), see [`super::assembly::tracking`].
+    ///
+    /// # Errors
+    /// No objective set, or arrays of the wrong length.
+    pub fn tracking(&self, x: &[f64], u: &[f64]) -> Result<f64> {
+        let Some(obj) = &self.objective else {
+            return Err(no_objective());
+        };
+        tracking(obj, &self.dims, x, u)
+    }
+
     /// Assemble the stage's own data at the iterate `lin`.
     ///
     /// # Errors
@@ -137,11 +168,7 @@ impl QpStage {
     pub fn assemble(&mut self, lin: &Linearization<'_>) -> Result<()> {
         self.check_assembly()?;
         let Some(obj) = &self.objective else {
-            return Err(FimError::value(
-                "QpStage",
-                "an objective (set_objective)",
-                "none",
-            ));
+            return Err(no_objective());
         };
         assemble(obj, &self.dims, lin, &mut self.arrays)
     }
@@ -158,11 +185,7 @@ impl QpStage {
     pub fn solve_assembled(&mut self) -> Result<StageOutcome> {
         self.check_assembly()?;
         if self.objective.is_none() {
-            return Err(FimError::value(
-                "QpStage",
-                "an objective (set_objective)",
-                "none",
-            ));
+            return Err(no_objective());
         }
         let arrays = std::mem::take(&mut self.arrays);
         let out = self.solve(&arrays.data());
@@ -170,8 +193,10 @@ impl QpStage {
         out
     }
 
-    /// Solve every group with the data of one SQP iteration. Groups are
-    /// solved in order; the first failure stops the stage.
+    /// Solve every group with the data of one SQP iteration: on two threads
+    /// when [`QpStage::parallel`] (the groups split by size), else in turn.
+    /// The outcome is that of the groups in order: the status of the first
+    /// that failed, the iterations of all.
     ///
     /// # Errors
     /// Data of the wrong size, non-finite data, or a Clarabel setup/update
@@ -179,34 +204,97 @@ impl QpStage {
     pub fn solve(&mut self, d: &QpData<'_>) -> Result<StageOutcome> {
         d.check(&self.dims)?;
         d.blocks.check(&self.dims, &self.blocks)?;
-        let mut du = vec![0.0; self.dims.horizon * self.dims.nu];
-        let mut total = StageOutcome {
-            du: Vec::new(),
-            objective: 0.0,
-            iterations: 0,
-            ok: true,
-            status: SolverStatus::Solved,
+        let len = self.dims.horizon * self.dims.nu;
+        let bins = self.bins();
+        let (mut first, mut second): (Vec<_>, Vec<_>) = self
+            .groups
+            .iter_mut()
+            .zip(&bins)
+            .map(|(g, &b)| (b, g))
+            .partition(|(b, _)| *b == 0);
+        let run = |gs: &mut Vec<(usize, &mut HorizonQp)>| {
+            let mut du = vec![0.0; len];
+            let outs: Vec<_> = gs.iter_mut().map(|(_, g)| g.solve(d, &mut du)).collect();
+            (outs, du)
         };
-        for g in &mut self.groups {
-            let QpOutcome {
-                status,
-                ok,
-                iterations,
-                objective,
-            } = g.solve(d, &mut du)?;
-            total.iterations += iterations;
-            if !ok {
-                du.fill(0.0);
-                total.ok = false;
-                total.status = status;
-                total.objective = f64::NAN;
-                break;
+        let ((mut o1, mut du), (mut o2, du2)) = if second.is_empty() {
+            (run(&mut first), (Vec::new(), Vec::new()))
+        } else {
+            std::thread::scope(|s| {
+                let other = s.spawn(|| run(&mut second));
+                let mine = run(&mut first);
+                (mine, other.join().expect("a QP group's thread panicked"))
+            })
+        };
+        drop((first, second));
+        let nu = self.dims.nu;
+        let mut outcomes = Vec::with_capacity(bins.len());
+        for (g, &b) in self.groups.iter().zip(&bins) {
+            if b == 1 {
+                for k in 0..self.dims.horizon {
+                    g.su()
+                        .iter()
+                        .for_each(|&c| du[k * nu + c] = du2[k * nu + c]);
+                }
             }
-            total.objective += objective;
+            outcomes.push(if b == 0 { o1.remove(0) } else { o2.remove(0) });
         }
-        total.du = du;
-        Ok(total)
+        combine(outcomes, du)
     }
+
+    /// The thread (0 or 1) of each group: greedy by number of variables,
+    /// largest first, onto the lighter thread; all on 0 unless parallel.
+    fn bins(&self) -> Vec<usize> {
+        let mut bins = vec![0; self.groups.len()];
+        if !self.parallel || self.groups.len() < 2 {
+            return bins;
+        }
+        let mut order: Vec<usize> = (0..self.groups.len()).collect();
+        order.sort_by_key(|&i| std::cmp::Reverse(self.groups[i].n_variables()));
+        let mut load = [0usize; 2];
+        for i in order {
+            let b = usize::from(load[1] < load[0]);
+            bins[i] = b;
+            load[b] += self.groups[i].n_variables();
+        }
+        bins
+    }
+}
+
+/// The error of a stage used before [`QpStage::set_objective`].
+fn no_objective() -> FimError {
+    FimError::value("QpStage", "an objective (set_objective)", "none")
+}
+
+/// The stage's outcome from its groups' outcomes, in group order.
+fn combine(outcomes: Vec<Result<QpOutcome>>, mut du: Vec<f64>) -> Result<StageOutcome> {
+    let mut total = StageOutcome {
+        du: Vec::new(),
+        objective: 0.0,
+        iterations: 0,
+        ok: true,
+        status: SolverStatus::Solved,
+    };
+    for out in outcomes {
+        let QpOutcome {
+            status,
+            ok,
+            iterations,
+            objective,
+        } = out?;
+        total.iterations += iterations;
+        if total.ok && !ok {
+            total.ok = false;
+            total.status = status;
+            total.objective = f64::NAN;
+        }
+        total.objective += objective;
+    }
+    if !total.ok {
+        du.fill(0.0);
+    }
+    total.du = du;
+    Ok(total)
 }
 
 #[cfg(test)]
