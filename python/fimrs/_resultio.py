@@ -271,8 +271,28 @@ def check_shapes(
         expected[k] = (T1 - 1,)
     for k in ("gamma", "cost", "tracking_cost", "info_cost", "solve_time", "iterations"):
         expected[k] = (K,)
+    if arrays.get("information", np.zeros(0)).size:  # empty: not recorded
+        expected["information"] = (K,)
     for k, shape in expected.items():
         if k in arrays and arrays[k].shape != shape:
             raise fail(f"{where}: array {k!r}", f"shape {shape}", f"shape {arrays[k].shape}")
+    _check_horizons(arrays, K, dims, where)
     if n_status != K:
         raise fail(f"{where}: status", f"{K} entries (one per planning step)", n_status)
+
+
+def _check_horizons(arrays: Mapping[str, np.ndarray], K: int, dims: Mapping[str, int], where: str):
+    """The planned horizons, when recorded: ``horizon_u (K, N, nu)``, ``horizon_x (K, N+1,
+    nx)`` (both empty when they were not kept)."""
+    u, x = arrays.get("horizon_u"), arrays.get("horizon_x")
+    if (u is None or u.size == 0) and (x is None or x.size == 0):
+        return
+    if u is None or x is None:
+        raise fail(f"{where}: planned horizons", "both horizon_u and horizon_x", "only one")
+    N = u.shape[1] if u.ndim == 3 else -1
+    for k, arr, shape in (
+        ("horizon_u", u, (K, N, dims["nu"])),
+        ("horizon_x", x, (K, N + 1, dims["nx"])),
+    ):
+        if arr.shape != shape:
+            raise fail(f"{where}: array {k!r}", f"shape {shape}", f"shape {arr.shape}")

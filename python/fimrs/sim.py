@@ -220,6 +220,10 @@ _PLANTS = {"model": _model_plant, "mujoco": _mujoco_plant}
 _DETECTOR_KEYS = ("glr", "glr_threshold", "nis_sum", "nis_threshold")
 #: The optional arrays of parameter changes: the estimator's covariance, the detector's.
 _CHANGE_ARRAYS = ("theta_cov", *_DETECTOR_KEYS)
+#: The optional planning-rate arrays: the unweighted information criterion of each plan and
+#: (with ``keep_horizons``) the planned inputs and states of each plan.
+_HORIZON_ARRAYS = ("horizon_u", "horizon_x")
+_PLAN_OPTIONAL = ("information", *_HORIZON_ARRAYS)
 
 #: The planning-rate arrays of a result (one row per plan).
 _PLAN_ARRAYS = (
@@ -244,8 +248,12 @@ class SimResult:
     ``t_{i+1}``), ``theta_hat, theta_std (T+1, nθ)`` (estimator; row 0 is the prior), ``nis (T,)``.
 
     Planning-rate series (``K`` planning steps): ``t_plan``, ``u_plan (K, nu)``, ``gamma``,
-    ``cost``, ``tracking_cost``, ``info_cost``, ``solve_time`` (s), ``iterations``, ``status``
-    (strings), ``theta_planner (K, nθ)`` (the θ the planner used).
+    ``cost``, ``tracking_cost``, ``info_cost`` (``γ Σ crit``), ``solve_time`` (s),
+    ``iterations``, ``status`` (strings), ``theta_planner (K, nθ)`` (the θ the planner used),
+    ``information (K,)`` (the unweighted criterion ``Σ crit`` of each plan's inputs with the
+    planner's θ and prior, the plan's ``information``: informative also when ``γ = 0``).
+    With ``keep_horizons``: ``horizon_u (K, N, nu)`` and ``horizon_x (K, N+1, nx)``, the
+    planned inputs and predicted states of every plan (empty otherwise).
 
     Estimator health: ``gated (T,)`` (the measurement failed the estimator's innovation
     gate), ``dropped (T,)`` (the measurement was not finite and was skipped),
@@ -302,6 +310,9 @@ class SimResult:
     nis_sum: np.ndarray = field(default_factory=lambda: np.zeros(0))
     nis_threshold: np.ndarray = field(default_factory=lambda: np.zeros(0))
     detections: list[dict[str, Any]] = field(default_factory=list)
+    information: np.ndarray = field(default_factory=lambda: np.zeros(0))
+    horizon_u: np.ndarray = field(default_factory=lambda: np.zeros((0, 0, 0)))
+    horizon_x: np.ndarray = field(default_factory=lambda: np.zeros((0, 0, 0)))
 
     _ARRAYS = (
         "t",
@@ -322,6 +333,7 @@ class SimResult:
         "theta_truth",
         "x_goal",
         *_CHANGE_ARRAYS,
+        *_PLAN_OPTIONAL,
     )
 
     @property
@@ -521,6 +533,7 @@ def run_loop(
     options: dict[str, Any] | None = None,
     faults: Sequence[Fault] = (),
     plant: Plant | None = None,
+    keep_horizons: bool = False,
 ) -> SimResult:
     """Run Param-Plan with the given planner and estimator objects.
 
@@ -552,6 +565,9 @@ def run_loop(
     plant : Plant, optional
         The truth (default :func:`build_plant` of the scenario); it is reset to the
         scenario's start.
+    keep_horizons : bool
+        Also record every plan's inputs and predicted states (``SimResult.horizon_u``,
+        ``horizon_x``; the plan's ``u`` and ``x``).
     """
     sc = scenario
     model = sc.build_model()
@@ -577,6 +593,9 @@ def run_loop(
     ser.cov.append(np.array(estimator.P_theta, dtype=float))
     n_before = int(getattr(estimator, "n_updates", 0))
     rec: dict[str, list[Any]] = {k: [] for k in _PLAN_SERIES}
+    if not keep_horizons:
+        for k in _HORIZON_ARRAYS:
+            del rec[k]
     n_plan = int(round(sc.t_final / sc.planner.dt))
 
     from tqdm.auto import tqdm
@@ -628,7 +647,7 @@ def _record_truth(ser: _Series, plant: Plant, events: EventRunner) -> None:
 
 
 #: Every series recorded per plan: the saved arrays, the statuses, the consistency verdicts.
-_PLAN_SERIES = (*_PLAN_ARRAYS, "status", "consistent")
+_PLAN_SERIES = (*_PLAN_ARRAYS, *_PLAN_OPTIONAL, "status", "consistent")
 
 
 def _plan(
@@ -649,7 +668,23 @@ def _plan(
     rec["iterations"].append(int(plan.iterations))
     rec["status"].append(str(plan.status))
     rec["theta_planner"].append(np.array(theta, dtype=float))
+    rec["information"].append(_plan_information(planner, plan, x, theta, P, t))
+    if "horizon_u" in rec:
+        rec["horizon_u"].append(np.array(plan.u, dtype=float))
+        rec["horizon_x"].append(np.array(plan.x, dtype=float))
     return u
+
+
+def _plan_information(
+    planner: Any, plan: Any, x: np.ndarray, theta: np.ndarray, P: np.ndarray, t: float
+) -> float:
+    """The unweighted criterion ``Σ crit`` of the plan's inputs: the plan's ``information``
+    (``fimrs.NMPC`` and the casadi reference compute it also when ``γ = 0``), else the
+    planner's ``evaluate`` of its inputs, else NaN."""
+    value = getattr(plan, "information", None)
+    if value is None and callable(getattr(planner, "evaluate", None)):
+        value = planner.evaluate(x, theta, P, plan.u, t)[2]
+    return math.nan if value is None else float(value)
 
 
 def _record(
@@ -692,6 +727,9 @@ def _result(
     """Assemble the SimResult and its metrics."""
     nu, nm, nth = model.nu, len(model.measured), model.ntheta
     arrays = {k: np.asarray(v) for k, v in rec.items() if k != "status"}
+    for k in _HORIZON_ARRAYS:
+        if k in arrays and arrays[k].ndim != 3:  # no plan at all
+            arrays[k] = np.zeros((0, 0, 0))
     stats = np.asarray(ser.detector, dtype=float).reshape(-1, len(_DETECTOR_KEYS))
     arrays.update({k: stats[:, j].copy() for j, k in enumerate(_DETECTOR_KEYS)})
     result = SimResult(
@@ -759,6 +797,7 @@ def simulate(
     planner: str = "rti",
     progress: bool = False,
     faults: Sequence[Fault] = (),
+    keep_horizons: bool = False,
 ) -> SimResult:
     """Simulate the scenario's closed loop (the paper's Param-Plan).
 
@@ -779,6 +818,9 @@ def simulate(
         Show a progress bar.
     faults : sequence of fimrs.faults.Fault, optional
         Sensor, actuator and noise faults to inject (see :mod:`fimrs.faults`).
+    keep_horizons : bool
+        Also record every plan's planned inputs and predicted states
+        (``SimResult.horizon_u (K, N, nu)``, ``horizon_x (K, N+1, nx)``).
 
     Returns
     -------
@@ -806,4 +848,5 @@ def simulate(
         progress=progress,
         options={"info": info, "planner": planner, "faults": [repr(f) for f in faults]},
         faults=faults,
+        keep_horizons=keep_horizons,
     )
