@@ -45,13 +45,23 @@ OUTPUT_PATTERNS = (
     "report.md",
     "montecarlo.json",
     "runs.jsonl",
-    "parameters.png",
-    "tracking.png",
-    "gamma.png",
-    "trajectory.png",
-    "inputs-*.png",
-    "t1-*.png",
-    "t2-*.png",
+    *(
+        f"{stem}.{ext}"
+        for stem in (
+            "parameters",
+            "information",
+            "tracking",
+            "pose",
+            "trajectory",
+            "gamma",
+            "inputs",
+            "inputs-*",
+            "t1-*",
+            "t2-*",
+            "change-*",
+        )
+        for ext in ("png", "pdf", "svg")  # fimrs.plots.FORMATS
+    ),
     ".*.tmp",
     "runs/*.npz",
     "runs/*.json",
@@ -164,6 +174,16 @@ def _wall_time_line(walls: dict[str, float]) -> str:
     return "Wall time per run: " + ", ".join(f"{k} {v:.1f} s" for k, v in walls.items()) + "."
 
 
-def _figures_section(figs: list[str]) -> list[str]:
-    """A report's "Figures" section of markdown image links (none: no section)."""
-    return ["## Figures", ""] + [f"![{f[:-4]}]({f})" for f in figs] + [""] if figs else []
+def _figures_section(figs: list[str], captions: dict[str, str] | None = None) -> list[str]:
+    """A report's "Figures" section (none: no section): each file as an image (PNG, SVG)
+    or a link (PDF, which markdown viewers do not show inline), after its caption (by
+    file stem) if there is one."""
+    if not figs:
+        return []
+    lines = ["## Figures", ""]
+    for f in figs:
+        stem = Path(f).stem
+        if captions and stem in captions:
+            lines += [f"{captions[stem][0].upper()}{captions[stem][1:]}:", ""]
+        lines += [f"[{stem}]({f})" if f.endswith(".pdf") else f"![{stem}]({f})", ""]
+    return lines

@@ -5,6 +5,7 @@
     fimrs scenarios
     fimrs run paper-6dof [--no-info] [--no-update] [--seed N] [--planner rti|sqp] [--out DIR]
     fimrs compare paper-6dof [--out DIR]          # the paper's T1 and T2, report.md + figures
+    fimrs compare paper-6dof --format pdf         # figures as PDF (or svg; --dpi N for png)
     fimrs compare payload-grasp [--out DIR]       # grasps: detection, information, announced
     fimrs montecarlo paper-6dof --runs 20 [--jobs 2] [--out DIR]
 
@@ -32,6 +33,7 @@ from __future__ import annotations
 import argparse
 import contextlib
 import json
+import math
 import sys
 import time
 from collections.abc import Sequence
@@ -45,6 +47,7 @@ from fimrs._output import (  # re-exported: OUTPUT_PATTERNS, as before the split
     _plots,
     _write_text,
 )
+from fimrs._plotstyle import FORMATS
 from fimrs.campaign import CampaignInterrupted, RunError, _print_summary, montecarlo
 from fimrs.compare import (  # re-exported: RUNS and _warnings_section, as before the split
     COMPARE_FIGURES,  # noqa: F401
@@ -139,7 +142,7 @@ def _cmd_run(args: argparse.Namespace) -> int:
         r.save(d / "result")
         _write_text(d / "metrics.json", json.dumps(r.metrics, indent=2) + "\n")
         if not args.no_plots:
-            _plots().save_all(r, d)
+            _plots().save_all(r, d, fmt=args.format, dpi=args.dpi)
     print(f"wrote {d}/")
     return 0
 
@@ -150,11 +153,11 @@ def _cmd_compare(args: argparse.Namespace) -> int:
     results, walls = _compare_runs(
         sc, seed=args.seed, planner=args.planner, progress=not args.quiet
     )
-    figs = () if args.no_plots else figure_names(sc)
+    figs = () if args.no_plots else figure_names(sc, args.format)
     text = _compare_report(sc, results, walls, seed=args.seed, planner=args.planner, figs=figs)
     print(text, flush=True)
     with out.writing() as d:
-        _write_compare(d, results, text, not args.no_plots)
+        _write_compare(d, results, text, not args.no_plots, fmt=args.format, dpi=args.dpi)
     print(f"\nwrote {d}/report.md")
     return 0
 
@@ -229,6 +232,34 @@ def _common_args(p: argparse.ArgumentParser, *, flags: bool) -> None:
         )
 
 
+def _positive_dpi(text: str) -> float:
+    """``--dpi``: a positive number."""
+    try:
+        value = float(text)
+    except ValueError:
+        value = math.nan
+    if not (math.isfinite(value) and value > 0):
+        raise argparse.ArgumentTypeError(f"expected a positive number, got {text!r}")
+    return value
+
+
+def _figure_args(p: argparse.ArgumentParser) -> None:
+    """``--no-plots``, ``--format`` and ``--dpi`` of a command that writes figures."""
+    p.add_argument("--no-plots", action="store_true")
+    p.add_argument(
+        "--format",
+        choices=FORMATS,
+        default="png",
+        help="file format of the figures (default: png)",
+    )
+    p.add_argument(
+        "--dpi",
+        type=_positive_dpi,
+        default=150.0,
+        help="resolution of raster figures in dots per inch (default: 150)",
+    )
+
+
 def _parser() -> argparse.ArgumentParser:
     """The ``fimrs`` argument parser: one subcommand per ``_cmd_*`` function."""
     ap = argparse.ArgumentParser(
@@ -238,7 +269,7 @@ def _parser() -> argparse.ArgumentParser:
     sub.add_parser("scenarios", help="list the shipped scenarios").set_defaults(func=_cmd_scenarios)
     p = sub.add_parser("run", help="simulate one closed loop; write result, metrics, plots")
     _common_args(p, flags=True)
-    p.add_argument("--no-plots", action="store_true")
+    _figure_args(p)
     p.set_defaults(func=_cmd_run)
     p = sub.add_parser(
         "compare",
@@ -246,7 +277,7 @@ def _parser() -> argparse.ArgumentParser:
         "writes report.md",
     )
     _common_args(p, flags=False)
-    p.add_argument("--no-plots", action="store_true")
+    _figure_args(p)
     p.set_defaults(func=_cmd_compare)
     p = sub.add_parser("montecarlo", help="seeded runs in parallel; median and spread")
     _common_args(p, flags=True)

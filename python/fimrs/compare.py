@@ -24,7 +24,7 @@ from fimrs.change_report import change_report
 from fimrs.metrics import metrics_table
 from fimrs.scenario import Scenario
 
-__all__ = ["compare", "RUNS", "COMPARE_FIGURES", "figure_names"]
+__all__ = ["compare", "RUNS", "COMPARE_FIGURES", "CAPTIONS", "figure_names"]
 
 
 #: The four runs of ``compare``: label → (information weighting, model updating).
@@ -118,21 +118,44 @@ def _input_names(sc: Scenario) -> list[str]:
     return list(sc.build_model().input_names)
 
 
-#: The figures of ``compare``, in the order the report lists them.
+#: The figures of ``compare`` (as PNG, the default format), in the order the report lists
+#: them.
 COMPARE_FIGURES = (
     "t1-parameters.png",
+    "t1-information.png",
+    "t1-inputs.png",
+    "t1-pose.png",
     "t1-trajectory.png",
     "t2-tracking.png",
     "t2-parameters.png",
     "gamma.png",
-    "inputs-info.png",
-    "inputs-gamma0.png",
 )
 
+#: What each figure of the report shows, by file stem.
+CAPTIONS = {
+    "t1-parameters": "T1: parameter estimates with ±2σ bands against the truth, the learning "
+    "transient zoomed in on the left",
+    "t1-information": "T1: the unweighted information criterion of each plan and the σ of "
+    "each parameter over time",
+    "t1-inputs": "T1: the applied inputs of both runs; the highlighted torque is the one only "
+    "information weighting commands",
+    "t1-pose": "T1: position and attitude over time, per axis",
+    "t1-trajectory": "T1: the path (equal axes) with arrows along the body x axis, and a "
+    "planar robot's heading over time",
+    "t2-tracking": "T2: goal errors with the updating and the frozen model",
+    "t2-parameters": "T2: parameter estimates with the updating and the frozen model",
+    "gamma": "the information weight γ of every plan, all four runs",
+}
 
-def figure_names(sc: Scenario) -> tuple[str, ...]:
-    """The figures that ``compare`` writes for ``sc``."""
-    return changes.CHANGE_FIGURES if changes.has_grasps(sc) else COMPARE_FIGURES
+
+def figure_names(sc: Scenario, fmt: str = "png") -> tuple[str, ...]:
+    """The figure files that ``compare`` writes for ``sc`` in the format ``fmt``
+    (``"png"``, ``"pdf"`` or ``"svg"``)."""
+    from fimrs._plotstyle import check_format
+
+    fmt = check_format(fmt)
+    names = changes.CHANGE_FIGURES if changes.has_grasps(sc) else COMPARE_FIGURES
+    return tuple(f"{Path(n).stem}.{fmt}" for n in names)
 
 
 def _slug(label: str) -> str:
@@ -162,22 +185,25 @@ def _compare_runs(
 
 
 def _compare_figures(results: dict[str, Any]) -> dict[str, Any]:
-    """The figures of :func:`figure_names`, by file name, in that order."""
+    """The figures of :func:`figure_names`, by file stem, in that order."""
     if changes.has_grasps(next(iter(results.values())).scenario):
         return changes.change_figures(results)
     p = _plots()
     t1 = {k: results[k] for k in ("info, updating", "γ=0, updating")}
     t2 = {k: results[k] for k in ("info, updating", "info, frozen")}
+    # the torque the information term excites: about z, the last input of both models
+    weak = _input_names(next(iter(results.values())).scenario)[-1:]
     figs = {
-        "t1-parameters.png": p.plot_parameters(t1),
-        "t1-trajectory.png": p.plot_trajectory(t1),
-        "t2-tracking.png": p.plot_tracking(t2),
-        "t2-parameters.png": p.plot_parameters(t2),
-        "gamma.png": p.plot_gamma(results),
-        "inputs-info.png": p.plot_inputs(results["info, updating"]),
-        "inputs-gamma0.png": p.plot_inputs(results["γ=0, updating"]),
+        "t1-parameters": p.plot_parameters(t1),
+        "t1-information": p.plot_information(t1),
+        "t1-inputs": p.plot_inputs(t1, highlight=weak),
+        "t1-pose": p.plot_pose(t1),
+        "t1-trajectory": p.plot_trajectory(t1),
+        "t2-tracking": p.plot_tracking(t2),
+        "t2-parameters": p.plot_parameters(t2),
+        "gamma": p.plot_gamma(results),
     }
-    return {name: figs[name] for name in COMPARE_FIGURES}
+    return {Path(name).stem: figs[Path(name).stem] for name in COMPARE_FIGURES}
 
 
 def _compare_report(
@@ -223,7 +249,7 @@ def _compare_report(
         "",
         *_warnings_section(metrics),
     ]
-    return "\n".join(lines + _figures_section(list(figs)))
+    return "\n".join(lines + _figures_section(list(figs), CAPTIONS))
 
 
 def _warnings_section(metrics: dict[str, dict[str, Any]]) -> list[str]:
@@ -232,14 +258,22 @@ def _warnings_section(metrics: dict[str, dict[str, Any]]) -> list[str]:
     return ["## Warnings", "", *items, ""] if items else []
 
 
-def _write_compare(out: Path, results: dict[str, Any], text: str, plots: bool) -> None:
-    """Write the runs, the figures, ``report.md`` and ``metrics.json`` into ``out``."""
+def _write_compare(
+    out: Path,
+    results: dict[str, Any],
+    text: str,
+    plots: bool,
+    *,
+    fmt: str = "png",
+    dpi: float | None = 150,
+) -> None:
+    """Write the runs, the figures (as ``fmt`` at ``dpi``), ``report.md`` and
+    ``metrics.json`` into ``out``."""
     out.mkdir(parents=True, exist_ok=True)
     for label, r in results.items():
         r.save(out / "runs" / _slug(label))
     if plots:
-        for name, fig in _compare_figures(results).items():
-            fig.savefig(out / name, dpi=72)
+        _plots().save_figures(_compare_figures(results), out, fmt=fmt, dpi=dpi)
     metrics = {k: r.metrics for k, r in results.items()}
     _write_text(out / "metrics.json", json.dumps(metrics, indent=2) + "\n")
     _write_text(out / "report.md", text)
@@ -253,6 +287,8 @@ def compare(
     planner: str = "rti",
     progress: bool = True,
     plots: bool = True,
+    fmt: str = "png",
+    dpi: float | None = 150,
 ) -> str:
     """Run the paper's T1 (information vs γ = 0, both updating) and T2 (updating vs frozen
     model, both with information) and write ``out/report.md``; returns the report text.
@@ -276,14 +312,21 @@ def compare(
         Show a progress bar per run.
     plots : bool
         Also write the figures.
+    fmt : {"png", "pdf", "svg"}
+        The figures' file format (the report links these files).
+    dpi : float, optional
+        Resolution of raster output.
 
     Returns
     -------
     str
         The text of ``report.md``.
     """
+    from fimrs._plotstyle import check_dpi
+
+    figs = figure_names(sc, fmt) if plots else ()  # bad format or dpi: before the runs
+    check_dpi(dpi)
     results, walls = _compare_runs(sc, seed=seed, planner=planner, progress=progress)
-    figs = figure_names(sc) if plots else ()
     text = _compare_report(sc, results, walls, seed=seed, planner=planner, figs=figs)
-    _write_compare(Path(out), results, text, plots)
+    _write_compare(Path(out), results, text, plots, fmt=fmt, dpi=dpi)
     return text

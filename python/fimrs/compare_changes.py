@@ -39,7 +39,7 @@ CHANGE_RUNS = {
     "announced": RunSpec(detect=False, info=True, announced=True),
 }
 
-#: The figures, in the order the report lists them.
+#: The figures (as PNG, the default format), in the order the report lists them.
 CHANGE_FIGURES = ("change-parameters.png", "change-detector.png", "change-tracking.png")
 
 
@@ -99,7 +99,7 @@ def _zoom(sc: Scenario, changes: list[float]) -> tuple[float, float]:
 
 
 def change_figures(results: dict[str, Any]) -> dict[str, Any]:
-    """The figures of :data:`CHANGE_FIGURES`, by file name."""
+    """The figures of :data:`CHANGE_FIGURES`, by file stem."""
     from fimrs import change_plots as cp
 
     sc = next(iter(results.values())).scenario
@@ -109,7 +109,7 @@ def change_figures(results: dict[str, Any]) -> dict[str, Any]:
     cp.mark_times(tracking.axes, changes)
     detecting = {k: r for k, r in results.items() if CHANGE_RUNS[k].detect}
     return {
-        "change-parameters.png": cp.plot_parameters_window(results, t0, t1, changes),
-        "change-detector.png": cp.plot_detector(detecting, changes),
-        "change-tracking.png": tracking,
+        "change-parameters": cp.plot_parameters_window(results, t0, t1, changes),
+        "change-detector": cp.plot_detector(detecting, changes),
+        "change-tracking": tracking,
     }
