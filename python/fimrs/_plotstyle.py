@@ -10,6 +10,7 @@ comparison) take the next colours of a colour-blind-safe palette.
 
 from __future__ import annotations
 
+import math
 from collections.abc import Iterable, Mapping, Sequence
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
@@ -34,6 +35,8 @@ __all__ = [
     "given_axes",
     "root_figure",
     "finish",
+    "log_labels",
+    "band_handle",
     "param_unit",
     "save_figures",
 ]
@@ -104,7 +107,7 @@ def run_styles(rs: Mapping[str, Any]) -> dict[str, dict[str, Any]]:
         used.add((style["color"], style["ls"]))
         # later runs a little wider, so that a run hidden under an identical first one
         # still shows as its outline
-        styles[label] = {**style, "lw": min(1.4 + 0.6 * i, 2.6), "zorder": 2.5 - 0.01 * i}
+        styles[label] = {**style, "lw": min(1.4 + 0.5 * i, 2.4), "zorder": 2.5 - 0.01 * i}
     return styles
 
 
@@ -184,7 +187,7 @@ def finish(
             labels.append(lab)
     if owned:
         if handles:
-            n = ncols or min(len(handles), 5)
+            n = ncols or _legend_columns(fig, labels)
             fig.legend(handles, labels, loc="outside upper center", ncols=n, frameon=False)
         if title:
             fig.suptitle(title)
@@ -194,6 +197,39 @@ def finish(
         if title:
             axes[0].set_title(title)
     return fig
+
+
+def _legend_columns(fig: Figure, labels: Sequence[str]) -> int:
+    """As many legend columns as fit the figure's width (about 0.065 in per character at
+    the default font, plus the handle)."""
+    per_entry = 0.6 + 0.065 * max(len(lab) for lab in labels)
+    return max(1, min(len(labels), int(fig.get_figwidth() // per_entry)))
+
+
+def log_labels(ax: Axes) -> None:
+    """Readable tick labels on a log-scaled y axis, chosen when drawn: over three decades
+    or more the decades (``10^k``); over fewer, plain numbers, with the 2 and 5 multiples
+    too below two decades and every minor tick below one (never a crowd of ``a×10^b``)."""
+    from matplotlib.ticker import FuncFormatter, LogFormatterSciNotation
+
+    if ax.get_yscale() != "log":
+        return
+    sci = LogFormatterSciNotation()
+    sci.set_axis(ax.yaxis)
+
+    def decades() -> float:
+        lo, hi = ax.get_ylim()
+        return math.log10(hi / lo) if 0 < lo < hi else math.inf
+
+    def major(value: float, pos: int | None) -> str:
+        return f"{value:g}" if decades() < 3 else sci(value, pos)
+
+    def minor(value: float, _pos: int | None) -> str:
+        span, lead = decades(), round(value / 10 ** math.floor(math.log10(value) + 1e-9))
+        return f"{value:g}" if span < 1 or (span < 2 and lead in (2, 5)) else ""
+
+    ax.yaxis.set_major_formatter(FuncFormatter(major))
+    ax.yaxis.set_minor_formatter(FuncFormatter(minor))
 
 
 def band_handle(color: str = "0.5", alpha: float = 0.25) -> Any:

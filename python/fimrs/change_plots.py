@@ -16,6 +16,7 @@ from fimrs._plotstyle import (
     band_handle,
     finish,
     given_axes,
+    log_labels,
     new_figure,
     param_unit,
     root_figure,
@@ -34,7 +35,7 @@ def mark_times(axes: Any, times: Sequence[float], label: str = "change") -> None
     """Vertical dotted lines at ``times`` on every axis of ``axes`` (labelled once)."""
     for ax in np.ravel(axes):
         for i, tc in enumerate(times):
-            ax.axvline(tc, color="k", ls=":", lw=1, label=label if i == 0 else None)
+            ax.axvline(tc, color="0.35", ls="-.", lw=1, label=label if i == 0 else None)
 
 
 def _window_panel(
@@ -126,6 +127,7 @@ def _detector_panel(ax: Axes, results: Mapping[str, Any], styles: dict, stat: st
         )
     ax.axhline(1.0, color="#D55E00", lw=1, label="threshold")
     ax.grid(alpha=0.3, which="major")
+    log_labels(ax)
 
 
 def plot_detector(

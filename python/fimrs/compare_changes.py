@@ -16,6 +16,7 @@ from dataclasses import dataclass
 from typing import Any
 
 from fimrs._output import _plots
+from fimrs._plotstyle import finish
 from fimrs.events import GraspEvent
 from fimrs.scenario import DetectorSpec, Scenario
 
@@ -107,6 +108,9 @@ def change_figures(results: dict[str, Any]) -> dict[str, Any]:
     t0, t1 = _zoom(sc, changes)
     tracking = _plots().plot_tracking(results)
     cp.mark_times(tracking.axes, changes)
+    for legend in tracking.legends:  # again, with the changes
+        legend.remove()
+    finish(tracking, tracking.axes, owned=True, title=None)
     detecting = {k: r for k, r in results.items() if CHANGE_RUNS[k].detect}
     return {
         "change-parameters": cp.plot_parameters_window(results, t0, t1, changes),

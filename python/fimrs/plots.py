@@ -32,6 +32,7 @@ from fimrs._plotstyle import (
     check_format,
     finish,
     given_axes,
+    log_labels,
     new_figure,
     param_unit,
     root_figure,
@@ -137,14 +138,6 @@ def _xlabel_bottom(axes: Sequence[Axes], label: str = "t [s]") -> None:
             lowest[col] = a
     for a in lowest.values() or axes[-1:]:
         a.set_xlabel(label)
-
-
-def _major_log_labels(ax: Axes) -> None:
-    """Only the decades labelled on a log-scaled y axis (no crowded minor labels)."""
-    from matplotlib.ticker import NullFormatter
-
-    if ax.get_yscale() == "log":
-        ax.yaxis.set_minor_formatter(NullFormatter())
 
 
 def _nice(x: float) -> float:
@@ -312,7 +305,7 @@ def plot_tracking(results: Any, *, ax: Any = None, title: str | None = None) -> 
     for a, lab in zip(axes, ("error norm ‖e‖₂", "position [m]", "attitude [deg]"), strict=True):
         a.set_ylabel(lab)
         a.grid(alpha=0.3, which="major")
-        _major_log_labels(a)
+        log_labels(a)
     _xlabel_bottom(axes)
     return finish(fig, axes, owned=owned, title=title)
 
@@ -416,7 +409,7 @@ def plot_information(results: Any, *, ax: Any = None, title: str | None = None) 
     if positive:
         axes[0].set_yscale("log")
     for a in axes:
-        _major_log_labels(a)
+        log_labels(a)
     axes[0].set_ylabel(_criterion_label(first.scenario))
     for j, name in enumerate(names):
         axes[j + 1].set_ylabel(f"σ {name} [{param_unit(name)}]")
@@ -880,7 +873,8 @@ def _groups(cols: Mapping[str, list[Any]], by: str | None) -> list[tuple[Any, np
 
 
 def _distribution_panel(ax: Axes, data: np.ndarray, groups: list[tuple[Any, np.ndarray]]) -> None:
-    """Box plots per group with every run as a jittered point; NaNs counted in the ticks."""
+    """Box plots per group with every run as a jittered point (log scale for positive
+    values spanning more than two decades); NaNs counted in the ticks."""
     rng = np.random.default_rng(0)
     colors = _group_colors([g for g, _ in groups])
     series, ticks = [], []
@@ -891,8 +885,12 @@ def _distribution_panel(ax: Axes, data: np.ndarray, groups: list[tuple[Any, np.n
         nan = int(np.sum(~np.isfinite(v)))
         ticks.append(f"{g}\nn={ok.size}" + (f", {nan} NaN" if nan else ""))
         x = len(series) + 0.08 * rng.standard_normal(ok.size)
-        ax.plot(x, ok, "o", ms=3.5, color=c, alpha=0.7, mec="none")
+        ax.plot(x, ok, "o", ms=3.5, color=c, alpha=0.75, mec="none", zorder=3)
     box = ax.boxplot(series, widths=0.5, showfliers=False, patch_artist=True)
+    finite = np.concatenate(series)
+    if finite.size and finite.min() > 0 and finite.max() > 100 * finite.min():
+        ax.set_yscale("log")  # positive values over orders of magnitude (final errors)
+        log_labels(ax)
     for patch, c in zip(box["boxes"], colors, strict=True):
         patch.set(facecolor=c, alpha=0.25, edgecolor=c)
     for med in box["medians"]:
