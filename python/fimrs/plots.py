@@ -968,7 +968,9 @@ def plot_distributions(
 
 
 def _slug(label: str) -> str:
-    return re.sub(r"[^A-Za-z0-9]+", "-", label.replace("γ=0", "gamma0")).strip("-")
+    """A run label as part of a file name: ``"γ = 0, frozen"`` → ``"gamma0-frozen"``."""
+    text = re.sub(r"γ\s*=\s*0", "gamma0", label).replace("γ", "gamma").replace("θ", "theta")
+    return re.sub(r"[^A-Za-z0-9]+", "-", text).strip("-") or "run"
 
 
 def figures(results: Any) -> dict[str, Figure]:

@@ -201,6 +201,13 @@ def _cheap_figures(monkeypatch: pytest.MonkeyPatch) -> None:
     monkeypatch.setattr(plots, "figures", lambda results: {"parameters": Figure((1, 1))})
 
 
+def test_run_labels_as_file_names() -> None:
+    assert plots._slug("γ = 0, frozen") == "gamma0-frozen"
+    assert plots._slug("γ=0, updating") == "gamma0-updating"
+    assert plots._slug("constant θ") == "constant-theta" and plots._slug("γ") == "gamma"
+    assert plots._slug("!!") == "run"
+
+
 def test_bad_format_and_dpi_name_what_is_allowed(three: dict[str, SimResult], tmp_path: Path):
     with pytest.raises(fimrs.FimrsError, match="png, pdf, svg"):
         plots.save_all(three, tmp_path, fmt="jpg")
