@@ -355,11 +355,13 @@ def _criterion_label(sc: Any) -> str:
 
 def _information(r: SimResult) -> np.ndarray:
     """The unweighted criterion per plan; from ``info_cost / γ`` for a result saved before
-    it was recorded (NaN where γ = 0)."""
+    it was recorded (NaN where γ = 0); NaN where it is not finite."""
     if len(r.information) == len(r.t_plan):
-        return np.asarray(r.information, dtype=float)
-    with np.errstate(divide="ignore", invalid="ignore"):
-        return np.where(r.gamma > 0, r.info_cost / r.gamma, np.nan)
+        crit = np.asarray(r.information, dtype=float)
+    else:
+        with np.errstate(divide="ignore", invalid="ignore"):
+            crit = np.where(r.gamma > 0, r.info_cost / r.gamma, np.nan)
+    return np.where(np.isfinite(crit), crit, np.nan)  # a failed plan's inf: a gap
 
 
 def _information_layout(n: int) -> Any:
@@ -974,9 +976,19 @@ def _slug(label: str) -> str:
 
 
 def figures(results: Any) -> dict[str, Figure]:
-    """The standard figures of one or more runs, by file stem: ``parameters``,
-    ``information``, ``tracking``, ``pose``, ``trajectory``, ``gamma``, ``inputs`` (several
-    runs overlaid) and ``inputs-<run>`` for each run."""
+    """The standard figures of one or more runs.
+
+    Parameters
+    ----------
+    results : SimResult or mapping of str to SimResult
+
+    Returns
+    -------
+    dict of str to Figure
+        By file stem: ``parameters``, ``information``, ``tracking``, ``pose``,
+        ``trajectory``, ``gamma``, ``inputs`` (several runs overlaid) and ``inputs-<run>``
+        for each run.
+    """
     rs = _as_mapping(results)
     figs: dict[str, Figure] = {
         "parameters": plot_parameters(rs),
