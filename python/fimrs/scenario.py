@@ -43,6 +43,7 @@ from fimrs._core import FimrsError
 from fimrs.events import EVENT_KINDS, Event, GoalEvent, GraspEvent, ThrusterFaultEvent
 from fimrs.models import MODEL_KINDS, ModelDescription
 from fimrs.plant import is_rigid_body
+from fimrs.scenario_schema import section_keys
 
 if sys.version_info >= (3, 11):
     import tomllib
@@ -58,6 +59,7 @@ __all__ = [
     "EstimatorSpec",
     "GammaSpec",
     "PlannerSpec",
+    "KeepOutSpec",
     "PlantSpec",
     "PLANT_KINDS",
     "DetectorSpec",
@@ -67,6 +69,7 @@ __all__ = [
     "load_scenario",
     "list_scenarios",
     "scenario_path",
+    "scenario_file",
     "nonphysical_theta",
     "NOISE_STD_BOUNDS",
 ]
@@ -99,7 +102,15 @@ def _err(where: str, key: str, msg: str) -> ScenarioError:
     return ScenarioError(f"[{where}].{key}: {msg}" if where else f"{key}: {msg}")
 
 
-def _take(section: Mapping[str, Any], where: str, allowed: Sequence[str]) -> dict[str, Any]:
+def _take(
+    section: Mapping[str, Any], where: str, table: str, only: Sequence[str] | None = None
+) -> dict[str, Any]:
+    """The table ``section`` (``where`` in messages) as a dict, checked for unknown keys.
+
+    The keys allowed are those that :data:`fimrs.scenario_schema.SCHEMA` documents for
+    ``table``, or the subset ``only`` of them (the keys that apply to this model or event).
+    """
+    allowed = _allowed(table, only)
     if not isinstance(section, Mapping):
         raise ScenarioError(f"[{where}]: expected a table, got {type(section).__name__}")
     unknown = [k for k in section if k not in allowed]
@@ -108,6 +119,17 @@ def _take(section: Mapping[str, Any], where: str, allowed: Sequence[str]) -> dic
             f"[{where}]: unknown key {unknown[0]!r} (allowed: {', '.join(allowed)})"
         )
     return dict(section)
+
+
+def _allowed(table: str, only: Sequence[str] | None) -> tuple[str, ...]:
+    """The documented keys of ``table`` (the subset ``only`` of them, if given)."""
+    documented = section_keys(table)
+    if only is None:
+        return documented
+    undocumented = [k for k in only if k not in documented]
+    if undocumented:  # a validator that accepts a key the reference does not describe
+        raise RuntimeError(f"[{table}] accepts undocumented keys {undocumented}")
+    return tuple(only)
 
 
 def _number(
@@ -220,6 +242,8 @@ def _vector(
 NOISE_STD_BOUNDS = (1e-12, 1e6)
 #: The planner's information criteria (``fimrs.info_cost`` accepts either case).
 CRITERIA = ("A", "D", "E")
+#: The UKF's default innovation gate (``fimrs.UKF(gate=...)``).
+DEFAULT_GATE = 0.9999
 
 
 def nonphysical_theta(model: ModelDescription, theta: Sequence[float]) -> str | None:
@@ -486,10 +510,16 @@ class TruthSpec:
         positive definite with eigenvalues satisfying them).
     dt : float
         Fine RK4 step of the truth simulation (s); must divide the measurement interval.
+    velocity_noise_std, angular_velocity_noise_std : float or None
+        The noise σ of the simulated sensor's linear (m/s) and angular (rad/s) velocities;
+        None: the estimator's (``[estimator].velocity_noise_std``, ...), so that the
+        filter's noise model is right.
     """
 
     theta: tuple[float, ...]
     dt: float = 0.01
+    velocity_noise_std: float | None = None
+    angular_velocity_noise_std: float | None = None
 
 
 @dataclass(frozen=True)
@@ -602,6 +632,12 @@ class EstimatorSpec:
     detector : DetectorSpec or None
         The change detector (``[estimator.detector]``), or None for a UKF that assumes
         constant parameters.
+    gate : float or None
+        The UKF's innovation gate, a probability (None: every measurement is used).
+    reacquire : int or None
+        Consecutive gated measurements after which the UKF re-acquires (None: never).
+    nis_window : int
+        Window of the UKF's consistency monitor (measurements).
     """
 
     rate_hz: float
@@ -616,6 +652,9 @@ class EstimatorSpec:
     kappa: float | None = None
     substeps: int = 1
     detector: DetectorSpec | None = None
+    gate: float | None = DEFAULT_GATE
+    reacquire: int | None = 10
+    nis_window: int = 100
 
 
 @dataclass(frozen=True)
@@ -705,9 +744,19 @@ class ClaimsSpec:
         At most this many false alarms in each run with a detector.
     nees : float or None
         With detection and information weighting, the parameters' mean NEES per parameter
-        over the run at most this (1 for a consistent estimator).
+        outside the changes' windows at most this (1 for a consistent estimator).
+    weak_parameter : str or None
+        The comparison without grasps: the parameter that the goal alone barely excites
+        (None: the one with the largest relative σ at the end of the γ = 0 run).
+    weak_error_pct : float
+        With information weighting, that parameter's final error at most this (%).
+    weak_sigma_ratio : float
+        Its final σ with γ = 0 at least this many times its σ with information.
     """
 
+    weak_parameter: str | None = None
+    weak_error_pct: float = 2.0
+    weak_sigma_ratio: float = 5.0
     detection_delay: float | None = None
     recovery_time: float | None = None
     false_alarms: int | None = None
@@ -739,6 +788,22 @@ class GammaSpec:
 
 
 @dataclass(frozen=True)
+class KeepOutSpec:
+    """A keep-out sphere of the planner (a disc for a planar model).
+
+    Attributes
+    ----------
+    center : tuple of float
+        Its centre, one number per position state (m).
+    radius : float
+        Its radius (m).
+    """
+
+    center: tuple[float, ...]
+    radius: float
+
+
+@dataclass(frozen=True)
 class PlannerSpec:
     """The NMPC (see ``fimrs.NMPC``).
 
@@ -762,10 +827,17 @@ class PlannerSpec:
         scales it by those (a parameter's typical size, for one that may be near zero).
     info_mask : tuple of bool or None
         Only these parameters enter the information term (at least one).
+    keep_out : tuple of KeepOutSpec
+        Spheres on the position states that the planned nodes stay outside.
     max_iter : int or None
         SQP iteration cap (None: the planner's default).
     tol : float or None
         SQP tolerance (None: the planner's default).
+    time_limit : float or None
+        Wall-time budget of one solve (s; None: none).
+    excitation : float
+        Amplitude of the planner's excitation probe, as a fraction of the half input range
+        (0: off).
     substeps : int
         RK4 substeps per planning interval.
     """
@@ -782,8 +854,11 @@ class PlannerSpec:
     accumulate: str = "sum"
     info_scale: str | tuple[float, ...] = "nominal"
     info_mask: tuple[bool, ...] | None = None
+    keep_out: tuple[KeepOutSpec, ...] = ()
     max_iter: int | None = None
     tol: float | None = None
+    time_limit: float | None = None
+    excitation: float = 0.1
     substeps: int = 1
 
 
@@ -859,6 +934,18 @@ class Scenario:
         return np.diag(np.square(s))
 
     @property
+    def truth_Sigma(self) -> np.ndarray:
+        """Noise covariance of the simulated sensor (``[truth]``'s noise σ where given,
+        else the estimator's: then equal to :attr:`Sigma`)."""
+        tr, e = self.truth, self.estimator
+        lin = e.velocity_noise_std if tr.velocity_noise_std is None else tr.velocity_noise_std
+        ang = tr.angular_velocity_noise_std
+        ang = e.angular_velocity_noise_std if ang is None else ang
+        m = self.model.describe()
+        nl, na = len(models.linear_velocities(m)), len(models.angular_velocities(m))
+        return np.diag(np.square([lin] * nl + [ang] * na))
+
+    @property
     def P_theta0(self) -> np.ndarray:
         """Prior covariance of the initial guess."""
         return np.diag(np.square(self.estimator.theta_std0))
@@ -879,6 +966,9 @@ class Scenario:
         for k in [k for k in d["model"] if k != "kind"]:
             if k not in keys:
                 d["model"].pop(k)
+        for k in ("gate", "reacquire"):  # None (off) is written as false
+            if getattr(self.estimator, k) is None:
+                d["estimator"][k] = False
         return d
 
     @classmethod
@@ -909,23 +999,6 @@ class Scenario:
 
 # --------------------------------------------------------------------------- parsing
 
-_TOP = (
-    "name",
-    "description",
-    "t_final",
-    "model",
-    "truth",
-    "start",
-    "goal",
-    "goal_region",
-    "estimator",
-    "planner",
-    "plant",
-    "events",
-    "metrics",
-    "claims",
-)
-
 
 def _state_keys(model: ModelDescription) -> tuple[str, ...]:
     """The keys of a ``[start]``/``[goal]`` table for ``model``, besides ``state``."""
@@ -952,8 +1025,12 @@ def _parse_plain_state(d: Mapping[str, Any], where: str, model: ModelDescription
     return StateSpec(state=v)
 
 
-def _parse_state(d: Mapping[str, Any], where: str, model: ModelDescription) -> StateSpec:
-    d = _take(d, where, (*_state_keys(model), "state"))
+def _parse_state(
+    d: Mapping[str, Any], where: str, model: ModelDescription, table: str | None = None
+) -> StateSpec:
+    """A state table: ``[start]``, ``[goal]`` or a goal event (``table``: its schema name,
+    default ``where``)."""
+    d = _take(d, where, table or where, (*_state_keys(model), "state"))
     if "state" in d:
         return _parse_plain_state(d, where, model)
     nl = len(models.linear_velocities(model))
@@ -975,7 +1052,7 @@ def _parse_state(d: Mapping[str, Any], where: str, model: ModelDescription) -> S
 
 def _parse_model(d: Mapping[str, Any], base: Path | None) -> ModelSpec:
     """``[model]``: a built-in ``kind`` (with its options) or a Python file's factory."""
-    m = _take(d, "model", ("kind", *_BUILTIN_OPTIONS, *_PYTHON_KEYS))
+    m = _take(d, "model", "model")
     kind = _string(m, "model", "kind", None, (*MODEL_KINDS, PYTHON_KIND))
     if kind in MODEL_KINDS:
         extra = [k for k in _PYTHON_KEYS if k in m]
@@ -1011,33 +1088,57 @@ def _parse_model(d: Mapping[str, Any], base: Path | None) -> ModelSpec:
 
 
 def _parse(data: Mapping[str, Any], name: str | None, base: Path | None = None) -> Scenario:
-    top = _take(data, "scenario", _TOP)
-    sname = _string(top, "", "name", name or "unnamed")
-    description = _string(top, "", "description", "")
+    top = _take(data, "scenario", "")
     t_final = _number(top, "", "t_final", positive=True)
-
     model = _parse_model(top.get("model", {}), base)
     desc = model.describe()
-    nth, nu, ne = model.ntheta, model.nu, model.nerror
-
-    tr = _take(top.get("truth", {}), "truth", ("theta", "dt"))
-    truth = TruthSpec(
-        theta=_theta(tr, "truth", "theta", desc),
-        dt=_number(tr, "truth", "dt", 0.01, positive=True),
-    )
-
     if "start" not in top:
         raise ScenarioError("[start]: missing required table")
     start = _parse_state(top["start"], "start", desc)
     goal_default: dict[str, Any] = {"position": [0.0] * len(desc.positions)}
     goal = _parse_state(top.get("goal", goal_default), "goal", desc)
-
-    g = _take(
-        top.get("goal_region", {}),
-        "goal_region",
-        ("position_tol", "attitude_tol_deg", "velocity_tol", "angular_velocity_tol", "stop"),
+    truth = _parse_truth(top.get("truth", {}), desc)
+    estimator = _parse_estimator(top.get("estimator", {}), desc)
+    planner = _parse_planner(top.get("planner", {}), model)
+    _check_rates(t_final, truth, estimator, planner)
+    events = _parse_events(top.get("events", []), t_final, desc)
+    _check_keep_out(planner.keep_out, desc, start, goal, events)
+    return Scenario(
+        name=_string(top, "", "name", name or "unnamed"),
+        description=_string(top, "", "description", ""),
+        t_final=t_final,
+        model=model,
+        truth=truth,
+        start=start,
+        goal=goal,
+        goal_region=_parse_goal_region(top.get("goal_region", {})),
+        estimator=estimator,
+        planner=planner,
+        plant=_parse_plant(top.get("plant", {}), desc),
+        events=events,
+        metrics=_parse_tolerances(top.get("metrics", {})),
+        claims=_parse_claims(top.get("claims", {}), desc),
     )
-    goal_region = GoalRegion(
+
+
+def _parse_truth(d: Any, model: ModelDescription) -> TruthSpec:
+    """``[truth]``: the true parameters, the simulation step and the sensor's noise."""
+    tr = _take(d, "truth", "truth")
+    noise = {
+        k: _noise_std(tr, "truth", k) if k in tr else None
+        for k in ("velocity_noise_std", "angular_velocity_noise_std")
+    }
+    return TruthSpec(
+        theta=_theta(tr, "truth", "theta", model),
+        dt=_number(tr, "truth", "dt", 0.01, positive=True),
+        **noise,
+    )
+
+
+def _parse_goal_region(d: Any) -> GoalRegion:
+    """``[goal_region]``: the error bounds of the goal region, and whether to stop there."""
+    g = _take(d, "goal_region", "goal_region")
+    return GoalRegion(
         position_tol=_number(g, "goal_region", "position_tol", 1e-3, positive=True),
         attitude_tol_deg=_number(g, "goal_region", "attitude_tol_deg", 0.1, positive=True),
         velocity_tol=_optional_number(g, "goal_region", "velocity_tol", positive=True),
@@ -1047,70 +1148,70 @@ def _parse(data: Mapping[str, Any], name: str | None, base: Path | None = None) 
         stop=_bool(g, "goal_region", "stop", True),
     )
 
-    e = _take(
-        top.get("estimator", {}),
-        "estimator",
-        (
-            "rate_hz",
-            "theta0",
-            "theta_std0",
-            "velocity_noise_std",
-            "angular_velocity_noise_std",
-            "velocity_process_fraction",
-            "param_process_std",
-            "alpha",
-            "beta",
-            "kappa",
-            "substeps",
-            "detector",
-        ),
-    )
-    rate_hz = _number(e, "estimator", "rate_hz", positive=True)
-    estimator = EstimatorSpec(
+
+def _parse_estimator(d: Any, model: ModelDescription) -> EstimatorSpec:
+    """``[estimator]``: the UKF, its prior and sensor model, its gate and its detector."""
+    e = _take(d, "estimator", "estimator")
+    where = "estimator"
+    rate_hz = _number(e, where, "rate_hz", positive=True)
+    return EstimatorSpec(
         rate_hz=rate_hz,
-        theta0=_theta(e, "estimator", "theta0", desc),
-        theta_std0=_std_vector(e, "estimator", "theta_std0", nth),
-        velocity_noise_std=_noise_std(e, "estimator", "velocity_noise_std"),
-        angular_velocity_noise_std=_noise_std(e, "estimator", "angular_velocity_noise_std"),
+        theta0=_theta(e, where, "theta0", model),
+        theta_std0=_std_vector(e, where, "theta_std0", model.ntheta),
+        velocity_noise_std=_noise_std(e, where, "velocity_noise_std"),
+        angular_velocity_noise_std=_noise_std(e, where, "angular_velocity_noise_std"),
         velocity_process_fraction=_number(
-            e, "estimator", "velocity_process_fraction", 1e-2, nonnegative=True
+            e, where, "velocity_process_fraction", 1e-2, nonnegative=True
         ),
-        param_process_std=_number(e, "estimator", "param_process_std", 1e-5, nonnegative=True),
-        alpha=_optional_number(e, "estimator", "alpha", positive=True),
-        beta=_optional_number(e, "estimator", "beta"),
-        kappa=_optional_number(e, "estimator", "kappa"),
-        substeps=_integer(e, "estimator", "substeps", 1),
+        param_process_std=_number(e, where, "param_process_std", 1e-5, nonnegative=True),
+        alpha=_optional_number(e, where, "alpha", positive=True),
+        beta=_optional_number(e, where, "beta"),
+        kappa=_optional_number(e, where, "kappa"),
+        substeps=_integer(e, where, "substeps", 1),
         detector=_parse_detector(e["detector"], rate_hz) if "detector" in e else None,
+        gate=_gate(e, where, "gate"),
+        reacquire=_count_or_false(e, where, "reacquire", 10),
+        nis_window=_integer(e, where, "nis_window", 100),
     )
 
-    p = _take(
-        top.get("planner", {}),
-        "planner",
-        (
-            "dt",
-            "horizon",
-            "Q",
-            "R",
-            "Q_terminal",
-            "u_min",
-            "u_max",
-            "gamma",
-            "criterion",
-            "accumulate",
-            "info_scale",
-            "info_mask",
-            "max_iter",
-            "tol",
-            "substeps",
-        ),
+
+def _gate(d: Mapping[str, Any], where: str, key: str) -> float | None:
+    """The innovation gate: a probability in (0, 1), or ``false`` (None: no gate)."""
+    v = d.get(key, DEFAULT_GATE)
+    if v is False:
+        return None
+    if isinstance(v, bool) or not isinstance(v, int | float) or not 0.0 < v < 1.0:
+        raise _err(where, key, f"expected a probability in (0, 1), or false, got {v!r}")
+    return float(v)
+
+
+def _count_or_false(d: Mapping[str, Any], where: str, key: str, default: int) -> int | None:
+    """An integer >= 1, or ``false`` (None)."""
+    v = d.get(key, default)
+    if v is False:
+        return None
+    if isinstance(v, bool) or not isinstance(v, int) or v < 1:
+        raise _err(where, key, f"expected an integer >= 1, or false, got {v!r}")
+    return int(v)
+
+
+def _parse_gamma(d: Any) -> GammaSpec:
+    """``[planner.gamma]``: the information weight's schedule."""
+    where = "planner.gamma"
+    gd = _take(d, where, where)
+    return GammaSpec(
+        kind=_string(gd, where, "kind", "paper", GAMMA_KINDS),
+        tau=_number(gd, where, "tau", 20.0, positive=True),
+        value=_number(gd, where, "value", 1.0, nonnegative=True),
+        scale=_number(gd, where, "scale", 1.0, nonnegative=True),
     )
-    gd = _take(p.get("gamma", {}), "planner.gamma", ("kind", "tau", "value", "scale"))
-    gamma = GammaSpec(
-        kind=_string(gd, "planner.gamma", "kind", "paper", GAMMA_KINDS),
-        tau=_number(gd, "planner.gamma", "tau", 20.0, positive=True),
-        value=_number(gd, "planner.gamma", "value", 1.0, nonnegative=True),
-        scale=_number(gd, "planner.gamma", "scale", 1.0, nonnegative=True),
-    )
+
+
+def _parse_planner(d: Any, model: ModelSpec) -> PlannerSpec:
+    """``[planner]``: horizon, weights, bounds, information term and solver settings."""
+    p = _take(d, "planner", "planner")
+    nth, nu, ne = model.ntheta, model.nu, model.nerror
+    npos = len(model.describe().positions)
     planner = PlannerSpec(
         dt=_number(p, "planner", "dt", positive=True),
         horizon=_integer(p, "planner", "horizon", None),
@@ -1121,43 +1222,85 @@ def _parse(data: Mapping[str, Any], name: str | None, base: Path | None = None) 
         ),
         u_min=_vector(p, "planner", "u_min", nu),
         u_max=_vector(p, "planner", "u_max", nu),
-        gamma=gamma,
+        gamma=_parse_gamma(p.get("gamma", {})),
         criterion=_criterion(p, "planner", "criterion"),
         accumulate=_string(p, "planner", "accumulate", "sum", ("sum", "terminal")),
         info_scale=_info_scale(p, "planner", "info_scale", nth),
         info_mask=_info_mask(p, "planner", "info_mask", nth),
+        keep_out=_parse_keep_out(p.get("keep_out", []), npos),
         max_iter=_integer(p, "planner", "max_iter", 0, minimum=1) if "max_iter" in p else None,
         tol=_optional_number(p, "planner", "tol", positive=True),
+        time_limit=_optional_number(p, "planner", "time_limit", positive=True),
+        excitation=_number(p, "planner", "excitation", 0.1, nonnegative=True),
         substeps=_integer(p, "planner", "substeps", 1),
     )
     if any(lo > hi for lo, hi in zip(planner.u_min, planner.u_max, strict=True)):
         raise _err(
             "planner", "u_min", f"u_min {list(planner.u_min)} exceeds u_max {list(planner.u_max)}"
         )
+    return planner
 
-    # Rates must nest: truth steps inside a measurement interval, measurements inside a
-    # planning interval, planning intervals inside the run.
+
+def _parse_keep_out(raw: Any, npos: int) -> tuple[KeepOutSpec, ...]:
+    """``[planner].keep_out``: an array of ``{ center = [...], radius = r }`` tables."""
+    if not isinstance(raw, list):
+        raise _err(
+            "planner",
+            "keep_out",
+            f"expected an array of {{ center = [...], radius = r }} tables, got {raw!r}",
+        )
+    out = []
+    for i, item in enumerate(raw):
+        where = f"planner.keep_out[{i}]"
+        if not isinstance(item, Mapping):
+            raise ScenarioError(
+                f"[{where}]: expected a table {{ center = [...], radius = r }}, got {item!r}"
+            )
+        unknown = [k for k in item if k not in ("center", "radius")]
+        if unknown:
+            raise _err(where, unknown[0], "unknown key (allowed: center, radius)")
+        out.append(
+            KeepOutSpec(
+                center=_vector(item, where, "center", npos),
+                radius=_number(item, where, "radius", positive=True),
+            )
+        )
+    return tuple(out)
+
+
+def _check_keep_out(
+    spheres: Sequence[KeepOutSpec],
+    model: ModelDescription,
+    start: StateSpec,
+    goal: StateSpec,
+    events: Sequence[Event],
+) -> None:
+    """The start, the goal and every goal event lie outside every keep-out sphere."""
+    states = [("the start", start), ("the goal", goal)]
+    goals = [e for e in events if isinstance(e, GoalEvent)]
+    states += [(f"the goal of the event at {e.t:g} s", e.goal) for e in goals]
+    pos = list(model.positions)
+    for i, sphere in enumerate(spheres):
+        for what, state in states:
+            d = float(np.linalg.norm(state.vector(model)[pos] - np.asarray(sphere.center)))
+            if d <= sphere.radius:
+                raise _err(
+                    f"planner.keep_out[{i}]",
+                    "radius",
+                    f"expected a sphere that does not contain {what}: it lies at distance "
+                    f"{d:.6g} m from the center, within the radius {sphere.radius:g} m",
+                )
+
+
+def _check_rates(
+    t_final: float, truth: TruthSpec, estimator: EstimatorSpec, planner: PlannerSpec
+) -> None:
+    """Rates nest: truth steps inside a measurement interval, measurements inside a
+    planning interval, planning intervals inside the run."""
     dt_meas = 1.0 / estimator.rate_hz
     _check_multiple("truth", "dt", dt_meas, truth.dt, "the measurement interval 1/rate_hz")
     _check_multiple("estimator", "rate_hz", planner.dt, dt_meas, "[planner].dt")
     _check_multiple("", "t_final", t_final, planner.dt, "[planner].dt")
-
-    return Scenario(
-        name=sname,
-        description=description,
-        t_final=t_final,
-        model=model,
-        truth=truth,
-        start=start,
-        goal=goal,
-        goal_region=goal_region,
-        estimator=estimator,
-        planner=planner,
-        plant=_parse_plant(top.get("plant", {}), desc),
-        events=_parse_events(top.get("events", []), t_final, desc),
-        metrics=_parse_tolerances(top.get("metrics", {})),
-        claims=_parse_claims(top.get("claims", {})),
-    )
 
 
 _DETECTOR = "estimator.detector"
@@ -1166,8 +1309,7 @@ _DETECTOR = "estimator.detector"
 def _parse_detector(d: Any, rate_hz: float) -> DetectorSpec:
     """``[estimator.detector]``: the false-alarm rate (in measurements or per hour), the
     window, the GLR's channels and the hold-off."""
-    keys = ("false_alarm_interval", "false_alarm_per_hour", "window", "channels", "holdoff")
-    d = _take(d, _DETECTOR, keys)
+    d = _take(d, _DETECTOR, _DETECTOR)
     if "false_alarm_interval" in d and "false_alarm_per_hour" in d:
         raise _err(
             _DETECTOR,
@@ -1201,17 +1343,24 @@ def _parse_detector(d: Any, rate_hz: float) -> DetectorSpec:
 def _parse_tolerances(d: Any) -> ToleranceSpec:
     """``[metrics]``: the tolerances of a recovered estimate after a parameter change."""
     names = [f.name for f in dataclasses.fields(ToleranceSpec)]
-    d = _take(d, "metrics", names)
+    d = _take(d, "metrics", "metrics", names)
     default = ToleranceSpec()
     return ToleranceSpec(
         **{k: _number(d, "metrics", k, getattr(default, k), positive=True) for k in names}
     )
 
 
-def _parse_claims(d: Any) -> ClaimsSpec:
-    """``[claims]``: the thresholds of the claims of a comparison with grasps."""
-    d = _take(d, "claims", [f.name for f in dataclasses.fields(ClaimsSpec)])
+def _parse_claims(d: Any, model: ModelDescription) -> ClaimsSpec:
+    """``[claims]``: the thresholds of the claims of a comparison."""
+    d = _take(d, "claims", "claims")
+    weak = d.get("weak_parameter")
+    names = list(model.param_names)
+    if weak is not None and weak not in names:
+        raise _err("claims", "weak_parameter", f"expected one of {', '.join(names)}, got {weak!r}")
     return ClaimsSpec(
+        weak_parameter=weak,
+        weak_error_pct=_number(d, "claims", "weak_error_pct", 2.0, positive=True),
+        weak_sigma_ratio=_number(d, "claims", "weak_sigma_ratio", 5.0, positive=True),
         detection_delay=_optional_number(d, "claims", "detection_delay", positive=True),
         recovery_time=_optional_number(d, "claims", "recovery_time", positive=True),
         false_alarms=(
@@ -1223,7 +1372,7 @@ def _parse_claims(d: Any) -> ClaimsSpec:
 
 def _parse_plant(d: Mapping[str, Any], model: ModelDescription) -> PlantSpec:
     """``[plant]``: which simulator plays the truth."""
-    p = _take(d, "plant", ("kind",))
+    p = _take(d, "plant", "plant")
     kind = _string(p, "plant", "kind", "model", PLANT_KINDS)
     if _PLANT_RIGID_ONLY[kind] and not is_rigid_body(model):
         raise _err(
@@ -1233,13 +1382,6 @@ def _parse_plant(d: Mapping[str, Any], model: ModelDescription) -> PlantSpec:
             f"not {model.name}",
         )
     return PlantSpec(kind=kind)
-
-
-#: The keys of each event kind besides ``t`` and ``kind``.
-_EVENT_KEYS = {
-    "grasp": ("mass", "com", "inertia", "announced", "theta_std"),
-    "thruster_fault": ("input", "scale", "stuck"),
-}
 
 
 def _parse_events(raw: Any, t_final: float, model: ModelDescription) -> tuple[Event, ...]:
@@ -1252,8 +1394,8 @@ def _parse_events(raw: Any, t_final: float, model: ModelDescription) -> tuple[Ev
         if not isinstance(ev, Mapping):
             raise ScenarioError(f"[{where}]: expected a table, got {type(ev).__name__}")
         kind = _string(ev, where, "kind", None, EVENT_KINDS)
-        keys = _EVENT_KEYS.get(kind, (*_state_keys(model), "state"))
-        d = _take(ev, where, ("t", "kind", *keys))
+        only = ("t", "kind", *_state_keys(model), "state") if kind == "goal" else None
+        d = _take(ev, where, f"events.{kind}", only)
         t = _number(d, where, "t", nonnegative=True)
         if t > t_final:
             raise _err(where, "t", f"expected a time in [0, t_final = {t_final:g}] s, got {t:g}")
@@ -1317,7 +1459,7 @@ def _parse_grasp(d: Mapping[str, Any], where: str, t: float, model: Any) -> Gras
 
 
 def _parse_goal(d: Mapping[str, Any], where: str, t: float, model: Any) -> GoalEvent:
-    return GoalEvent(t=t, goal=_parse_state(d, where, model))
+    return GoalEvent(t=t, goal=_parse_state(d, where, model, "events.goal"))
 
 
 def _parse_thruster(d: Mapping[str, Any], where: str, t: float, model: Any) -> ThrusterFaultEvent:
@@ -1362,6 +1504,33 @@ def list_scenarios() -> dict[str, str]:
     return out
 
 
+def scenario_file(name_or_path: str | Path) -> Path:
+    """The file of a scenario: a path as given, or a shipped scenario's file by name.
+
+    Parameters
+    ----------
+    name_or_path : str or Path
+        A shipped scenario's name (see ``fimrs scenarios``) or the path of a TOML file.
+
+    Returns
+    -------
+    Path
+
+    Raises
+    ------
+    ScenarioError
+        Neither a file nor a shipped scenario's name.
+    """
+    path = Path(name_or_path)
+    if path.suffix == ".toml" or path.exists():
+        return path
+    path = scenario_path(str(name_or_path))
+    if not path.exists():
+        known = ", ".join(list_scenarios())
+        raise ScenarioError(f"unknown scenario {str(name_or_path)!r} (shipped: {known})")
+    return path
+
+
 def load_scenario(name_or_path: str | Path) -> Scenario:
     """Load and validate a scenario.
 
@@ -1379,12 +1548,7 @@ def load_scenario(name_or_path: str | Path) -> Scenario:
     ScenarioError
         Unknown scenario name, unreadable TOML, unknown keys or bad values.
     """
-    path = Path(name_or_path)
-    if not (path.suffix == ".toml" or path.exists()):
-        path = scenario_path(str(name_or_path))
-        if not path.exists():
-            known = ", ".join(list_scenarios())
-            raise ScenarioError(f"unknown scenario {str(name_or_path)!r} (shipped: {known})")
+    path = scenario_file(name_or_path)
     try:
         text = path.read_text(encoding="utf-8")
     except OSError as exc:

@@ -8,7 +8,9 @@ Three rates nest (all fixed by the :class:`~fimrs.scenario.Scenario`):
   (``kind = "mujoco"``);
 * the **UKF** predicts and updates at the measurement rate ``[estimator].rate_hz`` from the
   applied input, the true pose (the paper assumes it from "independent sensor fusion") and the
-  measured velocities ``y = [v, ω] + w_y``, ``w_y ~ N(0, Sigma)``;
+  measured velocities ``y = [v, ω] + w_y``, ``w_y ~ N(0, Σ_truth)`` (the sensor's noise,
+  :attr:`~fimrs.scenario.Scenario.truth_Sigma`; the UKF's ``R`` and the planner's ``Sigma``
+  are the estimator's ``Sigma``, the same unless ``[truth]`` sets its own noise);
 * the **NMPC** plans at ``1/[planner].dt`` from the true state with the latest ``θ̂, P_θ``
   (or the frozen initial guess and prior when ``update=False``), and its first input is held
   over the planning interval.
@@ -115,7 +117,22 @@ def _info_scale(scale: str | tuple[float, ...]) -> Any:
 
 def build_planner(scenario: Scenario, *, info: bool = True, planner: str = "rti") -> Any:
     """The scenario's NMPC: ``fimrs.NMPC`` (``"rti"``/``"sqp"``) or the casadi/IPOPT
-    reference ``fimrs.reference.CasadiNMPC`` (``"ipopt"``)."""
+    reference ``fimrs.reference.CasadiNMPC`` (``"ipopt"``).
+
+    Parameters
+    ----------
+    scenario : Scenario
+        Its ``[planner]`` gives the horizon, weights, bounds, information term, keep-out
+        spheres, time limit and excitation; its estimator's noise gives ``Sigma``.
+    info : bool
+        The scenario's γ schedule (True) or γ = 0.
+    planner : {"rti", "sqp", "ipopt"}
+        ``fimrs.NMPC``'s mode, or IPOPT (which ignores ``excitation``).
+
+    Returns
+    -------
+    fimrs.NMPC or fimrs.reference.CasadiNMPC
+    """
     if planner not in PLANNERS:
         raise ValueError(f"planner: expected one of {PLANNERS}, got {planner!r}")
     p = scenario.planner
@@ -136,6 +153,9 @@ def build_planner(scenario: Scenario, *, info: bool = True, planner: str = "rti"
         "measurements_per_step": float(scenario.measurements_per_step),
         "info_scale": _info_scale(p.info_scale),
         "info_mask": None if p.info_mask is None else np.asarray(p.info_mask, dtype=bool),
+        "keep_out": [(np.asarray(k.center), k.radius) for k in p.keep_out],
+        "time_limit": p.time_limit,
+        "excitation": p.excitation,
     }
     if p.max_iter is not None:
         kwargs["max_iter"] = p.max_iter
@@ -172,7 +192,17 @@ def _ukf_process_noise(scenario: Scenario) -> np.ndarray:
 def build_estimator(scenario: Scenario) -> Estimator:
     """The scenario's ``fimrs.UKF``, started at the initial guess and the (known) start
     velocity with the measurement noise as its uncertainty, with the scenario's
-    ``fimrs.ChangeDetector`` if it has ``[estimator.detector]``."""
+    innovation gate (``gate``, ``reacquire``), consistency window and
+    ``fimrs.ChangeDetector`` if it has ``[estimator.detector]``.
+
+    Parameters
+    ----------
+    scenario : Scenario
+
+    Returns
+    -------
+    fimrs.UKF
+    """
     from fimrs import UKF
 
     e = scenario.estimator
@@ -183,6 +213,9 @@ def build_estimator(scenario: Scenario) -> Estimator:
         "Q": _ukf_process_noise(scenario),
         "R": scenario.Sigma,
         "substeps": e.substeps,
+        "gate": e.gate,
+        "reacquire": e.reacquire,
+        "nis_window": e.nis_window,
     }
     for name in ("alpha", "beta", "kappa"):
         if getattr(e, name) is not None:
@@ -566,7 +599,7 @@ def run_loop(
         x_goal=sc.x_goal,
     )
     injected = FaultSet([*faults, *events.faults()], seed, model.nu)
-    sigma_y = np.sqrt(np.diag(sc.Sigma))
+    sigma_y = np.sqrt(np.diag(sc.truth_Sigma))  # the sensor's noise (the UKF assumes sc.Sigma)
     noise = injected.noise_factor * sigma_y
     rng = np.random.default_rng(seed)
     x = plant.reset(sc.x0.copy())
