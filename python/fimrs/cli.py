@@ -1,8 +1,11 @@
-"""The ``fimrs`` command line: run, compare, montecarlo, scenarios.
+"""The ``fimrs`` command line: run, compare, montecarlo, scenarios, scenario.
 
 ::
 
-    fimrs scenarios
+    fimrs --version
+    fimrs scenarios                               # the shipped scenarios and their files
+    fimrs scenario show paper-6dof                # print a scenario file
+    fimrs scenario reference                      # the scenario format, as Markdown
     fimrs run paper-6dof [--no-info] [--no-update] [--seed N] [--planner rti|sqp] [--out DIR]
     fimrs compare paper-6dof [--out DIR]          # the paper's T1 and T2, report.md + figures
     fimrs compare payload-grasp [--out DIR]       # grasps: detection, information, announced
@@ -37,7 +40,7 @@ import time
 from collections.abc import Sequence
 from typing import Any
 
-from fimrs._core import FimrsError, NumericalError
+from fimrs._core import FimrsError, NumericalError, __version__
 from fimrs._output import (  # re-exported: OUTPUT_PATTERNS, as before the split
     OUTPUT_PATTERNS,  # noqa: F401
     CliError,
@@ -58,7 +61,15 @@ from fimrs.compare import (  # re-exported: RUNS and _warnings_section, as befor
     figure_names,
 )
 from fimrs.metrics import metrics_table
-from fimrs.scenario import Scenario, ScenarioError, list_scenarios, load_scenario, tomllib
+from fimrs.scenario import (
+    Scenario,
+    ScenarioError,
+    list_scenarios,
+    load_scenario,
+    scenario_file,
+    scenario_path,
+    tomllib,
+)
 
 __all__ = [
     "main",
@@ -110,8 +121,31 @@ def _output(args: argparse.Namespace, default: str) -> _Output:
 
 
 def _cmd_scenarios(args: argparse.Namespace) -> int:
-    for name, desc in list_scenarios().items():
-        print(f"{name:12s}  {desc}")
+    """List the shipped scenarios: name, description, and the file's path."""
+    shipped = list_scenarios()
+    width = max(map(len, shipped), default=0)
+    for name, desc in shipped.items():
+        print(f"{name:{width}s}  {desc}")
+        print(f"{'':{width}s}  {scenario_path(name)}")
+    return 0
+
+
+def _cmd_scenario_show(args: argparse.Namespace) -> int:
+    """Print a scenario file (a shipped one by name, or a path)."""
+    path = scenario_file(args.name)
+    try:
+        text = path.read_text(encoding="utf-8")
+    except (OSError, UnicodeDecodeError) as exc:
+        raise ScenarioError(f"cannot read scenario file {str(path)!r}: {exc}") from None
+    sys.stdout.write(text)
+    return 0
+
+
+def _cmd_scenario_reference(args: argparse.Namespace) -> int:
+    """Print the scenario format's reference (Markdown, generated from the validator)."""
+    from fimrs.scenario_schema import render_markdown
+
+    sys.stdout.write(render_markdown())
     return 0
 
 
@@ -151,11 +185,16 @@ def _cmd_compare(args: argparse.Namespace) -> int:
         sc, seed=args.seed, planner=args.planner, progress=not args.quiet
     )
     figs = () if args.no_plots else figure_names(sc)
-    text = _compare_report(sc, results, walls, seed=args.seed, planner=args.planner, figs=figs)
+    report = _compare_report(sc, results, walls, seed=args.seed, planner=args.planner, figs=figs)
+    # the terminal gets the report without its Markdown image links: the figures' paths
+    # are printed once they are written
+    text = _compare_report(sc, results, walls, seed=args.seed, planner=args.planner, figs=())
     print(text, flush=True)
     with out.writing() as d:
-        _write_compare(d, results, text, not args.no_plots)
-    print(f"\nwrote {d}/report.md")
+        _write_compare(d, results, report, not args.no_plots)
+    print(f"\nwrote {d / 'report.md'}")
+    for name in figs:
+        print(f"figure: {d / name}")
     return 0
 
 
@@ -202,13 +241,31 @@ def _cmd_montecarlo(args: argparse.Namespace) -> int:
 # --------------------------------------------------------------------------- parser
 
 
-def _common_args(p: argparse.ArgumentParser, *, flags: bool) -> None:
+class _FORMATTER(argparse.ArgumentDefaultsHelpFormatter):
+    """Help that shows each option's default, unless it has none (None, a flag's False, an
+    empty list)."""
+
+    def _get_help_string(self, action: argparse.Action) -> str | None:
+        if action.default is None or action.default is False or action.default == []:
+            return action.help
+        return super()._get_help_string(action)
+
+
+def _common_args(p: argparse.ArgumentParser, *, flags: bool, out: str) -> None:
     """The arguments of every command that takes a scenario (``flags``: ``--no-info``,
-    ``--no-update``)."""
+    ``--no-update``; ``out``: what happens without ``--out``)."""
     p.add_argument("scenario", help="shipped scenario name or path to a TOML file")
     p.add_argument("--seed", type=int, default=0, help="measurement-noise seed")
-    p.add_argument("--planner", choices=("rti", "sqp", "ipopt"), default="rti")
-    p.add_argument("--out", help="output directory (refused if it already holds files)")
+    p.add_argument(
+        "--planner",
+        choices=("rti", "sqp", "ipopt"),
+        default="rti",
+        help="real-time iteration, SQP to convergence, or the casadi/IPOPT reference",
+    )
+    p.add_argument(
+        "--out",
+        help=f"output directory, refused if it already holds files (default: {out})",
+    )
     p.add_argument(
         "--force",
         action="store_true",
@@ -219,7 +276,7 @@ def _common_args(p: argparse.ArgumentParser, *, flags: bool) -> None:
         action="append",
         default=[],
         metavar="KEY=VALUE",
-        help="override a scenario entry (TOML value), e.g. planner.horizon=20",
+        help="override a scenario entry (TOML value), e.g. planner.horizon=20; repeatable",
     )
     p.add_argument("--quiet", action="store_true", help="no progress bar")
     if flags:
@@ -229,28 +286,62 @@ def _common_args(p: argparse.ArgumentParser, *, flags: bool) -> None:
         )
 
 
+def _scenario_parser(sub: Any) -> None:
+    """``fimrs scenario show NAME`` and ``fimrs scenario reference``."""
+    p = sub.add_parser(
+        "scenario", help="print a scenario file or the scenario format", formatter_class=_FORMATTER
+    )
+    actions = p.add_subparsers(dest="action", required=True)
+    show = actions.add_parser("show", help="print a scenario file", formatter_class=_FORMATTER)
+    show.add_argument("name", help="shipped scenario name or path to a TOML file")
+    show.set_defaults(func=_cmd_scenario_show)
+    ref = actions.add_parser(
+        "reference",
+        help="print the reference of every scenario key (Markdown)",
+        formatter_class=_FORMATTER,
+    )
+    ref.set_defaults(func=_cmd_scenario_reference)
+
+
 def _parser() -> argparse.ArgumentParser:
     """The ``fimrs`` argument parser: one subcommand per ``_cmd_*`` function."""
     ap = argparse.ArgumentParser(
-        prog="fimrs", description="Information-aware planning: the closed loop of NMPC and UKF."
+        prog="fimrs",
+        description="Information-aware planning: the closed loop of NMPC and UKF.",
+        formatter_class=_FORMATTER,
     )
+    ap.add_argument("--version", action="version", version=f"fimrs {__version__}")
     sub = ap.add_subparsers(dest="command", required=True)
-    sub.add_parser("scenarios", help="list the shipped scenarios").set_defaults(func=_cmd_scenarios)
-    p = sub.add_parser("run", help="simulate one closed loop; write result, metrics, plots")
-    _common_args(p, flags=True)
-    p.add_argument("--no-plots", action="store_true")
+    sub.add_parser(
+        "scenarios", help="list the shipped scenarios and their files", formatter_class=_FORMATTER
+    ).set_defaults(func=_cmd_scenarios)
+    _scenario_parser(sub)
+    p = sub.add_parser(
+        "run",
+        help="simulate one closed loop; write result, metrics, plots",
+        formatter_class=_FORMATTER,
+    )
+    _common_args(p, flags=True, out="fimrs-out/NAME, NAME the scenario's name")
+    p.add_argument("--no-plots", action="store_true", help="write no figures")
     p.set_defaults(func=_cmd_run)
     p = sub.add_parser(
         "compare",
         help="the paper's T1 and T2 (with grasp events: change detection vs announced); "
         "writes report.md",
+        formatter_class=_FORMATTER,
     )
-    _common_args(p, flags=False)
-    p.add_argument("--no-plots", action="store_true")
+    _common_args(p, flags=False, out="fimrs-out/NAME-compare")
+    p.add_argument("--no-plots", action="store_true", help="write no figures")
     p.set_defaults(func=_cmd_compare)
-    p = sub.add_parser("montecarlo", help="seeded runs in parallel; median and spread")
-    _common_args(p, flags=True)
-    p.add_argument("--runs", type=int, required=True)
+    p = sub.add_parser(
+        "montecarlo",
+        help="seeded runs in parallel; median and spread",
+        formatter_class=_FORMATTER,
+    )
+    _common_args(p, flags=True, out="none, nothing is written")
+    p.add_argument(
+        "--runs", type=int, required=True, help="number of runs (seeds SEED, SEED+1, ...)"
+    )
     p.add_argument("--jobs", type=int, default=1, help="parallel processes")
     p.add_argument(
         "--vary-guess",

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import argparse
 import json
 import subprocess
 import sys
@@ -10,7 +11,9 @@ from pathlib import Path
 import pytest
 
 import fimrs
-from fimrs.cli import main, parse_overrides
+from fimrs.cli import _parser, main, parse_overrides
+from fimrs.scenario import scenario_path
+from fimrs.scenario_schema import render_markdown
 from fimrs.sim import SimResult
 
 TINY = ["--set", "t_final=4", "--set", "planner.horizon=8", "--quiet"]
@@ -21,6 +24,65 @@ def test_scenarios_lists_shipped(capsys: pytest.CaptureFixture[str]) -> None:
     out = capsys.readouterr().out
     for name in ("paper-6dof", "paper-3dof", "astrobee"):
         assert name in out
+        assert str(scenario_path(name)) in out  # where the file is
+
+
+def test_scenario_show_prints_the_file(capsys: pytest.CaptureFixture[str]) -> None:
+    assert main(["scenario", "show", "paper-3dof"]) == 0
+    assert capsys.readouterr().out == scenario_path("paper-3dof").read_text(encoding="utf-8")
+    assert main(["scenario", "show", "no-such-scenario"]) == 2
+    assert "unknown scenario 'no-such-scenario'" in capsys.readouterr().err
+    assert main(["scenario", "show", "missing.toml"]) == 2
+    assert "cannot read scenario file 'missing.toml'" in capsys.readouterr().err
+
+
+def test_scenario_reference_prints_the_format(capsys: pytest.CaptureFixture[str]) -> None:
+    assert main(["scenario", "reference"]) == 0
+    assert capsys.readouterr().out == render_markdown()
+
+
+def test_version(capsys: pytest.CaptureFixture[str]) -> None:
+    with pytest.raises(SystemExit) as exc:
+        main(["--version"])
+    assert exc.value.code == 0
+    assert capsys.readouterr().out.strip() == f"fimrs {fimrs.__version__}"
+
+
+def test_python_dash_m_fimrs() -> None:
+    p = subprocess.run(
+        [sys.executable, "-m", "fimrs", "--version"], capture_output=True, text=True, check=True
+    )
+    assert p.stdout.strip() == f"fimrs {fimrs.__version__}"
+    p = subprocess.run(
+        [sys.executable, "-m", "fimrs", "scenarios"], capture_output=True, text=True, check=True
+    )
+    assert "paper-6dof" in p.stdout
+
+
+def _parsers(parser: argparse.ArgumentParser, name: str = "fimrs"):
+    """The parser and every subcommand's parser, by command line."""
+    yield name, parser
+    for action in parser._actions:
+        if isinstance(action, argparse._SubParsersAction):
+            for sub, p in action.choices.items():
+                yield from _parsers(p, f"{name} {sub}")
+
+
+def test_every_option_has_help_and_shows_its_default() -> None:
+    parsers = dict(_parsers(_parser()))
+    assert {"fimrs run", "fimrs compare", "fimrs montecarlo", "fimrs scenario show"} <= set(parsers)
+    for name, parser in parsers.items():
+        for action in parser._actions:
+            if isinstance(action, argparse._SubParsersAction):
+                for choice in action._choices_actions:
+                    assert choice.help, (name, choice.dest)
+                continue
+            assert action.help, (name, action.dest)
+        text = parser.format_help()
+        assert "%(" not in text, name
+    run = parsers["fimrs run"].format_help()
+    assert "(default: 0)" in run and "(default: rti)" in run
+    assert "(default: 1)" in parsers["fimrs montecarlo"].format_help()  # --jobs
 
 
 def test_parse_overrides() -> None:
@@ -48,9 +110,15 @@ def test_run_writes_result_metrics_and_plots(
     assert "Izz error [%]" in printed and "planning steps" in printed
 
 
-def test_compare_writes_report(tmp_path: Path) -> None:
+def test_compare_writes_report(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
     out = tmp_path / "cmp"
     assert main(["compare", "paper-3dof", "--out", str(out), *TINY]) == 0
+    printed = capsys.readouterr().out
+    # the terminal gets plain paths, the Markdown report its image links
+    assert "![" not in printed and "## Figures" not in printed
+    assert f"wrote {out / 'report.md'}" in printed
+    for fig in ("t1-parameters.png", "t2-tracking.png", "gamma.png"):
+        assert f"figure: {out / fig}" in printed
     text = (out / "report.md").read_text()
     assert "| metric | info, updating | γ=0, updating | info, frozen | γ=0, frozen |" in text
     assert "## Claims" in text and "T1:" in text and "T2:" in text
