@@ -153,7 +153,7 @@ def one_loop(sc: fimrs.Scenario, *, reference: bool, planner: str) -> dict[str, 
         "rest": wall - tp.seconds - te.seconds,
         "plans": float(len(r.t_plan)),
         "ukf_steps": float(len(r.nis)),
-        "final_pos_mm": 1e3 * r.metrics["position_error_final"],
+        "final_pos_mm": 1e3 * r.metrics["final_position_error_m"],
         "Izz_err_pct": r.metrics["theta_error_pct"]["Izz"],
     }
 

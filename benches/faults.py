@@ -49,7 +49,7 @@ def row(name: str, r: fimrs.SimResult, clean: fimrs.SimResult, truth: np.ndarray
     warned = "yes" if r.metrics["warnings"] else "no"
     return (
         f"| {name} | {change:.2f} | {err.max():.2f} ({worst}) | "
-        f"{r.metrics['attitude_error_final_deg']:.2g} | {h['gated']} / {h['dropped']} | "
+        f"{r.metrics['final_attitude_error_deg']:.2g} | {h['gated']} / {h['dropped']} | "
         f"{nis:.3g} | {warned} |"
     )
 

@@ -294,12 +294,13 @@ def montecarlo(
 _MC_KEYS = (
     "theta_error_pct.",
     "theta_std_final.",
-    "position_error_final",
-    "attitude_error_final_deg",
-    "time_to_goal",
-    "settle_time",
-    "fuel",
-    "planner_solve_time_median",
+    "final_position_error_m",
+    "final_attitude_error_deg",
+    "time_to_goal_s",
+    "settle_time_s",
+    "fuel_force_Ns",
+    "fuel_torque_Nms",
+    "planner_solve_time_median_s",
 )
 
 

@@ -34,10 +34,11 @@ def _rows(m: dict[str, Any], names: Sequence[str], detect: bool) -> list[tuple[s
         for n in names
     ]
     rows += [
-        ("settled from [s]", _fmt(m["settle_time"], ".1f")),
-        ("final position error [mm]", f"{1e3 * m['position_error_final']:.3g}"),
-        ("final attitude error [deg]", f"{m['attitude_error_final_deg']:.3g}"),
-        ("fuel Σ‖u‖₁ dt [N s + N m s]", f"{m['fuel']:.3g}"),
+        ("settled from [s]", _fmt(m["settle_time_s"], ".1f")),
+        ("final position error [mm]", f"{1e3 * m['final_position_error_m']:.3g}"),
+        ("final attitude error [deg]", f"{m['final_attitude_error_deg']:.3g}"),
+        ("fuel ∫‖F‖₁dt [N s]", f"{m['fuel_force_Ns']:.3g}"),
+        ("fuel ∫‖τ‖₁dt [N m s]", f"{m['fuel_torque_Nms']:.3g}"),
     ]
     return rows
 
@@ -152,7 +153,7 @@ def change_report(
         "restarts), no detector.",
         "",
         f"Within tolerance: mass within {100 * tol.mass_rel_tol:g}%, centre of mass within "
-        f"{100 * tol.com_tol:g} cm, inertia entries within {100 * tol.inertia_rel_tol:g}% of "
+        f"{1e3 * tol.com_tol:g} mm, inertia entries within {100 * tol.inertia_rel_tol:g}% of "
         f"the largest principal moment, and every error within {tol.sigma_tol:g}σ. A "
         f"detection within {tol.detection_window:g} s of a grasp is the grasp's; any other "
         "is a false alarm.",

@@ -18,13 +18,16 @@ from collections.abc import Sequence
 from pathlib import Path
 from typing import Any
 
+import numpy as np
+
 from fimrs import compare_changes as changes
 from fimrs._output import _figures_section, _plots, _wall_time_line, _write_text
 from fimrs.change_report import change_report
 from fimrs.metrics import metrics_table
+from fimrs.models import torque_inputs
 from fimrs.scenario import Scenario
 
-__all__ = ["compare", "RUNS", "COMPARE_FIGURES", "figure_names"]
+__all__ = ["compare", "RUNS", "COMPARE_FIGURES", "figure_names", "weak_parameter"]
 
 
 #: The four runs of ``compare``: label → (information weighting, model updating).
@@ -42,43 +45,82 @@ RUNS = {
 def _claims(sc: Scenario, m: dict[str, dict[str, Any]]) -> list[str]:
     """Check the paper's claims against measured metrics."""
     a, b, c = m["info, updating"], m["γ=0, updating"], m["info, frozen"]
-    lines = _t1_claims(_param_names(sc), a, b) + _t2_claims(sc, a, c, m["γ=0, frozen"])
+    lines = _t1_claims(sc, a, b) + _t2_claims(sc, a, c, m["γ=0, frozen"])
     model = sc.model.describe()
-    if model.quaternion is None and len(model.angles) == 1:
+    torques = [model.input_names[i] for i in torque_inputs(model)]
+    if model.quaternion is None and len(model.angles) == 1 and len(torques) == 1:
         # a planar robot: its one torque is what the information term excites
         dof = len(model.positions) + 1
-        key = _input_names(sc)[-1]
+        (key,) = torques
         ta, tb = a["max_abs_u"][key], b["max_abs_u"][key]
         lines.append(f"- {dof}DoF: max |{key}| {ta:.3g} N m with information, {tb:.3g} with γ = 0")
     return lines
 
 
-def _t1_claims(names: list[str], a: dict[str, Any], b: dict[str, Any]) -> list[str]:
-    """T1 (``a``: information, ``b``: γ = 0, both updating): the weak axis, the others."""
-    weak = names[-1]  # Izz: the axis a goal-only motion barely excites
-    lines = []
+def weak_parameter(sc: Scenario, gamma0: dict[str, Any]) -> str:
+    """The parameter that the goal alone barely excites: ``[claims] weak_parameter``, or
+    else the one whose final σ relative to its size is largest in the γ = 0 run.
+
+    Parameters
+    ----------
+    sc : Scenario
+    gamma0 : dict
+        The metrics of the run with γ = 0 (updating).
+
+    Returns
+    -------
+    str
+        A parameter name of the scenario's model.
+    """
+    if sc.claims.weak_parameter is not None:
+        return sc.claims.weak_parameter
+    names = _param_names(sc)
+    size = dict(
+        zip(names, np.maximum(np.abs(sc.truth.theta), sc.estimator.theta_std0), strict=True)
+    )
+    return max(names, key=lambda n: gamma0["theta_std_final"][n] / size[n])
+
+
+def _t1_claims(sc: Scenario, a: dict[str, Any], b: dict[str, Any]) -> list[str]:
+    """T1 (``a``: information, ``b``: γ = 0, both updating): the weak parameter (which the
+    goal alone barely excites), and the others."""
+    names, claims = _param_names(sc), sc.claims
+    weak = weak_parameter(sc, b)
     err = abs(a["theta_error_pct"][weak])
     ratio = b["theta_std_final"][weak] / a["theta_std_final"][weak]
-    lines.append(
-        f"- T1: {weak} with information: error {err:.2f}% (claim ≤ 2%), σ "
-        f"{a['theta_std_final'][weak]:.3g} vs {b['theta_std_final'][weak]:.3g} with γ = 0, "
-        f"ratio {ratio:.1f}x (claim ≥ 5x): **{'holds' if err <= 2 and ratio >= 5 else 'fails'}**"
-    )
+    ok = err <= claims.weak_error_pct and ratio >= claims.weak_sigma_ratio
+    lines = [
+        f"- T1: {weak} with information: error {err:.2f}% (claim ≤ {claims.weak_error_pct:g}%), "
+        f"σ {a['theta_std_final'][weak]:.3g} vs {b['theta_std_final'][weak]:.3g} with γ = 0, "
+        f"ratio {ratio:.1f}x (claim ≥ {claims.weak_sigma_ratio:g}x): "
+        f"**{'holds' if ok else 'fails'}**"
+    ]
     others = [n for n in names if n != weak]
-    worst = {
-        k: max(abs(v["theta_error_pct"][n]) for n in others) for k, v in (("info", a), ("γ=0", b))
-    }
-    lines.append(
-        f"- T1: {', '.join(others)} learned in both: worst error {worst['info']:.2f}% (info), "
-        f"{worst['γ=0']:.2f}% (γ = 0)"
-    )
+    if others:
+        worst = {
+            k: max(abs(v["theta_error_pct"][n]) for n in others)
+            for k, v in (("info", a), ("γ=0", b))
+        }
+        lines.append(
+            f"- T1: {', '.join(others)} learned in both: worst error {worst['info']:.2f}% "
+            f"(info), {worst['γ=0']:.2f}% (γ = 0)"
+        )
     return lines
 
 
 def _settled(x: dict[str, Any]) -> str:
     """Whether and when a run settled within the goal region."""
-    s = x["settle_time"]
+    s = x["settle_time_s"]
     return "never settles" if s is None else f"settled (within the goal region) from {s:.1f} s"
+
+
+def _errors(x: dict[str, Any], which: str = "final") -> str:
+    """A run's final (or last-20% largest) position and attitude errors, in mm and degrees."""
+    if which == "final":
+        pos, att = x["final_position_error_m"], x["final_attitude_error_deg"]
+    else:
+        pos, att = x["max_position_error_last20pct_m"], x["max_attitude_error_last20pct_deg"]
+    return f"{1e3 * pos:.3g} mm, {att:.3g}°"
 
 
 def _t2_claims(sc: Scenario, a: dict[str, Any], c: dict[str, Any], d: dict[str, Any]) -> list[str]:
@@ -86,22 +128,17 @@ def _t2_claims(sc: Scenario, a: dict[str, Any], c: dict[str, Any], d: dict[str, 
     (``d``: frozen with γ = 0)."""
     reg = sc.goal_region
     lines = [
-        f"- T2: updating: {_settled(a)}; final errors {1e3 * a['position_error_final']:.3g} mm, "
-        f"{a['attitude_error_final_deg']:.3g}° (region: {1e3 * reg.position_tol:g} mm, "
-        f"{reg.attitude_tol_deg:g}°)",
-        f"- T2: frozen: {_settled(c)}; final errors {1e3 * c['position_error_final']:.3g} mm, "
-        f"{c['attitude_error_final_deg']:.3g}°; max over the last 20%: "
-        f"{1e3 * c['position_error_max_last20pct']:.3g} mm, "
-        f"{c['attitude_error_max_last20pct_deg']:.3g}° (updating: "
-        f"{1e3 * a['position_error_max_last20pct']:.3g} mm, "
-        f"{a['attitude_error_max_last20pct_deg']:.3g}°)",
+        f"- T2: updating: {_settled(a)}; final errors {_errors(a)} (region: "
+        f"{1e3 * reg.position_tol:g} mm, {reg.attitude_tol_deg:g}°)",
+        f"- T2: frozen: {_settled(c)}; final errors {_errors(c)}; max over the last 20%: "
+        f"{_errors(c, 'tail')} (updating: {_errors(a, 'tail')})",
     ]
     lines.append(
         f"- T2 mechanism: frozen model with γ = 0: {_settled(d)}; so "
         + (
             "the wrong model alone does not prevent settling: the information term, whose "
             "pull never fades when the prior is not updated, does"
-            if d["settle_time"] is not None and c["settle_time"] is None
+            if d["settle_time_s"] is not None and c["settle_time_s"] is None
             else "the frozen model's tracking is limited by the model error itself"
         )
     )
@@ -196,6 +233,7 @@ def _compare_report(
         return change_report(
             sc, results, walls, seed=seed, planner=planner, figs=figs, warnings=warnings
         )
+    weak = weak_parameter(sc, metrics["γ=0, updating"])
     lines = [
         f"# fimrs compare {sc.name}",
         "",
@@ -217,7 +255,8 @@ def _compare_report(
         "## Claims",
         "",
         "The paper's claims (made for `paper-6dof` and `paper-3dof`), checked against the "
-        "table above; the weakly excited parameter is the last one (Izz).",
+        f"table above; the weakly excited parameter is {weak}"
+        + (" (the scenario's `[claims]`)." if sc.claims.weak_parameter else "."),
         "",
         *_claims(sc, metrics),
         "",

@@ -39,6 +39,9 @@ __all__ = [
     "metrics_table",
     "estimator_health",
     "health_warnings",
+    "METRIC_UNITS",
+    "RENAMED_METRICS",
+    "upgrade_metrics",
     "change_metrics",
     "result_change_metrics",
 ]
@@ -145,6 +148,75 @@ def settle_time(t: np.ndarray, mask: np.ndarray) -> float | None:
     return float(t[0]) if outside.size == 0 else float(t[outside[-1] + 1])
 
 
+#: The unit of each top-level metric of :func:`summarize` whose value is one number (the
+#: key's suffix says it too; "" for a count, a ratio or a mixed norm).
+METRIC_UNITS: dict[str, str] = {
+    "t_end_s": "s",
+    "final_position_error_m": "m",
+    "final_attitude_error_deg": "deg",
+    "final_velocity_error_mps": "m/s",
+    "final_angular_velocity_error_radps": "rad/s",
+    "final_tracking_error_norm": "",
+    "mean_tracking_error_norm": "",
+    "max_position_error_last20pct_m": "m",
+    "max_attitude_error_last20pct_deg": "deg",
+    "time_to_goal_s": "s",
+    "settle_time_s": "s",
+    "fuel_force_Ns": "N s",
+    "fuel_torque_Nms": "N m s",
+    "planner_solve_time_median_s": "s",
+    "planner_solve_time_mean_s": "s",
+    "planner_solve_time_max_s": "s",
+    "planner_iterations_mean": "",
+    "nis_mean": "",
+}
+
+#: The metric keys of results saved by fimrs 0.1 before the keys carried their units:
+#: old key → new key (None: dropped; ``fuel`` added N s of force to N m s of torque).
+RENAMED_METRICS: dict[str, str | None] = {
+    "t_end": "t_end_s",
+    "position_error_final": "final_position_error_m",
+    "attitude_error_final_deg": "final_attitude_error_deg",
+    "velocity_error_final": "final_velocity_error_mps",
+    "angular_velocity_error_final": "final_angular_velocity_error_radps",
+    "tracking_error_final": "final_tracking_error_norm",
+    "tracking_error_mean": "mean_tracking_error_norm",
+    "position_error_max_last20pct": "max_position_error_last20pct_m",
+    "attitude_error_max_last20pct_deg": "max_attitude_error_last20pct_deg",
+    "time_to_goal": "time_to_goal_s",
+    "settle_time": "settle_time_s",
+    "fuel": None,
+    "fuel_force": "fuel_force_Ns",
+    "fuel_torque": "fuel_torque_Nms",
+    "planner_solve_time_median": "planner_solve_time_median_s",
+    "planner_solve_time_mean": "planner_solve_time_mean_s",
+    "planner_solve_time_max": "planner_solve_time_max_s",
+}
+
+
+def upgrade_metrics(metrics: dict[str, Any]) -> dict[str, Any]:
+    """The metrics of a result saved with the old keys, under the current keys.
+
+    Parameters
+    ----------
+    metrics : dict
+        :func:`summarize`'s dictionary as saved (old or current keys).
+
+    Returns
+    -------
+    dict
+        A new dictionary with every key of :data:`RENAMED_METRICS` renamed (``fuel``
+        dropped) and every other entry as it was; current keys are left alone.
+    """
+    out: dict[str, Any] = {}
+    for key, value in metrics.items():
+        if key not in RENAMED_METRICS:
+            out[key] = value
+        elif RENAMED_METRICS[key] is not None and RENAMED_METRICS[key] not in metrics:
+            out[str(RENAMED_METRICS[key])] = value
+    return out
+
+
 def _none_if_nan(v: float) -> float | None:
     return None if not math.isfinite(v) else float(v)
 
@@ -191,10 +263,20 @@ def summarize(
     Returns
     -------
     dict
-        Final parameter estimates, relative errors (%) and σ; final and averaged tracking
-        errors; ``time_to_goal`` (first entry into the goal region) and ``settle_time`` (stays
-        inside until the end); fuel ``∫‖u‖₁ dt`` split into force and torque; per-input
-        ``max_abs_u``; planner time statistics and status counts; mean NIS.
+        Each key names its unit (:data:`METRIC_UNITS`): the final parameter estimates
+        (``theta_final``, in each parameter's unit), their relative errors
+        (``theta_error_pct``) and σ (``theta_std_final``); the final errors
+        (``final_position_error_m``, ``final_attitude_error_deg``,
+        ``final_velocity_error_mps``, ``final_angular_velocity_error_radps``) and the
+        planner's error norm ``‖e‖₂`` (``final_tracking_error_norm``, its time average
+        ``mean_tracking_error_norm``; it mixes m, rad and m/s, so it has no unit); the
+        largest errors over the last 20% of the run; ``time_to_goal_s`` (first entry into
+        the goal region) and ``settle_time_s`` (stays inside until the end; None if never);
+        the fuel ``∫‖u‖₁ dt`` of the forces (``fuel_force_Ns``, N s) and of the torques
+        (``fuel_torque_Nms``, N m s), kept apart because they are different quantities; the
+        largest ``|u|`` per input (``max_abs_u``, in each input's unit: N or N m); the
+        planner's solve times (``planner_solve_time_median_s``, ``..._mean_s``,
+        ``..._max_s``), mean iterations and status counts; the mean NIS.
     """
     err = goal_errors(model, x, x_goal)
     inside = in_goal_region(err, region)
@@ -208,27 +290,28 @@ def summarize(
     tail = t >= t[0] + 0.8 * (t[-1] - t[0])
     solve_time = np.asarray(solve_time, dtype=float)
     out: dict[str, Any] = {
-        "t_end": float(t[-1]),
+        "t_end_s": float(t[-1]),
         "theta_final": dict(zip(param_names, map(float, theta_hat[-1]), strict=True)),
         "theta_error_pct": dict(zip(param_names, map(float, rel), strict=True)),
         "theta_std_final": dict(zip(param_names, map(float, theta_std[-1]), strict=True)),
-        "position_error_final": float(err["position"][-1]),
-        "attitude_error_final_deg": float(err["attitude_deg"][-1]),
-        "velocity_error_final": float(err["velocity"][-1]),
-        "angular_velocity_error_final": float(err["angular_velocity"][-1]),
-        "tracking_error_final": float(err["norm"][-1]),
-        "tracking_error_mean": float(np.sum(err["norm"][:-1] * dt) / max(t[-1] - t[0], 1e-300)),
-        "position_error_max_last20pct": float(err["position"][tail].max()),
-        "attitude_error_max_last20pct_deg": float(err["attitude_deg"][tail].max()),
-        "time_to_goal": first_time(t, inside),
-        "settle_time": settle_time(t, inside),
-        "fuel": float(np.sum(absu.sum(axis=1) * dt)),
-        "fuel_force": float(np.sum(absu[:, force].sum(axis=1) * dt)),
-        "fuel_torque": float(np.sum(absu[:, torque].sum(axis=1) * dt)),
+        "final_position_error_m": float(err["position"][-1]),
+        "final_attitude_error_deg": float(err["attitude_deg"][-1]),
+        "final_velocity_error_mps": float(err["velocity"][-1]),
+        "final_angular_velocity_error_radps": float(err["angular_velocity"][-1]),
+        "final_tracking_error_norm": float(err["norm"][-1]),
+        "mean_tracking_error_norm": float(
+            np.sum(err["norm"][:-1] * dt) / max(t[-1] - t[0], 1e-300)
+        ),
+        "max_position_error_last20pct_m": float(err["position"][tail].max()),
+        "max_attitude_error_last20pct_deg": float(err["attitude_deg"][tail].max()),
+        "time_to_goal_s": first_time(t, inside),
+        "settle_time_s": settle_time(t, inside),
+        "fuel_force_Ns": float(np.sum(absu[:, force].sum(axis=1) * dt)),
+        "fuel_torque_Nms": float(np.sum(absu[:, torque].sum(axis=1) * dt)),
         "max_abs_u": dict(zip(input_names, map(float, absu.max(axis=0)), strict=True)),
-        "planner_solve_time_median": float(np.median(solve_time)),
-        "planner_solve_time_mean": float(np.mean(solve_time)),
-        "planner_solve_time_max": float(np.max(solve_time)),
+        "planner_solve_time_median_s": float(np.median(solve_time)),
+        "planner_solve_time_mean_s": float(np.mean(solve_time)),
+        "planner_solve_time_max_s": float(np.max(solve_time)),
         "planner_iterations_mean": float(np.mean(iterations)),
         "planner_status": dict(Counter(status)),
         "nis_mean": _none_if_nan(float(np.nanmean(nis))) if np.any(np.isfinite(nis)) else None,
@@ -320,25 +403,25 @@ def table_rows(metrics: dict[str, Any], param_names: Sequence[str]) -> list[tupl
         rows.append((f"{n} error [%]", _fmt(metrics["theta_error_pct"][n], "+.2f")))
         rows.append((f"{n} σ final", _fmt(metrics["theta_std_final"][n], ".3g")))
     rows += [
-        ("final position error [mm]", _fmt(1e3 * metrics["position_error_final"], ".3g")),
-        ("final attitude error [deg]", _fmt(metrics["attitude_error_final_deg"], ".3g")),
+        ("final position error [mm]", _fmt(1e3 * metrics["final_position_error_m"], ".3g")),
+        ("final attitude error [deg]", _fmt(metrics["final_attitude_error_deg"], ".3g")),
         (
             "max position error, last 20% [mm]",
-            _fmt(1e3 * metrics["position_error_max_last20pct"], ".3g"),
+            _fmt(1e3 * metrics["max_position_error_last20pct_m"], ".3g"),
         ),
         (
             "max attitude error, last 20% [deg]",
-            _fmt(metrics["attitude_error_max_last20pct_deg"], ".3g"),
+            _fmt(metrics["max_attitude_error_last20pct_deg"], ".3g"),
         ),
-        ("mean ‖e‖₂", _fmt(metrics["tracking_error_mean"], ".3g")),
-        ("time to goal region [s]", _fmt(metrics["time_to_goal"], ".1f")),
-        ("settled from [s]", _fmt(metrics["settle_time"], ".1f")),
-        ("fuel ∫‖F‖₁dt [N s]", _fmt(metrics["fuel_force"], ".3g")),
-        ("fuel ∫‖τ‖₁dt [N m s]", _fmt(metrics["fuel_torque"], ".3g")),
+        ("mean ‖e‖₂", _fmt(metrics["mean_tracking_error_norm"], ".3g")),
+        ("time to goal region [s]", _fmt(metrics["time_to_goal_s"], ".1f")),
+        ("settled from [s]", _fmt(metrics["settle_time_s"], ".1f")),
+        ("fuel ∫‖F‖₁dt [N s]", _fmt(metrics["fuel_force_Ns"], ".3g")),
+        ("fuel ∫‖τ‖₁dt [N m s]", _fmt(metrics["fuel_torque_Nms"], ".3g")),
         (
             "planner median / max [ms]",
-            f"{1e3 * metrics['planner_solve_time_median']:.2f} / "
-            f"{1e3 * metrics['planner_solve_time_max']:.1f}",
+            f"{1e3 * metrics['planner_solve_time_median_s']:.2f} / "
+            f"{1e3 * metrics['planner_solve_time_max_s']:.1f}",
         ),
         ("mean NIS", _fmt(metrics["nis_mean"], ".2f")),
     ]

@@ -48,6 +48,7 @@ from fimrs.metrics import (
     in_goal_region,
     result_change_metrics,
     summarize,
+    upgrade_metrics,
 )
 from fimrs.plant import ModelPlant, Plant
 from fimrs.scenario import Scenario
@@ -463,7 +464,7 @@ class SimResult:
             scenario=scenario,
             options=meta["options"],
             status=list(meta["status"]),
-            metrics=meta["metrics"],
+            metrics=upgrade_metrics(meta["metrics"]),  # results saved with the old keys
             events=list(meta.get("events", [])),
             detections=list(meta.get("detections", [])),
             **arrays,

@@ -386,7 +386,7 @@ def test_non_utf8_scenario_is_a_clear_error(
     [
         "CliError('cannot write results to d: Permission denied', 1)",
         "RunError(2, 7, 'NumericalError', 'lost positive definiteness', False)",
-        "CampaignInterrupted(2, 5, {'fuel': {'median': 1.0}}, 'd/runs.jsonl')",
+        "CampaignInterrupted(2, 5, {'fuel_force_Ns': {'median': 1.0}}, 'd/runs.jsonl')",
     ],
 )
 def test_cli_exceptions_pickle(exc: str) -> None:

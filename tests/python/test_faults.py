@@ -53,7 +53,7 @@ def test_a_single_gross_outlier_changes_the_final_estimates_by_less_than_1pct(
     r = fimrs.simulate(scenario, seed=0, faults=[Outlier(t=t, **glitch)])
     assert r.metrics["estimator"]["gated"] >= 1
     np.testing.assert_allclose(final(r), final(clean), rtol=0.01)
-    assert r.metrics["attitude_error_final_deg"] < 0.1
+    assert r.metrics["final_attitude_error_deg"] < 0.1
 
 
 def test_one_in_fifty_outliers_of_1000_sigma_leave_every_parameter_within_2pct(scenario):
@@ -76,7 +76,7 @@ def test_ten_percent_dropouts_still_learn_the_parameters(scenario):
     r = fimrs.simulate(scenario, seed=0, faults=[Dropouts(rate=0.1)])
     assert 70 < r.metrics["estimator"]["dropped"] < 130
     np.testing.assert_allclose(final(r), TRUTH, rtol=0.02)
-    assert r.metrics["attitude_error_final_deg"] < 0.1
+    assert r.metrics["final_attitude_error_deg"] < 0.1
 
 
 def test_a_noise_five_times_r_is_reported(scenario):
@@ -99,8 +99,8 @@ def test_a_stuck_torque_biases_izz_but_the_robot_still_reaches_its_goal(scenario
     assert np.any(r.u[:, 5] != 0.0)
     err = np.abs(final(r) / TRUTH - 1)
     assert err[0] < 0.02 and err[3] > 0.1
-    assert r.metrics["attitude_error_final_deg"] < 0.1
-    assert r.metrics["position_error_final"] < 0.01
+    assert r.metrics["final_attitude_error_deg"] < 0.1
+    assert r.metrics["final_position_error_m"] < 0.01
 
 
 def test_fault_arguments_are_checked(scenario):

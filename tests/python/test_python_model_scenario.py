@@ -323,7 +323,7 @@ def test_the_example_robot_learns_its_parameters(runs):
     rel = _relative_errors(info)  # the offset relative to |c|
     assert np.all(rel < 0.02), rel
     assert np.all(np.abs(err) < 3 * sd), err / sd  # honest σ
-    assert info.metrics["position_error_final"] < 0.01
+    assert info.metrics["final_position_error_m"] < 0.01
 
 
 def _relative_errors(result):

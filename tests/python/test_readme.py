@@ -22,7 +22,7 @@ def test_quick_start_runs():
     ukf = env["ukf"]
     assert np.all(np.abs(ukf.theta - truth) <= 3.0 * ukf.theta_std)  # consistent
     assert np.all(ukf.theta_std <= 0.03 * truth)  # and learned: σ within 3%
-    assert env["result"].metrics["settle_time"] is not None
+    assert env["result"].metrics["settle_time_s"] is not None
 
 
 def test_the_readme_loop_runs_through_a_nan_and_a_gross_outlier():

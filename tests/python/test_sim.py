@@ -79,10 +79,10 @@ def test_t2_frozen_model_tracks_worse(six: fimrs.Scenario, t1: dict[str, SimResu
     upd = t1["info"].metrics
     frozen_run = simulate(six, info=True, update=False)
     frozen = frozen_run.metrics
-    assert upd["settle_time"] is not None and upd["settle_time"] < 40.0
-    assert upd["position_error_final"] < 1e-3 and upd["attitude_error_final_deg"] < 0.1
-    assert frozen["settle_time"] is None
-    assert frozen["position_error_max_last20pct"] > 10 * upd["position_error_max_last20pct"]
+    assert upd["settle_time_s"] is not None and upd["settle_time_s"] < 40.0
+    assert upd["final_position_error_m"] < 1e-3 and upd["final_attitude_error_deg"] < 0.1
+    assert frozen["settle_time_s"] is None
+    assert frozen["max_position_error_last20pct_m"] > 10 * upd["max_position_error_last20pct_m"]
     # the frozen planner always used the initial guess
     np.testing.assert_array_equal(
         frozen_run.theta_planner, np.tile(six.estimator.theta0, (len(frozen_run.t_plan), 1))
@@ -151,7 +151,7 @@ def test_stops_in_goal_region(short3: fimrs.Scenario) -> None:
     assert r.t[-1] < 30.0
     assert r.in_goal[-1] and not r.in_goal[:-1][:: sc.measurements_per_step].any()
     np.testing.assert_allclose(r.t[-1] % sc.planner.dt, 0.0, atol=1e-9)
-    assert r.metrics["time_to_goal"] <= r.t[-1]
+    assert r.metrics["time_to_goal_s"] <= r.t[-1]
 
 
 def test_sqp_planner_and_bad_planner(short3: fimrs.Scenario) -> None:
