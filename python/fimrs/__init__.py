@@ -31,7 +31,7 @@ from fimrs._core import (
     info_gauss_newton,
 )
 from fimrs.models import ModelDescription
-from fimrs.nmpc import NMPC, Plan
+from fimrs.nmpc import NMPC, Plan, Status
 from fimrs.scenario import Scenario, load_scenario
 from fimrs.sim import SimResult, simulate
 
@@ -58,6 +58,7 @@ __all__ = [
     # planning
     "NMPC",
     "Plan",
+    "Status",
     "gamma",
     "reference",
     # closed loop

@@ -1,7 +1,7 @@
 """Type stubs for the Rust extension ``fimrs._core``."""
 
 from collections.abc import Sequence
-from typing import Any, Literal, Self, final
+from typing import Any, Literal, Self, final, overload
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
@@ -211,6 +211,7 @@ def fisher_information(
     the model's measured states.
     """
 
+@overload
 def info_cost(
     model: _Model,
     x0: ArrayLike,
@@ -219,16 +220,104 @@ def info_cost(
     dt: float,
     Sigma: ArrayLike,
     prior_information: ArrayLike | None = None,
-    criterion: Literal["A", "D", "E"] = "A",
+    criterion: Literal["A", "D", "E", "a", "d", "e"] = "A",
     accumulate: Literal["sum", "terminal"] = "sum",
     substeps: int = 1,
     *,
     weights: ArrayLike | float | None = None,
     scale: ArrayLike | None = None,
     mask: Sequence[bool] | None = None,
-    gradient: bool = True,
+    gradient: Literal[True] = True,
+) -> tuple[float, NDArray[np.float64]]: ...
+@overload
+def info_cost(
+    model: _Model,
+    x0: ArrayLike,
+    U: ArrayLike,
+    theta: ArrayLike,
+    dt: float,
+    Sigma: ArrayLike,
+    prior_information: ArrayLike | None = None,
+    criterion: Literal["A", "D", "E", "a", "d", "e"] = "A",
+    accumulate: Literal["sum", "terminal"] = "sum",
+    substeps: int = 1,
+    *,
+    weights: ArrayLike | float | None = None,
+    scale: ArrayLike | None = None,
+    mask: Sequence[bool] | None = None,
+    gradient: Literal[False],
+) -> tuple[float, None]: ...
+@overload
+def info_cost(
+    model: _Model,
+    x0: ArrayLike,
+    U: ArrayLike,
+    theta: ArrayLike,
+    dt: float,
+    Sigma: ArrayLike,
+    prior_information: ArrayLike | None = None,
+    criterion: Literal["A", "D", "E", "a", "d", "e"] = "A",
+    accumulate: Literal["sum", "terminal"] = "sum",
+    substeps: int = 1,
+    *,
+    weights: ArrayLike | float | None = None,
+    scale: ArrayLike | None = None,
+    mask: Sequence[bool] | None = None,
+    gradient: bool,
 ) -> tuple[float, NDArray[np.float64] | None]:
-    """Information cost and its exact gradient ``d value / dU``, shape ``(N, nu)``."""
+    """The information cost (without γ) and its exact gradient with respect to ``U``.
+
+    The criterion of the accumulated Fisher information (:func:`fisher_information`) of
+    the rollout of ``U`` from ``x0``: ``sum_i crit(F~_i)`` (``accumulate="sum"``) or
+    ``crit(F~_N)`` (``"terminal"``), with ``F~ = D F D`` and ``crit`` the A (``tr F~^-1``),
+    D (``log det F~^-1``) or E (``lambda_max(F~^-1)``) criterion. The gradient comes from
+    one forward pass on dual numbers and one reverse sweep, exact (no finite differences).
+
+    Parameters
+    ----------
+    model : RigidBody6, Planar3 or TapeModel
+        The dynamics.
+    x0 : array_like, shape (nx,)
+        Initial state.
+    U : array_like, shape (N, nu)
+        Inputs.
+    theta : array_like, shape (ntheta,)
+        Parameters (physical).
+    dt : float
+        Interval length (s).
+    Sigma : array_like, shape (ny, ny)
+        Covariance of the measured states (SPD).
+    prior_information : array_like, shape (ntheta, ntheta), optional
+        Added to every ``F_i`` (the estimator's ``P_theta^-1``).
+    criterion : {"A", "D", "E"}
+        Optimality criterion (either case).
+    accumulate : {"sum", "terminal"}
+        Sum over the horizon or the last stage only.
+    substeps : int
+        RK4 substeps per interval.
+    weights : float or array_like, shape (N,), optional
+        Measurement weights ``w_k`` (e.g. ``dt / dt_meas``).
+    scale : array_like, shape (ntheta,), optional
+        ``D`` in ``F~ = D F D``; ``1 / theta`` makes the criterion relative uncertainty.
+    mask : sequence of bool, shape (ntheta,), optional
+        Parameters that count: the criterion is taken of their marginal covariance.
+    gradient : bool
+        Compute the gradient. With ``True`` (the default) the result is
+        ``(value, grad)``; with ``False`` it is ``(value, None)``.
+
+    Returns
+    -------
+    value : float
+    grad : ndarray, shape (N, nu), or None
+        ``d value / dU``; None when ``gradient=False``.
+
+    Raises
+    ------
+    FimrsError
+        Bad shapes, non-finite values, non-positive parameters, ``Sigma`` not SPD.
+    NumericalError
+        An ``F_i`` is not positive definite (no prior and too little excitation).
+    """
 
 def info_gauss_newton(
     model: _Model,

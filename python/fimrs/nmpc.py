@@ -74,7 +74,7 @@ class Status(str, Enum):
         return self.value
 
 
-@dataclass
+@dataclass(repr=False)
 class Plan:
     """The result of :meth:`NMPC.solve`.
 
@@ -129,6 +129,18 @@ class Plan:
     def u0(self) -> np.ndarray:
         """The input to apply now, ``u[0]``."""
         return self.u[0]
+
+    def __repr__(self) -> str:
+        """One line: status, iterations, cost and its parts, solve time, array shapes (the
+        arrays themselves are in the fields)."""
+        message = f", message={self.message!r}" if self.message else ""
+        return (
+            f"Plan(status={str(self.status)!r}, iterations={self.iterations}, "
+            f"cost={self.cost:.6g}, tracking_cost={self.tracking_cost:.6g}, "
+            f"info_cost={self.info_cost:.6g}, gamma={self.gamma:.3g}, "
+            f"solve_time={self.solve_time:.3g} s, u.shape={np.shape(self.u)}, "
+            f"x.shape={np.shape(self.x)}{message})"
+        )
 
 
 @dataclass
