@@ -183,7 +183,7 @@ def test_info_gradient_matches_central_differences(model):
 
 
 def test_zero_input_from_rest_gives_zero_information_gradient():
-    """DESIGN.md §3: at u = 0, ω = 0 the sensitivities and the gradient vanish."""
+    """The zero-input pitfall: at u = 0, ω = 0 the sensitivities and the gradient vanish."""
     model = fimrs.Planar3()
     J, g = fimrs.info_cost(
         model, np.zeros(6), np.zeros((5, 3)), [9.7, 10.0], 1.0, np.eye(3), np.eye(2)
