@@ -373,9 +373,29 @@ class UKFHistory:
 
 @final
 class ChangeDetector:
-    """Detection of unannounced parameter changes on a UKF's innovations: a GLR for a
-    parameter jump over staggered onsets and a windowed NIS chi-square test, each at level
-    ``1 / (false_alarm_interval * (channels + 1))``."""
+    """Detection of unannounced parameter changes on a UKF's innovations.
+
+    Pass one to ``UKF(..., detector=...)``. After every accepted measurement the filter
+    runs a generalized likelihood ratio (GLR) test for a jump of the parameters at an
+    unknown time (``channels`` onsets staggered over ``window`` measurements) and a test
+    of the sum of the last ``window`` normalized innovations squared, each at level
+    ``1 / (false_alarm_interval * (channels + 1))``: a filter whose model is right raises
+    at most one false alarm per ``false_alarm_interval`` measurements on average. On an
+    alarm the filter adds its prior parameter covariance back, records the event in
+    ``UKF.events``, and the detector holds off for ``holdoff`` measurements.
+
+    Parameters
+    ----------
+    false_alarm_interval : float, optional
+        Mean number of measurements between false alarms (at least 1).
+    window : int, optional
+        Window of the NIS test and the longest onset the GLR looks back (at least 2).
+    channels : int, optional
+        Staggered GLR onsets within the window (1 to ``window``).
+    holdoff : int or None, optional
+        Measurements without alarms after an alarm or an announced change (None:
+        ``window``).
+    """
 
     def __new__(
         cls,
@@ -398,8 +418,53 @@ class ChangeDetector:
 class UKF:
     """Unscented Kalman filter for the velocities and mass/inertia parameters of a model.
 
-    Joint state ``x = [v, theta]`` (RigidBody6: 10, Planar3: 5); the filter runs on
-    ``[v, log theta]`` and projects the mean onto violated triangle inequalities.
+    Joint state ``x = [v, theta]``: the model's measured (velocity) states, then its
+    parameters (RigidBody6: 10, Planar3: 5). ``predict`` propagates every sigma point with
+    the model's RK4 from the known pose; the parameters follow a random walk. ``update``
+    uses ``y = v + w``, ``w ~ N(0, R)``. The filter runs on ``[v, log theta]`` for the
+    parameters that must be positive (so every sigma point is physical) and projects the
+    mean onto violated triangle inequalities of the principal inertias. Every operation
+    either succeeds or leaves the filter unchanged.
+
+    Parameters
+    ----------
+    model : RigidBody6, Planar3 or TapeModel
+        The dynamics model.
+    theta0 : array_like, shape (ntheta,)
+        Initial parameter estimate, physical (``model.check_physical``).
+    P_theta0 : array_like, shape (ntheta, ntheta)
+        Prior covariance of ``theta`` (SPD); wide priors are well posed.
+    velocity0 : array_like, shape (ny,), optional
+        Initial velocity estimate (default zeros).
+    P_velocity0 : array_like, shape (ny, ny), optional
+        Initial velocity covariance (default ``R``).
+    Q : array_like, shape (n, n), optional
+        Process noise of ``[v, theta]`` per ``predict`` (default
+        ``diag(1e-2 R, (1e-5 theta0)**2)``).
+    R : array_like, shape (ny, ny)
+        Measurement noise covariance (SPD). Required.
+    alpha, beta, kappa : float, optional
+        Van der Merwe sigma-point parameters (``0 < alpha <= 1``, ``beta >= 0``,
+        ``n + kappa > 0``).
+    substeps : int, optional
+        RK4 substeps per ``predict`` interval.
+    gate : float or None, optional
+        Innovation gate: a measurement whose NIS exceeds the chi-square quantile of this
+        probability is rejected and leaves the filter unchanged. None accepts every
+        measurement.
+    reacquire : int or None, optional
+        After this many consecutive gated measurements the next one that fails the gate
+        re-acquires the velocities (their covariance is widened and it is used). None
+        never re-acquires.
+    nis_window : int, optional
+        Window (measurements) of the consistency monitor, see :meth:`consistency`.
+    detector : ChangeDetector or None, optional
+        Detect unannounced parameter changes; None assumes constant parameters.
+
+    Raises
+    ------
+    FimrsError
+        Bad shapes, a non-physical ``theta0``, a covariance that is not SPD.
     """
 
     def __new__(
