@@ -9,7 +9,10 @@ counts as recovered after a change, :class:`ToleranceSpec`) and ``[claims]`` (th
 that ``fimrs compare`` checks, :class:`ClaimsSpec`), plus the top-level keys ``name``,
 ``description`` and ``t_final``. :func:`load_scenario` turns it into a frozen
 :class:`Scenario`; every unknown key and every bad value raises a :class:`ScenarioError`
-that names the key (``[planner].horizon: expected a positive integer, got -3``).
+that names the key (``[planner].horizon: expected an integer >= 1, got -3``). The keys each
+table accepts, with their meaning, unit, default and allowed values, are those of
+:mod:`fimrs.scenario_schema` (rendered as the scenario reference, ``fimrs scenario
+reference``).
 
 States are written the way people describe them, read through the model's description
 (:mod:`fimrs.models`): a position, an attitude as an axis and an angle in degrees (a model
