@@ -30,6 +30,7 @@ from fimrs._core import (
     info_cost,
     info_gauss_newton,
 )
+from fimrs.campaign import CampaignInterrupted, RunError, montecarlo, run_seeds, sweep
 from fimrs.models import ModelDescription
 from fimrs.nmpc import NMPC, Plan
 from fimrs.scenario import Scenario, load_scenario
@@ -66,6 +67,12 @@ __all__ = [
     "simulate",
     "SimResult",
     "plots",
+    # campaigns
+    "montecarlo",
+    "sweep",
+    "run_seeds",
+    "RunError",
+    "CampaignInterrupted",
     # errors and constants
     "FimrsError",
     "NumericalError",

@@ -33,6 +33,7 @@ __all__ = [
     "read_pair",
     "check_shapes",
     "write_text_atomic",
+    "write_bytes_atomic",
 ]
 
 #: Version of the file pair written by :func:`write_pair`.
@@ -97,7 +98,12 @@ def _write_temp(final: Path, data: bytes) -> Path:
 
 def write_text_atomic(path: Path, text: str) -> None:
     """Write ``text`` (UTF-8) to ``path`` through a temporary file renamed into place."""
-    tmp = _write_temp(path, text.encode("utf-8"))
+    write_bytes_atomic(path, text.encode("utf-8"))
+
+
+def write_bytes_atomic(path: Path, data: bytes) -> None:
+    """Write ``data`` to ``path`` through a temporary file renamed into place."""
+    tmp = _write_temp(path, data)
     try:
         os.replace(tmp, path)
     finally:

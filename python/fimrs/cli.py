@@ -6,7 +6,8 @@
     fimrs run paper-6dof [--no-info] [--no-update] [--seed N] [--planner rti|sqp] [--out DIR]
     fimrs compare paper-6dof [--out DIR]          # the paper's T1 and T2, report.md + figures
     fimrs compare payload-grasp [--out DIR]       # grasps: detection, information, announced
-    fimrs montecarlo paper-6dof --runs 20 [--jobs 2] [--out DIR]
+    fimrs montecarlo paper-6dof --runs 20 [--jobs 2 | --scheduler tcp://HOST:8786] [--out DIR]
+    fimrs montecarlo paper-6dof --runs 20 --grid planner.gamma.scale=0,0.5,1,2 [--out DIR]
 
 Every command that takes a scenario also takes ``--set KEY=VALUE`` (repeatable) to override a
 scenario entry with a TOML value, e.g. ``--set t_final=20 --set planner.horizon=20``.
@@ -15,16 +16,18 @@ Results are never mixed: an output directory that already holds files is refused
 ``--force`` is given (then fimrs's previous outputs in it are removed first). The output
 directory is checked before anything is simulated, metrics are printed before anything is
 written, and ``montecarlo`` appends each finished run to ``runs.jsonl`` as it finishes, so
-an interrupted campaign (Ctrl-C, exit status 130) keeps every finished run.
+an interrupted campaign (Ctrl-C, exit status 130) keeps every finished run; at the end it
+writes the per-run table (``runs.csv``, ``runs.parquet`` with pyarrow), the summary
+(``montecarlo.json``, or ``sweep.json`` per grid cell) and ``distributions.png``.
 
 Exit status: 0 on success, 2 for bad input (scenario, overrides, arguments, an occupied
 output directory), 1 for other failures (a numerical failure, an unwritable output), 130
 when interrupted.
 
 The work itself lives elsewhere: :mod:`fimrs._output` (the output directory),
-:mod:`fimrs.compare` (the ``compare`` experiment) and :mod:`fimrs.campaign` (Monte Carlo
-campaigns); this module parses the arguments, runs a command and maps its failure to an
-exit status.
+:mod:`fimrs.compare` (the ``compare`` experiment), :mod:`fimrs.campaign` (Monte Carlo
+campaigns and sweeps) and :mod:`fimrs.campaign_io` (their files); this module parses the
+arguments, runs a command and maps its failure to an exit status.
 """
 
 from __future__ import annotations
@@ -38,6 +41,7 @@ from collections.abc import Sequence
 from typing import Any
 
 from fimrs._core import FimrsError, NumericalError
+from fimrs._dask import MissingDependency, import_distributed
 from fimrs._output import (  # re-exported: OUTPUT_PATTERNS, as before the split
     OUTPUT_PATTERNS,  # noqa: F401
     CliError,
@@ -45,7 +49,15 @@ from fimrs._output import (  # re-exported: OUTPUT_PATTERNS, as before the split
     _plots,
     _write_text,
 )
-from fimrs.campaign import CampaignInterrupted, RunError, _print_summary, montecarlo
+from fimrs.campaign import (
+    CampaignInterrupted,
+    RunError,
+    _print_summary,
+    _print_sweep,
+    montecarlo,
+    sweep,
+)
+from fimrs.campaign_io import read_runs, write_outputs
 from fimrs.compare import (  # re-exported: RUNS and _warnings_section, as before the split
     COMPARE_FIGURES,  # noqa: F401
     RUNS,  # noqa: F401
@@ -58,13 +70,22 @@ from fimrs.compare import (  # re-exported: RUNS and _warnings_section, as befor
     figure_names,
 )
 from fimrs.metrics import metrics_table
-from fimrs.scenario import Scenario, ScenarioError, list_scenarios, load_scenario, tomllib
+from fimrs.scenario import (
+    Scenario,
+    ScenarioError,
+    list_scenarios,
+    load_scenario,
+    nested_overrides,
+    tomllib,
+)
 
 __all__ = [
     "main",
     "parse_overrides",
+    "parse_grid",
     "compare",
     "montecarlo",
+    "sweep",
     "CliError",
     "RunError",
     "CampaignInterrupted",
@@ -74,23 +95,64 @@ __all__ = [
 # --------------------------------------------------------------------------- helpers
 
 
+def _toml_value(raw: str) -> Any:
+    """A TOML value (``20``, ``0.5``, ``[1, 2]``, ``"rti"``), or the text itself."""
+    try:
+        return tomllib.loads(f"v = {raw}")["v"]
+    except tomllib.TOMLDecodeError:
+        return raw
+
+
 def parse_overrides(items: Sequence[str]) -> dict[str, Any]:
     """``["planner.horizon=20", "t_final=10"]`` → nested dict (values parsed as TOML)."""
-    out: dict[str, Any] = {}
+    pairs = []
     for item in items:
         key, sep, raw = item.partition("=")
         if not sep or not key.strip():
             raise ScenarioError(f"--set {item!r}: expected KEY=VALUE")
+        pairs.append((key.strip(), _toml_value(raw)))
+    return nested_overrides(pairs)
+
+
+_GRID_FORM = "KEY=VALUE,VALUE,... (e.g. planner.gamma.scale=0,0.5,1,2)"
+
+
+def parse_grid(items: Sequence[str]) -> dict[str, list[Any]]:
+    """``["planner.gamma.scale=0,0.5,1"]`` → ``{"planner.gamma.scale": [0, 0.5, 1]}``.
+
+    The values are a TOML array's items (``0,0.5``, ``"a","b"``, ``[1,2],[3,4]``); failing
+    that, the comma-separated texts, each parsed as an ``--set`` value (``paper,zero``).
+
+    Parameters
+    ----------
+    items : sequence of str
+        One ``KEY=VALUE,VALUE,...`` per key (the ``--grid`` arguments).
+
+    Returns
+    -------
+    dict of str to list
+        The grid of :func:`fimrs.sweep`, keys in the given order.
+
+    Raises
+    ------
+    ScenarioError
+        A malformed item, a value missing, or a key given twice.
+    """
+    grid: dict[str, list[Any]] = {}
+    for item in items:
+        key, sep, raw = (part.strip() for part in item.partition("="))
+        if not sep or not key or not raw:
+            raise ScenarioError(f"--grid: expected {_GRID_FORM}, got {item!r}")
+        if key in grid:
+            raise ScenarioError(f"--grid: {key} given twice; list all its values in one --grid")
         try:
-            value = tomllib.loads(f"v = {raw}")["v"]
+            values = tomllib.loads(f"v = [{raw}]")["v"]
         except tomllib.TOMLDecodeError:
-            value = raw
-        node = out
-        parts = key.strip().split(".")
-        for p in parts[:-1]:
-            node = node.setdefault(p, {})
-        node[parts[-1]] = value
-    return out
+            values = [_toml_value(v.strip()) for v in raw.split(",")]
+        if not values or any(v == "" for v in values):
+            raise ScenarioError(f"--grid: expected {_GRID_FORM} without empty values, got {item!r}")
+        grid[key] = values
+    return grid
 
 
 def _scenario(args: argparse.Namespace) -> Scenario:
@@ -159,8 +221,66 @@ def _cmd_compare(args: argparse.Namespace) -> int:
     return 0
 
 
+def _check_campaign_args(args: argparse.Namespace) -> dict[str, list[Any]] | None:
+    """The ``--grid`` (None without one), checked with the other campaign arguments before
+    anything runs."""
+    if args.scheduler is not None:
+        import_distributed()
+    if args.scheduler is not None and args.jobs is not None:
+        raise CliError(
+            "--jobs sets local worker processes; with --scheduler the Dask cluster's workers "
+            "run the runs (drop --jobs)",
+            2,
+        )
+    if not args.grid:
+        return None
+    grid = parse_grid(args.grid)
+    fixed = {item.partition("=")[0].strip() for item in args.set}
+    both = [k for k in grid if k in fixed]
+    if both:
+        raise CliError(f"--grid {both[0]}: also given with --set; give it in one place", 2)
+    return grid
+
+
+def _run_campaign(
+    args: argparse.Namespace, sc: Scenario, grid: dict[str, list[Any]] | None, log: Any
+) -> Any:
+    """:func:`montecarlo`, or :func:`sweep` with a grid, with the command's options."""
+    common = {
+        "seed": args.seed,
+        "client": args.scheduler,
+        "jobs": args.jobs,
+        "info": not args.no_info,
+        "update": not args.no_update,
+        "planner": args.planner,
+        "progress": not args.quiet,
+        "log": log,
+    }
+    if grid is None:
+        return montecarlo(sc, runs=args.runs, vary_guess=args.vary_guess, **common)
+    vary = ("noise", "guess") if args.vary_guess else "noise"
+    return sweep(sc, grid, runs=args.runs, vary=vary, **common)
+
+
+def _interrupted(exc: CampaignInterrupted) -> int:
+    if isinstance(exc.summary, list):
+        _print_sweep(exc.summary)
+    else:
+        _print_summary(exc.summary, exc.finished)
+    where = f"finished runs are in {exc.log}" if exc.log else "pass --out to keep them"
+    print(f"\ninterrupted after {exc.finished} of {exc.total} runs; {where}")
+    return 130
+
+
+def _where(args: argparse.Namespace) -> str:
+    if args.scheduler is not None:
+        return f"on the Dask scheduler at {args.scheduler}"
+    return f"with {args.jobs or 1} job(s)"
+
+
 def _cmd_montecarlo(args: argparse.Namespace) -> int:
     sc = _scenario(args)
+    grid = _check_campaign_args(args)
     out = _output(args, args.out) if args.out else None
     log = None
     if out is not None:
@@ -169,33 +289,26 @@ def _cmd_montecarlo(args: argparse.Namespace) -> int:
     t0 = time.perf_counter()
     try:
         with out.writing() if out is not None else contextlib.nullcontext():
-            summary = montecarlo(
-                sc,
-                runs=args.runs,
-                jobs=args.jobs,
-                seed=args.seed,
-                info=not args.no_info,
-                update=not args.no_update,
-                planner=args.planner,
-                vary_guess=args.vary_guess,
-                progress=not args.quiet,
-                log=log,
-            )
+            result = _run_campaign(args, sc, grid, log)
     except CampaignInterrupted as exc:
-        _print_summary(exc.summary, exc.finished)
-        where = f"finished runs are in {exc.log}" if exc.log else "pass --out to keep them"
-        print(f"\ninterrupted after {exc.finished} of {exc.total} runs; {where}")
-        return 130
+        return _interrupted(exc)
     except RunError as exc:
         if log is not None:
             exc.args = (f"{exc.args[0]}; the runs finished before it are in {log}",)
         raise
     wall = time.perf_counter() - t0
-    _print_summary(summary, args.runs)
-    print(f"\n{args.runs} runs with {args.jobs} job(s) in {wall:.1f} s", flush=True)
+    if grid is None:
+        _print_summary(result, args.runs)
+        runs = f"{args.runs} runs"
+    else:
+        _print_sweep(result)
+        runs = f"{len(result)} cells x {args.runs} runs"
+    print(f"\n{runs} {_where(args)} in {wall:.1f} s", flush=True)
     if out is not None:
         with out.writing() as d:
-            _write_text(d / "montecarlo.json", json.dumps(summary, indent=2) + "\n")
+            results = {"summary": result} if grid is None else {"cells": result}
+            write_outputs(d, read_runs(log), figure=not args.no_plots, **results)
+        print(f"wrote {d}/")
     return 0
 
 
@@ -248,15 +361,34 @@ def _parser() -> argparse.ArgumentParser:
     _common_args(p, flags=False)
     p.add_argument("--no-plots", action="store_true")
     p.set_defaults(func=_cmd_compare)
-    p = sub.add_parser("montecarlo", help="seeded runs in parallel; median and spread")
+    p = sub.add_parser(
+        "montecarlo",
+        help="seeded runs (local processes or a Dask cluster), optionally over a grid of "
+        "scenario values; median and spread, per-run table, distributions",
+    )
     _common_args(p, flags=True)
-    p.add_argument("--runs", type=int, required=True)
-    p.add_argument("--jobs", type=int, default=1, help="parallel processes")
+    p.add_argument("--runs", type=int, required=True, help="runs (per grid cell)")
+    p.add_argument("--jobs", type=int, default=None, help="local worker processes (default 1)")
+    p.add_argument(
+        "--scheduler",
+        metavar="ADDRESS",
+        help="run on the Dask cluster of this scheduler, e.g. tcp://10.0.0.5:8786 (needs pip "
+        'install "fimrs[dask]")',
+    )
+    p.add_argument(
+        "--grid",
+        action="append",
+        default=[],
+        metavar="KEY=V1,V2,...",
+        help="sweep a scenario entry over these TOML values, e.g. planner.gamma.scale=0,0.5,1,2 "
+        "(repeatable: the cross product), each cell with the same seeds",
+    )
     p.add_argument(
         "--vary-guess",
         action="store_true",
         help="also draw each run's initial guess from the prior",
     )
+    p.add_argument("--no-plots", action="store_true", help="no distributions.png")
     p.set_defaults(func=_cmd_montecarlo)
     return ap
 
@@ -264,7 +396,8 @@ def _parser() -> argparse.ArgumentParser:
 def main(argv: Sequence[str] | None = None) -> int:
     """Entry point of the ``fimrs`` command."""
     args = _parser().parse_args(argv)
-    if getattr(args, "runs", 1) < 1 or getattr(args, "jobs", 1) < 1:
+    jobs = getattr(args, "jobs", None)
+    if getattr(args, "runs", 1) < 1 or (jobs is not None and jobs < 1):
         print("fimrs: error: --runs and --jobs must be >= 1", file=sys.stderr)
         return 2
     try:
@@ -286,6 +419,8 @@ def _exit_code(exc: Exception) -> int | None:
         return exc.code
     if isinstance(exc, RunError):
         return 2 if exc.bad_input else 1
+    if isinstance(exc, MissingDependency):
+        return 1
     if isinstance(exc, NumericalError):
         return 1
     if isinstance(exc, (FimrsError, ScenarioError, ValueError)):  # includes UnicodeDecodeError

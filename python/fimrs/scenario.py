@@ -68,6 +68,7 @@ __all__ = [
     "list_scenarios",
     "scenario_path",
     "nonphysical_theta",
+    "nested_overrides",
     "NOISE_STD_BOUNDS",
 ]
 
@@ -302,6 +303,44 @@ def _merge(base: dict[str, Any], changes: Mapping[str, Any]) -> dict[str, Any]:
             out[k] = _merge(out[k], v)
         else:
             out[k] = copy.deepcopy(v)
+    return out
+
+
+def nested_overrides(items: Mapping[str, Any] | Sequence[tuple[str, Any]]) -> dict[str, Any]:
+    """Dotted keys as the nested changes :meth:`Scenario.updated` takes.
+
+    Parameters
+    ----------
+    items : mapping or sequence of (key, value) pairs
+        ``{"planner.horizon": 20, "t_final": 10.0}``; of two pairs with the same key the
+        later one wins.
+
+    Returns
+    -------
+    dict
+        ``{"planner": {"horizon": 20}, "t_final": 10.0}``.
+
+    Raises
+    ------
+    ScenarioError
+        An empty key or key part, or a key that is both a value and a table
+        (``planner=1`` with ``planner.horizon=20``).
+    """
+    pairs = items.items() if isinstance(items, Mapping) else items
+    out: dict[str, Any] = {}
+    for key, value in pairs:
+        parts = str(key).strip().split(".")
+        if not all(p.strip() for p in parts):
+            raise ScenarioError(f"override key {key!r}: expected dotted names like planner.horizon")
+        node = out
+        for i, p in enumerate(parts[:-1]):
+            node = node.setdefault(p.strip(), {})
+            if not isinstance(node, dict):
+                raise ScenarioError(
+                    f"override key {key!r}: {'.'.join(parts[: i + 1])} is set to a value, "
+                    "not a table"
+                )
+        node[parts[-1].strip()] = value
     return out
 
 

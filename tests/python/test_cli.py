@@ -212,7 +212,8 @@ def test_montecarlo_refuses_occupied_out(
 def test_montecarlo_streams_runs_to_jsonl(tmp_path: Path) -> None:
     assert main(["montecarlo", "paper-3dof", "--runs", "3", "--out", str(tmp_path), *MC_TINY]) == 0
     lines = [json.loads(ln) for ln in (tmp_path / "runs.jsonl").read_text().splitlines()]
-    assert [(r["run"], r["seed"]) for r in lines] == [(0, 0), (1, 1), (2, 2)]
+    seeds = fimrs.run_seeds(0, 3)
+    assert [(r["run"], r["seed"]) for r in lines] == [(0, seeds[0]), (1, seeds[1]), (2, seeds[2])]
     assert "theta_error_pct.m" in lines[0]["metrics"]
     summary = json.loads((tmp_path / "montecarlo.json").read_text())
     assert summary["theta_error_pct.m"]["missing"] == 0
