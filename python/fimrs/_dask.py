@@ -80,11 +80,13 @@ def run(
     finished: Callable[[dict[str, Any]], None],
 ) -> None:
     """Run ``fn(job)`` for every job on the cluster, handing each result to ``finished`` as
-    it arrives; on any exception the pending tasks are cancelled before it propagates."""
+    it arrives; on any exception the pending tasks are cancelled before it propagates.
+
+    The client need not be the default one (``as_completed`` is given its event loop)."""
     dist = import_distributed()
     futures = [client.submit(fn, job, pure=False) for job in jobs]
     try:
-        for fut in dist.as_completed(futures):
+        for fut in dist.as_completed(futures, loop=client.loop):
             finished(fut.result())
     except BaseException:
         client.cancel(futures)
