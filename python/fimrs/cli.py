@@ -315,11 +315,13 @@ def _cmd_montecarlo(args: argparse.Namespace) -> int:
 # --------------------------------------------------------------------------- parser
 
 
-def _common_args(p: argparse.ArgumentParser, *, flags: bool) -> None:
+def _common_args(
+    p: argparse.ArgumentParser, *, flags: bool, seed: str = "measurement-noise seed"
+) -> None:
     """The arguments of every command that takes a scenario (``flags``: ``--no-info``,
-    ``--no-update``)."""
+    ``--no-update``; ``seed``: the help of ``--seed``)."""
     p.add_argument("scenario", help="shipped scenario name or path to a TOML file")
-    p.add_argument("--seed", type=int, default=0, help="measurement-noise seed")
+    p.add_argument("--seed", type=int, default=0, help=seed)
     p.add_argument("--planner", choices=("rti", "sqp", "ipopt"), default="rti")
     p.add_argument("--out", help="output directory (refused if it already holds files)")
     p.add_argument(
@@ -366,7 +368,14 @@ def _parser() -> argparse.ArgumentParser:
         help="seeded runs (local processes or a Dask cluster), optionally over a grid of "
         "scenario values; median and spread, per-run table, distributions",
     )
-    _common_args(p, flags=True)
+    _common_args(p, flags=True, seed="the campaign's seed (the runs' seeds are spawned from it)")
+    _campaign_args(p)
+    p.set_defaults(func=_cmd_montecarlo)
+    return ap
+
+
+def _campaign_args(p: argparse.ArgumentParser) -> None:
+    """The arguments of ``montecarlo`` beyond the common ones."""
     p.add_argument("--runs", type=int, required=True, help="runs (per grid cell)")
     p.add_argument("--jobs", type=int, default=None, help="local worker processes (default 1)")
     p.add_argument(
@@ -389,8 +398,6 @@ def _parser() -> argparse.ArgumentParser:
         help="also draw each run's initial guess from the prior",
     )
     p.add_argument("--no-plots", action="store_true", help="no distributions.png")
-    p.set_defaults(func=_cmd_montecarlo)
-    return ap
 
 
 def main(argv: Sequence[str] | None = None) -> int:
