@@ -307,7 +307,8 @@ def _cmd_montecarlo(args: argparse.Namespace) -> int:
     if out is not None:
         with out.writing() as d:
             results = {"summary": result} if grid is None else {"cells": result}
-            write_outputs(d, read_runs(log), figure=not args.no_plots, **results)
+            records = read_runs(d / "runs.jsonl")
+            write_outputs(d, records, figure=not args.no_plots, **results)
         print(f"wrote {d}/")
     return 0
 

@@ -153,7 +153,8 @@ def test_dask_streams_runs_and_keeps_them_on_interrupt(tmp_path: Path, client: A
     assert (info.value.finished, info.value.total, info.value.log) == (2, 6, str(log))
     logged = read_runs(log)
     assert [r["run"] for r in logged] == [r["run"] for r in seen]
-    assert info.value.summary["theta_error_pct.m"]["missing"] == 0
+    summary = info.value.summary
+    assert isinstance(summary, dict) and summary["theta_error_pct.m"]["missing"] == 0
 
 
 def test_a_failed_run_on_dask_names_the_run(client: Any) -> None:
@@ -183,6 +184,29 @@ def test_sweep_on_dask_gives_the_numbers_of_a_local_sweep(tmp_path: Path, client
     assert local[1]["summary"]["fuel_torque"]["median"] > 0.0
     saved = json.loads((tmp_path / "dask" / "sweep.json").read_text())
     assert [c["params"] for c in saved] == [{"planner.gamma.scale": 0}, {"planner.gamma.scale": 1}]
+
+
+def test_an_interrupted_sweep_keeps_runs_of_every_cell(tmp_path: Path) -> None:
+    seen: list[dict[str, Any]] = []
+
+    def interrupt_after_two(record: dict[str, Any]) -> None:
+        seen.append(record)
+        if len(seen) == 2:
+            raise KeyboardInterrupt
+
+    grid = {"planner.gamma.scale": [0, 1]}
+    with pytest.raises(fimrs.CampaignInterrupted) as info:
+        sweep(short(), grid, 3, progress=False, out=tmp_path, on_run=interrupt_after_two)
+    cells = info.value.summary
+    assert isinstance(cells, list) and [c["runs"] for c in cells] == [1, 1]  # run-major order
+    assert [(r["cell"], r["run"]) for r in read_runs(tmp_path / "runs.jsonl")] == [(0, 0), (1, 0)]
+
+
+def test_a_failed_run_of_a_sweep_names_its_cell() -> None:
+    grid = {"estimator.kappa": [-5.0]}  # passes the scenario, not the UKF
+    match = r"^run 0 \(seed \d+, estimator.kappa=-5.0\) failed: FimrsError: kappa"
+    with pytest.raises(fimrs.RunError, match=match):
+        sweep(short(), grid, 1, progress=False)
 
 
 def test_cli_grid_sweep(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
