@@ -44,7 +44,11 @@ OUTPUT_PATTERNS = (
     "metrics.json",
     "report.md",
     "montecarlo.json",
+    "sweep.json",
     "runs.jsonl",
+    "runs.csv",
+    "runs.parquet",
+    "distributions.png",
     *(
         f"{stem}.{ext}"
         for stem in (

@@ -776,10 +776,10 @@ def plot_inputs(
 
 #: Tracking metrics drawn by default, when the table has them.
 _TRACKING_METRICS = (
-    "position_error_final",
-    "attitude_error_final_deg",
-    "tracking_error_mean",
-    "settle_time",
+    "final_position_error_m",
+    "final_attitude_error_deg",
+    "mean_tracking_error_norm",
+    "settle_time_s",
 )
 
 
@@ -842,9 +842,11 @@ def _metric_label(key: str) -> str:
         return f"{tail} error [%]"
     if head == "theta_std_final":
         return f"{tail} σ final [{param_unit(tail)}]"
-    units = (("_deg", "deg"), ("time", "s"), ("position", "m"), ("fuel", "N s"), ("pct", "%"))
-    unit = next((u for s, u in units if s in key), None)
-    text = key.replace("_deg", "").replace("_", " ")
+    units = (("_deg", "deg"), ("_Nms", "N m s"), ("_Ns", "N s"), ("_mps", "m/s"),
+             ("_radps", "rad/s"), ("_m", "m"), ("_s", "s"), ("pct", "%"))  # fmt: skip
+    suffix, unit = next(((s, u) for s, u in units if key.endswith(s) or s == "pct" and s in key),
+                        ("", None))  # fmt: skip
+    text = (key[: -len(suffix)] if suffix and key.endswith(suffix) else key).replace("_", " ")
     return f"{text} [{unit}]" if unit else text
 
 

@@ -82,7 +82,8 @@ def test_every_option_has_help_and_shows_its_default() -> None:
         assert "%(" not in text, name
     run = parsers["fimrs run"].format_help()
     assert "(default: 0)" in run and "(default: rti)" in run
-    assert "(default: 1)" in parsers["fimrs montecarlo"].format_help()  # --jobs
+    mc = parsers["fimrs montecarlo"].format_help()
+    assert "(default: 0)" in mc and "1 if not given" in mc  # --seed; --jobs defaults to None
 
 
 def test_parse_overrides() -> None:
@@ -280,7 +281,8 @@ def test_montecarlo_refuses_occupied_out(
 def test_montecarlo_streams_runs_to_jsonl(tmp_path: Path) -> None:
     assert main(["montecarlo", "paper-3dof", "--runs", "3", "--out", str(tmp_path), *MC_TINY]) == 0
     lines = [json.loads(ln) for ln in (tmp_path / "runs.jsonl").read_text().splitlines()]
-    assert [(r["run"], r["seed"]) for r in lines] == [(0, 0), (1, 1), (2, 2)]
+    seeds = fimrs.run_seeds(0, 3)
+    assert [(r["run"], r["seed"]) for r in lines] == [(0, seeds[0]), (1, seeds[1]), (2, seeds[2])]
     assert "theta_error_pct.m" in lines[0]["metrics"]
     summary = json.loads((tmp_path / "montecarlo.json").read_text())
     assert summary["theta_error_pct.m"]["missing"] == 0

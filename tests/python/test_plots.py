@@ -329,8 +329,8 @@ def _campaign(n: int = 12) -> list[dict[str, Any]]:
         info = i % 2 == 0
         metrics = {
             "theta_error_pct": {"m": rng.normal(), "Izz": rng.normal(0.0 if info else -27.0)},
-            "position_error_final": 10 ** rng.normal(-6, 1),
-            "settle_time": None if i == 1 else rng.uniform(9, 14),
+            "final_position_error_m": 10 ** rng.normal(-6, 1),
+            "settle_time_s": None if i == 1 else rng.uniform(9, 14),
             "planner_status": {"converged": 3},
         }
         rows.append({"run": i, "seed": i, "cell": "info" if info else "γ=0", "metrics": metrics})
@@ -340,7 +340,7 @@ def _campaign(n: int = 12) -> list[dict[str, Any]]:
 def test_distributions_of_campaign_records() -> None:
     fig = plots.plot_distributions(_campaign(), by="cell")
     labels = [a.get_ylabel() for a in fig.axes if a.get_visible()]
-    assert labels == ["m error [%]", "Izz error [%]", "position error final [m]", "settle time [s]"]
+    assert labels == ["m error [%]", "Izz error [%]", "final position error [m]", "settle time [s]"]
     ticks = [t.get_text() for t in fig.axes[3].get_xticklabels()]
     assert ticks == ["info\nn=6", "γ=0\nn=5, 1 NaN"]
     assert fig.axes[2].get_yscale() == "log"
