@@ -1435,9 +1435,9 @@ def _parse_events(raw: Any, t_final: float, model: ModelDescription) -> tuple[Ev
         where = f"events[{i}]"
         if not isinstance(ev, Mapping):
             raise ScenarioError(f"[{where}]: expected a table, got {type(ev).__name__}")
-        kind = _string(ev, where, "kind", None, EVENT_KINDS)
-        only = ("t", "kind", *_state_keys(model), "state") if kind == "goal" else None
-        d = _take(ev, where, f"events.{kind}", only)
+        event = _string(ev, where, "kind", None, EVENT_KINDS)
+        only = ("t", "kind", *_state_keys(model), "state") if event == "goal" else None
+        d = _take(ev, where, f"events.{event}", only)
         t = _number(d, where, "t", nonnegative=True)
         if t > t_final:
             raise _err(where, "t", f"expected a time in [0, t_final = {t_final:g}] s, got {t:g}")
@@ -1446,7 +1446,7 @@ def _parse_events(raw: Any, t_final: float, model: ModelDescription) -> tuple[Ev
                 where, "t", f"expected events in time order: {t:g} s comes after {out[-1].t:g} s"
             )
         rest = {k: v for k, v in d.items() if k not in ("t", "kind")}
-        out.append(_EVENT_PARSERS[kind](rest, where, t, model))
+        out.append(_EVENT_PARSERS[event](rest, where, t, model))
     return tuple(out)
 
 
