@@ -488,8 +488,12 @@ class UKF:
     ) -> Self: ...
     def predict(self, u: ArrayLike, dt: float, pose: ArrayLike) -> None:
         """Time update over ``dt`` from the known pose at the start of the interval."""
-    def update(self, y: ArrayLike) -> bool:
-        """Measurement update; False if the gate rejected ``y`` (state unchanged)."""
+    def update(self, y: ArrayLike, R: ArrayLike | None = None) -> bool:
+        """Measurement update; False if the gate rejected ``y`` (state unchanged).
+
+        ``R`` is this measurement's own noise covariance ``(ny, ny)`` (SPD; default the
+        filter's ``R``, which it does not change).
+        """
     def batch_filter(
         self, U: ArrayLike, poses: ArrayLike, Y: ArrayLike, dt: ArrayLike | float
     ) -> UKFHistory:
@@ -506,6 +510,12 @@ class UKF:
     def theta_std(self) -> NDArray[np.float64]: ...
     @property
     def x(self) -> NDArray[np.float64]: ...
+    @property
+    def velocity(self) -> NDArray[np.float64]:
+        """The velocity estimate ``x[:ny]``, shape ``(ny,)``."""
+    @property
+    def P_velocity(self) -> NDArray[np.float64]:
+        """Its covariance ``P[:ny, :ny]``, shape ``(ny, ny)``."""
     @property
     def P(self) -> NDArray[np.float64]: ...
     @property
@@ -569,7 +579,10 @@ class UKF:
     @property
     def Q(self) -> NDArray[np.float64]: ...
     @property
-    def R(self) -> NDArray[np.float64]: ...
+    def R(self) -> NDArray[np.float64]:
+        """Measurement noise covariance of updates given none, ``(ny, ny)``; settable."""
+    @R.setter
+    def R(self, value: ArrayLike) -> None: ...
     @property
     def model(self) -> _Model: ...
     @property

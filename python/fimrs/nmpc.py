@@ -29,6 +29,7 @@ the best iterate found, which is at worst the (shifted) warm start.
 
 from __future__ import annotations
 
+import dataclasses
 import math
 import time
 import warnings
@@ -555,6 +556,27 @@ class NMPC:
     def groups(self) -> list[tuple[np.ndarray, np.ndarray]]:
         """The independent QP groups as ``(error-state indices, input indices)``."""
         return [(g.sx, g.su) for g in self._groups]
+
+    # ---------------------------------------------------------------- pickling
+    def __getstate__(self) -> dict:
+        """The planner without its QP solvers (rebuilt on unpickling).
+
+        The warm start (last plan, its time, ρ and trust region) is kept, so a planner
+        restored on another node continues where it stopped; only the last plan's
+        linearization is dropped, which the next solve does not need (it is used to fly
+        a drifted warm start closed loop, and a restored planner then flies it open loop
+        once).
+        """
+        state = dict(self.__dict__)
+        for key in ("_stage", "_groups", "_objective_of"):
+            state.pop(key, None)
+        if self._warm is not None:
+            state["_warm"] = dataclasses.replace(self._warm, qp=None)
+        return state
+
+    def __setstate__(self, state: dict) -> None:
+        self.__dict__.update(state)
+        self._groups = self._build_groups()
 
     def reset(self) -> None:
         """Forget the warm start and the last time (the next solve starts cold)."""

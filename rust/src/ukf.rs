@@ -610,10 +610,53 @@ impl<M: PhysicalParameters> Ukf<M> {
     /// `measured` order). Returns the innovation statistics; if the gate
     /// rejects `y` the state is unchanged and `accepted` is `false`.
     pub fn update(&mut self, y: &[f64]) -> Result<Innovation> {
-        let ny = self.ny;
-        check_len("y", y, ny)?;
+        self.update_with(y, None)
+    }
+
+    /// [`Ukf::update`] with this measurement's own noise covariance `r`
+    /// (`ny x ny`, symmetric positive definite; `None`: the filter's `R`),
+    /// e.g. the covariance an odometry message carries. The filter's `R` is
+    /// unchanged.
+    ///
+    /// # Errors
+    /// A wrong-size or non-finite `y`, an `r` that is not SPD (the filter is
+    /// then unchanged), or the numerical failures of [`Ukf::update`].
+    pub fn update_with_covariance(&mut self, y: &[f64], r: Option<&[f64]>) -> Result<Innovation> {
+        let r = r.map(|r| check_spd("R", r, self.ny)).transpose()?;
+        self.update_with(y, r)
+    }
+
+    /// The update with an optional, already checked, measurement covariance.
+    fn update_with(&mut self, y: &[f64], r: Option<DMatrix<f64>>) -> Result<Innovation> {
+        check_len("y", y, self.ny)?;
         check_finite("y", y)?;
-        self.record_measurement(y);
+        self.record_measurement(y, r.as_ref());
+        let default = r.map(|r| std::mem::replace(&mut self.r, r));
+        let measured = self.measure(y);
+        if let Some(d) = default {
+            self.r = d;
+        }
+        let (innovation, alarm) = measured?;
+        if let Some(event) = alarm {
+            self.respond(event);
+        }
+        Ok(innovation)
+    }
+
+    /// Replace the measurement noise covariance `R` (`ny x ny`, symmetric
+    /// positive definite) used by later updates.
+    ///
+    /// # Errors
+    /// An `r` of the wrong size, not finite or not SPD (nothing changes).
+    pub fn set_r(&mut self, r: &[f64]) -> Result<()> {
+        self.r = check_spd("R", r, self.ny)?;
+        Ok(())
+    }
+
+    /// The update proper with the current `R`: the innovation and the
+    /// detector's alarm, if any (not yet responded to).
+    fn measure(&mut self, y: &[f64]) -> Result<(Innovation, Option<ChangeEvent>)> {
+        let ny = self.ny;
         let run_before = self.run_gated;
         let nu = DVector::from_fn(ny, |i, _| y[i] - self.z[i]);
         let chol = self.innovation_factor(&self.p)?;
@@ -675,10 +718,7 @@ impl<M: PhysicalParameters> Ukf<M> {
         self.n_updates += 1;
         self.monitor.record(nis, exceeded);
         self.last = Some(innovation);
-        if let Some(event) = alarm {
-            self.respond(event);
-        }
-        Ok(innovation)
+        Ok((innovation, alarm))
     }
 
     /// Cholesky factor of the innovation covariance `S = P_vv + R` of `p`.

@@ -295,6 +295,11 @@ impl PyUkf {
     /// ----------
     /// y : array_like, shape (ny,)
     ///     Measured velocities in ``model.measured`` order.
+    /// R : array_like, shape (ny, ny), optional
+    ///     This measurement's own noise covariance (symmetric positive
+    ///     definite), e.g. the covariance a ROS odometry message carries;
+    ///     default the filter's ``R``, which it does not change. A rejected
+    ///     ``R`` raises ``FimrsError`` and leaves the filter unchanged.
     ///
     /// Returns
     /// -------
@@ -302,12 +307,16 @@ impl PyUkf {
     ///     True if the measurement was used, False if the gate rejected it
     ///     (the state is then unchanged; ``nis`` and ``log_likelihood`` still
     ///     describe it).
-    #[pyo3(text_signature = "($self, y)")]
-    fn update(&mut self, y: &Bound<'_, PyAny>) -> PyResult<bool> {
+    #[pyo3(signature = (y, R=None), text_signature = "($self, y, R=None)")]
+    #[allow(non_snake_case)]
+    fn update(&mut self, y: &Bound<'_, PyAny>, R: Option<&Bound<'_, PyAny>>) -> PyResult<bool> {
         let (_, _, ny, _) = self.dims();
         let mut yb = [0.0; MAXN];
         read_into(y, "y", &mut yb[..ny])?;
-        let inn = with_ukf!(&mut self.inner, |f| f.update(&yb[..ny])).py()?;
+        let r = optional(R, |o| square(o, "R", ny))?;
+        let inn = with_ukf!(&mut self.inner, |f| f
+            .update_with_covariance(&yb[..ny], r.as_deref()))
+        .py()?;
         Ok(inn.accepted)
     }
 
@@ -408,6 +417,28 @@ impl PyUkf {
         let (_, _, _, np) = self.dims();
         let p = with_ukf!(&self.inner, |f| f.p_theta());
         array(py, (0..np).map(|i| p[i * np + i].sqrt()).collect(), &[np])
+    }
+
+    /// Velocity estimate ``v`` (the measured states, in ``model.measured``
+    /// order), shape (ny,): the first ``ny`` entries of ``x``.
+    #[getter]
+    fn velocity<'py>(&self, py: Python<'py>) -> Bound<'py, PyArrayDyn<f64>> {
+        let (_, _, ny, _) = self.dims();
+        with_ukf!(&self.inner, |f| array(
+            py,
+            f.x().as_slice()[..ny].to_vec(),
+            &[ny]
+        ))
+    }
+
+    /// Covariance of ``velocity``, shape (ny, ny).
+    #[getter(P_velocity)]
+    fn p_velocity<'py>(&self, py: Python<'py>) -> Bound<'py, PyArrayDyn<f64>> {
+        let (_, _, ny, _) = self.dims();
+        with_ukf!(&self.inner, |f| matrix(
+            py,
+            &f.p().view((0, 0), (ny, ny)).into_owned()
+        ))
     }
 
     /// Joint mean ``[v, theta]``, shape (n,).
@@ -590,10 +621,19 @@ impl PyUkf {
         with_ukf!(&self.inner, |f| matrix(py, f.q()))
     }
 
-    /// Measurement noise covariance, shape (ny, ny).
+    /// Measurement noise covariance, shape (ny, ny), of every update that
+    /// is not given its own; settable (symmetric positive definite, else
+    /// ``FimrsError`` and no change).
     #[getter(R)]
     fn r<'py>(&self, py: Python<'py>) -> Bound<'py, PyArrayDyn<f64>> {
         with_ukf!(&self.inner, |f| matrix(py, f.r()))
+    }
+
+    #[setter(R)]
+    fn set_r(&mut self, r: &Bound<'_, PyAny>) -> PyResult<()> {
+        let (_, _, ny, _) = self.dims();
+        let r = square(r, "R", ny)?;
+        with_ukf!(&mut self.inner, |f| f.set_r(&r)).py()
     }
 
     /// The model.

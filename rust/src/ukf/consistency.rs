@@ -141,12 +141,15 @@ mod tests {
 
     #[test]
     fn binomial_tail_matches_closed_forms() {
-        // P(X >= 1) = 1 - (1-p)^n
+        // P(X >= 1) = 1 - (1-p)^n ≈ 0.01, to 1e-10 relative: the tail is a sum of
+        // exp(ln Γ ...) terms, whose rounding differs between debug and release builds (a
+        // p-value for a test at 1e-3 needs far less)
         let (n, p) = (100, 1e-4);
-        assert!((binomial_tail(1, n, p) - (1.0 - (1.0f64 - p).powi(100))).abs() < 1e-15);
+        let want = 1.0 - (1.0f64 - p).powi(100);
+        assert!((binomial_tail(1, n, p) - want).abs() < 1e-10 * want);
         // P(X >= n) = p^n
-        assert!((binomial_tail(3, 3, 0.5) - 0.125).abs() < 1e-15);
-        assert!((binomial_tail(2, 3, 0.5) - 0.5).abs() < 1e-15);
+        assert!((binomial_tail(3, 3, 0.5) - 0.125).abs() < 1e-12);
+        assert!((binomial_tail(2, 3, 0.5) - 0.5).abs() < 1e-12);
         assert_eq!(binomial_tail(0, 10, 0.3), 1.0);
     }
 

@@ -27,6 +27,8 @@ pub(super) struct Step {
     dt: f64,
     pose: Vec<f64>,
     y: Option<Vec<f64>>,
+    /// The measurement's own noise covariance (`None`: the filter's `R`).
+    r: Option<DMatrix<f64>>,
 }
 
 /// The last steps of a filter with a change detector.
@@ -68,11 +70,12 @@ impl<M: PhysicalParameters> Ukf<M> {
             dt,
             pose: pose.to_vec(),
             y: None,
+            r: None,
         });
     }
 
     /// Store the measurement of the newest step.
-    pub(super) fn record_measurement(&mut self, y: &[f64]) {
+    pub(super) fn record_measurement(&mut self, y: &[f64], r: Option<&DMatrix<f64>>) {
         if let Some(step) = self
             .history
             .as_mut()
@@ -80,6 +83,7 @@ impl<M: PhysicalParameters> Ukf<M> {
             .and_then(|h| h.steps.back_mut())
         {
             step.y = Some(y.to_vec());
+            step.r = r.cloned();
         }
     }
 
@@ -110,7 +114,9 @@ impl<M: PhysicalParameters> Ukf<M> {
         }
         let ok = steps.iter().all(|s| {
             self.predict(&s.u, s.dt, &s.pose).is_ok()
-                && s.y.as_ref().is_none_or(|y| self.update(y).is_ok())
+                && s.y
+                    .as_ref()
+                    .is_none_or(|y| self.update_with(y, s.r.clone()).is_ok())
         });
         if let Some(h) = self.history.as_mut() {
             h.replaying = false;
