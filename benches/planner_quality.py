@@ -29,6 +29,10 @@ import fimrs
 from fimrs.reference import CasadiNMPC
 from fimrs.sim import build_planner
 
+#: Above this many parameters the casadi/IPOPT reference's information term is too large to
+#: build (measured: the 10-parameter full-inertia model exceeds 8 GB of memory).
+MAX_IPOPT_NTHETA = 4
+
 
 def random_theta(rng: np.random.Generator) -> np.ndarray:
     """A physical estimate: mass and principal inertias with strict triangle inequalities."""
@@ -99,6 +103,12 @@ def main() -> None:
         rows = []
         for name in fimrs.scenario.list_scenarios():
             sc = fimrs.load_scenario(name)
+            if sc.build_model().ntheta > MAX_IPOPT_NTHETA:
+                print(
+                    f"{name:>14s}  skipped: the casadi reference of a model with "
+                    f"{sc.build_model().ntheta} parameters needs more than 8 GB to build"
+                )
+                continue
             sqp, ipopt = build_planner(sc, planner="sqp"), build_planner(sc, planner="ipopt")
             theta = np.asarray(sc.estimator.theta0)
             rows.append(compare(name, sqp, ipopt, sc.x0, theta, sc.P_theta0))
