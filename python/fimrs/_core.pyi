@@ -24,6 +24,7 @@ __all__ = [
     "ChangeDetector",
     "QpStage",
     "Tape",
+    "_restore_ukf",
 ]
 __version__: str
 QUATERNION_TOLERANCE: float
@@ -141,6 +142,23 @@ class RigidBody6(_Model):
     Newton-Euler about the origin: ``I_C w' = tau - c x F_b - w x (I_C w)``,
     ``v' = F / m + R (c x w' - w x (w x c))``. ``c`` and the products may be of either
     sign; ``check_physical`` requires a physical inertia tensor.
+
+    Parameters
+    ----------
+    force_frame : {"inertial", "body"}, optional
+        Frame of the force input ``F``: inertial (the paper's equations, default) or
+        body-fixed thrusters.
+    inertia : {"principal", "full"}, optional
+        Parameters: mass and principal inertias about the centre of mass (4, default),
+        or mass, centre-of-mass offset and the full inertia tensor (10).
+
+    Examples
+    --------
+    >>> import numpy as np, fimrs
+    >>> m = fimrs.RigidBody6("body")
+    >>> x = np.zeros(13); x[6] = 1.0
+    >>> round(float(m.step(x, [1, 0, 0, 0, 0, 0], [10.0, 1, 1, 1], 1.0)[7]), 12)  # F t / m
+    0.1
     """
 
     def __new__(
@@ -209,6 +227,30 @@ def fisher_information(
 
     ``F_i = prior + sum_{k=1..i} w_k phi_k^T C^T Sigma^-1 C phi_k`` with ``C`` selecting
     the model's measured states.
+
+    Parameters
+    ----------
+    rollout : Rollout
+        A rollout with sensitivities (``model.rollout``); ``phi_k`` is its ``phi[k]``,
+        the sensitivity ``d x_k / d theta`` of node ``k``.
+    Sigma : array_like, shape (ny, ny)
+        Measurement noise covariance of the measured states (symmetric positive
+        definite).
+    prior_information : array_like, shape (ntheta, ntheta), optional
+        ``P_theta^-1`` of the estimator's prior (symmetric positive semi-definite);
+        default zero.
+    weights : float or array_like, shape (N,), optional
+        Measurements per interval ``w_k`` (default 1), non-negative.
+
+    Returns
+    -------
+    ndarray, shape (N, ntheta, ntheta)
+        ``F_1..F_N``, symmetric.
+
+    Raises
+    ------
+    FimrsError
+        Wrong shapes, non-finite values, a ``Sigma`` that is not positive definite.
     """
 
 @overload
@@ -502,6 +544,8 @@ class UKF:
         """Normalized estimation error squared of a true ``[v, theta]``."""
     def copy(self) -> UKF: ...
     def __copy__(self) -> UKF: ...
+    def __reduce__(self) -> tuple[Any, ...]:
+        """Pickles as its model and a snapshot of its complete state."""
     @property
     def theta(self) -> NDArray[np.float64]: ...
     @property
@@ -851,3 +895,6 @@ class Tape:
     def vjp(
         self, x: ArrayLike, u: ArrayLike, theta: ArrayLike, lam: ArrayLike
     ) -> tuple[NDArray[np.float64], NDArray[np.float64], NDArray[np.float64]]: ...
+
+def _restore_ukf(model: _Model, state: bytes) -> UKF:
+    """The filter of ``model`` in the state ``state`` (the bytes of ``UKF.__reduce__``)."""

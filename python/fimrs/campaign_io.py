@@ -163,6 +163,8 @@ def write_outputs(
     summary: Mapping[str, Any] | None = None,
     cells: Sequence[Mapping[str, Any]] | None = None,
     figure: bool = True,
+    fmt: str = "png",
+    dpi: float | None = 150,
 ) -> list[Path]:
     """Write a campaign's table, summary and figure into ``directory``.
 
@@ -177,15 +179,21 @@ def write_outputs(
     cells : sequence of dict, optional
         A sweep's cells (:func:`fimrs.sweep`'s return value): ``sweep.json``.
     figure : bool
-        Also write ``distributions.png``.
+        Also write the distribution figure, ``distributions.<fmt>``.
+    fmt : {"png", "pdf", "svg"}
+        Its file format.
+    dpi : float, optional
+        Its resolution (PNG; the raster parts of PDF and SVG).
 
     Returns
     -------
     list of Path
         The files written.
     """
+    from fimrs._plotstyle import check_dpi, check_format
     from fimrs._resultio import write_bytes_atomic, write_text_atomic
 
+    fmt, dpi = check_format(fmt), check_dpi(dpi)
     d = Path(directory)
     table = runs_table(records)
     written = [write_csv(d / "runs.csv", table)]
@@ -199,7 +207,7 @@ def write_outputs(
         from fimrs.campaign_plots import plot_distributions
 
         buf = io.BytesIO()
-        plot_distributions(records).savefig(buf, format="png", dpi=80)
-        write_bytes_atomic(d / "distributions.png", buf.getvalue())
-        written.append(d / "distributions.png")
+        plot_distributions(records).savefig(buf, format=fmt, dpi=dpi or "figure")
+        write_bytes_atomic(d / f"distributions.{fmt}", buf.getvalue())
+        written.append(d / f"distributions.{fmt}")
     return written

@@ -344,7 +344,9 @@ def _cmd_montecarlo(args: argparse.Namespace) -> int:
         with out.writing() as d:
             results = {"summary": result} if grid is None else {"cells": result}
             records = read_runs(d / "runs.jsonl")
-            write_outputs(d, records, figure=not args.no_plots, **results)
+            write_outputs(
+                d, records, figure=not args.no_plots, fmt=args.format, dpi=args.dpi, **results
+            )
         print(f"wrote {d}/")
     return 0
 
@@ -411,20 +413,20 @@ def _positive_dpi(text: str) -> float:
     return value
 
 
-def _figure_args(p: argparse.ArgumentParser) -> None:
+def _figure_args(p: argparse.ArgumentParser, what: str = "the figures") -> None:
     """``--no-plots``, ``--format`` and ``--dpi`` of a command that writes figures."""
-    p.add_argument("--no-plots", action="store_true", help="write no figures")
+    p.add_argument("--no-plots", action="store_true", help=f"do not write {what}")
     p.add_argument(
         "--format",
         choices=FORMATS,
         default="png",
-        help="file format of the figures",
+        help=f"file format of {what}",
     )
     p.add_argument(
         "--dpi",
         type=_positive_dpi,
         default=150.0,
-        help="resolution of raster figures in dots per inch",
+        help=f"resolution of {what} (raster parts) in dots per inch",
     )
 
 
@@ -488,6 +490,7 @@ def _parser() -> argparse.ArgumentParser:
         seed="the campaign's seed (the runs' seeds are spawned from it)",
     )
     _campaign_args(p)
+    _figure_args(p, what="the distribution figure")
     p.set_defaults(func=_cmd_montecarlo)
     return ap
 
@@ -515,7 +518,6 @@ def _campaign_args(p: argparse.ArgumentParser) -> None:
         action="store_true",
         help="also draw each run's initial guess from the prior",
     )
-    p.add_argument("--no-plots", action="store_true", help="no distributions.png")
 
 
 def main(argv: Sequence[str] | None = None) -> int:

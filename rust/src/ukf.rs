@@ -70,6 +70,7 @@ pub mod log_cholesky;
 mod physical;
 mod replay;
 mod sigma;
+mod snapshot;
 
 pub use chi2::{chi2_cdf, chi2_quantile};
 pub use consistency::{binomial_tail, Consistency, Monitor, ALARM, DEFAULT_WINDOW};
@@ -90,6 +91,7 @@ use crate::model::{
     quaternion, Model, Planar3, RigidBody6, RigidBody6Full, MAXN, QUATERNION_TOLERANCE,
 };
 use nalgebra::{DMatrix, DVector, Dyn};
+use serde::{Deserialize, Serialize};
 
 /// The UKF of the 6DoF free flyer: `z = [v, ω, η]` (10), `y = [v, ω]` (6).
 pub type RigidBody6Ukf = Ukf<RigidBody6>;
@@ -185,7 +187,7 @@ impl Default for UkfOptions {
 }
 
 /// Outcome of one measurement update.
-#[derive(Clone, Copy, Debug, PartialEq)]
+#[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
 pub struct Innovation {
     /// Normalized innovation squared `νᵀ S⁻¹ ν` (χ² with `ny` dof if consistent).
     pub nis: f64,

@@ -288,6 +288,16 @@ def test_montecarlo_streams_runs_to_jsonl(tmp_path: Path) -> None:
     assert summary["theta_error_pct.m"]["missing"] == 0
 
 
+def test_montecarlo_distribution_figure_format(tmp_path: Path) -> None:
+    argv = ["montecarlo", "paper-3dof", "--runs", "2", "--out", str(tmp_path), *MC_TINY]
+    assert main([*argv, "--format", "svg", "--dpi", "72"]) == 0
+    svg = (tmp_path / "distributions.svg").read_text()
+    assert svg.lstrip().startswith("<?xml") and "<svg" in svg
+    assert not (tmp_path / "distributions.png").exists()
+    assert main([*argv, "--no-plots", "--force"]) == 0
+    assert not (tmp_path / "distributions.png").exists()
+
+
 def _interrupt_after(n: int):
     seen = []
 

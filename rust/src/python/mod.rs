@@ -29,6 +29,7 @@ fn _core(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add_function(wrap_pyfunction!(fisher::info_gauss_newton, m)?)?;
     m.add_class::<tape::PyTape>()?;
     m.add_class::<ukf::PyUkf>()?;
+    m.add_function(wrap_pyfunction!(ukf::restore_ukf, m)?)?;
     m.add_class::<ukf::PyUkfHistory>()?;
     m.add_class::<detection::PyChangeDetector>()?;
     Ok(())

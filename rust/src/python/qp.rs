@@ -213,6 +213,15 @@ pub struct PyQpStage {
     inner: QpStage,
 }
 
+impl PyQpStage {
+    /// The objective of the last `set_objective`, or the error that none was set.
+    fn objective(&self) -> PyResult<&Objective> {
+        self.inner.objective().ok_or_else(|| {
+            FimrsError::new_err("QpStage: expected an objective (set_objective), got none")
+        })
+    }
+}
+
 #[pymethods]
 impl PyQpStage {
     #[new]
@@ -577,11 +586,7 @@ impl PyQpStage {
         trust: f64,
     ) -> PyResult<()> {
         let d = self.inner.dims();
-        let Some(obj) = self.inner.objective() else {
-            return Err(FimrsError::new_err(
-                "QpStage: expected an objective (set_objective), got none",
-            ));
-        };
+        let obj = self.objective()?;
         let nx = obj.kind.nx;
         let (n, nu) = (d.horizon, d.nu);
         let x = Input::new(x, "x", &[n + 1, nx])?;
@@ -644,11 +649,7 @@ impl PyQpStage {
     #[allow(non_snake_case)]
     fn tracking(&self, X: &Bound<'_, PyAny>, U: &Bound<'_, PyAny>) -> PyResult<f64> {
         let d = self.inner.dims();
-        let Some(obj) = self.inner.objective() else {
-            return Err(FimrsError::new_err(
-                "QpStage: expected an objective (set_objective), got none",
-            ));
-        };
+        let obj = self.objective()?;
         let x = Input::new(X, "X", &[d.horizon + 1, obj.kind.nx])?;
         let u = Input::new(U, "U", &[d.horizon, d.nu])?;
         self.inner.tracking(x.slice(), u.slice()).py()

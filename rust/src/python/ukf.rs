@@ -12,7 +12,7 @@ use crate::ukf::{
 };
 use numpy::{PyArray1, PyArrayDyn, PyArrayMethods};
 use pyo3::prelude::*;
-use pyo3::types::PyDict;
+use pyo3::types::{PyBytes, PyDict, PyTuple};
 
 /// The core filter behind a `fimrs.UKF`.
 #[derive(Clone)]
@@ -138,6 +138,22 @@ pub(super) use with_ukf;
 pub struct PyUkf {
     pub(super) inner: AnyUkf,
     model: Py<PyAny>,
+}
+
+/// The filter of `model` in the state `state` (the bytes of `UKF.__reduce__`).
+#[pyfunction]
+#[pyo3(name = "_restore_ukf")]
+pub fn restore_ukf(model: &Bound<'_, PyAny>, state: &[u8]) -> PyResult<PyUkf> {
+    let inner = match AnyModel::from_py(model)? {
+        AnyModel::RigidBody6(m) => AnyUkf::RigidBody6(Ukf::restore(m, state).py()?),
+        AnyModel::RigidBody6Full(m) => AnyUkf::RigidBody6Full(Ukf::restore(m, state).py()?),
+        AnyModel::Planar3(m) => AnyUkf::Planar3(Ukf::restore(m, state).py()?),
+        AnyModel::Tape(m) => AnyUkf::Tape(Ukf::restore(m, state).py()?),
+    };
+    Ok(PyUkf {
+        inner,
+        model: model.clone().unbind(),
+    })
 }
 
 /// Dimensions of a model's filter: `(nu, npose, ny, ntheta)`.
@@ -394,6 +410,19 @@ impl PyUkf {
 
     fn __copy__(&self, py: Python<'_>) -> Self {
         self.copy(py)
+    }
+
+    /// Pickles as its model and a snapshot of its complete state (estimate,
+    /// covariance, noise, gate and counters, consistency monitor, change
+    /// detector, events and replay log): the unpickled filter continues
+    /// exactly where this one stopped.
+    fn __reduce__<'py>(slf: &Bound<'py, Self>) -> PyResult<Bound<'py, PyTuple>> {
+        let py = slf.py();
+        let me = slf.borrow();
+        let state = PyBytes::new(py, &with_ukf!(&me.inner, |f| f.snapshot()));
+        let restore = py.import("fimrs._core")?.getattr("_restore_ukf")?;
+        let args = PyTuple::new(py, [me.model.bind(py).clone(), state.into_any()])?;
+        PyTuple::new(py, [restore, args.into_any()])
     }
 
     /// Parameter estimate ``theta``, shape (ntheta,); always physical.

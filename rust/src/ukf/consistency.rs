@@ -17,6 +17,7 @@
 //! statistic is for monitoring and reporting; it does not change the filter.
 
 use super::chi2::{chi2_cdf, ln_gamma};
+use serde::{Deserialize, Serialize};
 use std::collections::VecDeque;
 
 /// p-value below which the window is reported inconsistent.
@@ -25,14 +26,14 @@ pub const ALARM: f64 = 1e-3;
 pub const DEFAULT_WINDOW: usize = 100;
 
 /// One measurement as the monitor remembers it.
-#[derive(Clone, Copy, Debug, PartialEq)]
+#[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
 struct Entry {
     nis: f64,
     exceeded: bool,
 }
 
 /// The last `window` innovations of a filter.
-#[derive(Clone, Debug, PartialEq)]
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 pub struct Monitor {
     window: usize,
     entries: VecDeque<Entry>,

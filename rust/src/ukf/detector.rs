@@ -53,6 +53,7 @@
 use super::chi2::chi2_quantile;
 use crate::error::{FimError, Result};
 use nalgebra::{DMatrix, DVector, Dyn};
+use serde::{Deserialize, Serialize};
 use std::collections::VecDeque;
 
 /// Default mean number of measurements between false alarms (one hour at 10 Hz).
@@ -63,7 +64,7 @@ pub const DEFAULT_DETECTOR_WINDOW: usize = 50;
 pub const DEFAULT_CHANNELS: usize = 10;
 
 /// Settings of the change detector.
-#[derive(Clone, Debug, PartialEq)]
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 pub struct DetectorOptions {
     /// Mean number of measurements between false alarms, `ARL₀` (> 1).
     pub false_alarm_interval: f64,
@@ -88,7 +89,7 @@ impl Default for DetectorOptions {
 }
 
 /// Which test raised an alarm.
-#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
 pub enum Test {
     /// The GLR for a parameter jump.
     Glr,
@@ -106,7 +107,7 @@ impl Test {
 }
 
 /// A detected change.
-#[derive(Clone, Debug, PartialEq)]
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 pub struct ChangeEvent {
     /// Index of the measurement update that raised it (0-based count of updates).
     pub update: usize,
@@ -122,7 +123,7 @@ pub struct ChangeEvent {
 }
 
 /// The detector's statistics after the last accepted measurement.
-#[derive(Clone, Copy, Debug, PartialEq)]
+#[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
 pub struct DetectorState {
     /// Largest GLR statistic over the channels.
     pub glr: f64,
@@ -135,7 +136,7 @@ pub struct DetectorState {
 }
 
 /// One GLR channel: the signature of a unit jump since its onset and the sums.
-#[derive(Clone, Debug)]
+#[derive(Clone, Debug, Serialize, Deserialize)]
 struct Channel {
     age: usize,
     /// `e` of a unit jump (n × nθ).
@@ -188,7 +189,7 @@ impl Channel {
 }
 
 /// The bank of GLR channels and the NIS window of one filter.
-#[derive(Clone, Debug)]
+#[derive(Clone, Debug, Serialize, Deserialize)]
 pub struct Detector {
     opts: DetectorOptions,
     ny: usize,

@@ -14,11 +14,12 @@
 
 use super::{ChangeEvent, PhysicalParameters, Ukf};
 use nalgebra::{DMatrix, DVector};
+use serde::{Deserialize, Serialize};
 use std::collections::VecDeque;
 
 /// One stored step: the filter before its predict, the predict's arguments and
 /// the measurement that followed (`None` until it arrives, or if it never did).
-#[derive(Clone, Debug)]
+#[derive(Clone, Debug, Serialize, Deserialize)]
 pub(super) struct Step {
     z: DVector<f64>,
     p: DMatrix<f64>,
@@ -32,7 +33,7 @@ pub(super) struct Step {
 }
 
 /// The last steps of a filter with a change detector.
-#[derive(Clone, Debug, Default)]
+#[derive(Clone, Debug, Default, Serialize, Deserialize)]
 pub(super) struct StepLog {
     steps: VecDeque<Step>,
     capacity: usize,

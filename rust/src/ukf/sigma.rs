@@ -28,6 +28,7 @@
 //! Only `β < α²` together with `κ < 0` can make it indefinite.
 
 use crate::error::{FimError, Result};
+use serde::{Deserialize, Serialize};
 
 /// Default α: with κ = 0 every weight is non-negative (see the module docs).
 pub const DEFAULT_ALPHA: f64 = 1.0;
@@ -37,7 +38,7 @@ pub const DEFAULT_BETA: f64 = 2.0;
 pub const DEFAULT_KAPPA: f64 = 0.0;
 
 /// The three distinct weights of the scaled sigma-point set of dimension `n`.
-#[derive(Clone, Copy, Debug, PartialEq)]
+#[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
 pub struct MerweWeights {
     pub n: usize,
     pub alpha: f64,
