@@ -6,7 +6,8 @@ and ``γ``) from an input guess. Each iteration is::
     linearize   Rust rollout: trajectory, Ã_k, B̃_k, the information term and its gradient
     propose     the QP step δU, its predicted decrease and the stationarity measure χ
     probe       (once) the excitation probe for input channels stuck at zero
-    converged   predicted decrease below tol AND χ below stat_tol (or stalled ρ is lowered)
+    converged   predicted decrease below tol AND χ below stat_tol (if ρ alone keeps the
+                step small, ρ is lowered and the QP solved again)
     line_search Armijo backtracking on the true nonlinear J
     adapt       Levenberg-Marquardt ρ and the input trust region from the step's quality
 
@@ -42,6 +43,9 @@ __all__ = ["Iterate", "Proposal", "SQPState", "SQP", "RHO_MIN", "RHO_MAX"]
 RHO_MIN, RHO_MAX = 1e-6, 1e8
 #: Armijo constant of the line search (sufficient decrease as a fraction of predicted).
 ARMIJO = 1e-4
+#: Share of the predicted decrease above which the proximal term blocks a step
+#: (:meth:`SQP.stalled`).
+PROX_SHARE = 0.1
 #: Probe amplitudes tried, as fractions of ``excitation`` (smallest first).
 PROBE_STEPS = (0.1, 1.0 / 3.0, 1.0)
 
@@ -297,8 +301,19 @@ class SQP:
         return small and prop.chi <= pl.stat_tol and s.it.viol <= self.viol_tol
 
     def stalled(self, s: SQPState, prop: Proposal) -> bool:
-        """The QP predicts almost nothing although χ is not small: ``ρ`` blocks the step."""
-        return prop.pred <= self.planner.tol * (1.0 + abs(s.it.J)) and s.rho > RHO_MIN
+        """The QP predicts almost nothing although χ is not small because ``ρ`` blocks it.
+
+        ``ρ`` blocks the step when its proximal term ``ρ‖δU‖²`` carries more than
+        :data:`PROX_SHARE` of the predicted decrease: in a direction of model curvature
+        ``h`` that share is ``2ρ/(h + 4ρ)``, so above 0.1 ``ρ`` is more than about ``h/16``.
+        A smaller ``ρ`` does not limit the step, and lowering it would only solve the same
+        QP again (the step is then taken as it is).
+        """
+        small = prop.pred <= self.planner.tol * (1.0 + abs(s.it.J))
+        if not small or s.rho <= RHO_MIN:
+            return False
+        prox = s.rho * float(np.sum(prop.dU * prop.dU))
+        return prox > PROX_SHARE * max(prop.pred, 0.0)
 
     def line_search(self, s: SQPState, prop: Proposal) -> tuple[Iterate, float] | None:
         """Backtracking on the true ``J`` along ``δU``: ``(accepted iterate, α)`` or None."""

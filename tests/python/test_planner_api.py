@@ -119,6 +119,32 @@ def test_converged_plan_is_stationary():
     assert plan.cost <= polished.cost * 1.01
 
 
+def test_rho_is_lowered_only_when_it_blocks_the_step():
+    """A small predicted decrease is a stall only if ``ρ‖δU‖²`` carries a real share of it
+    (in a direction of curvature ``h`` the share is ``2ρ/(h + 4ρ)``)."""
+    from fimrs.sqp import RHO_MIN, SQP, Iterate, Proposal, SQPState
+
+    model = fimrs.Planar3()
+    nmpc = fimrs.NMPC(model, mode="sqp", **planar_setup(fimrs.gamma.constant(1.0)))
+    sqp = SQP(nmpc, PLANAR, np.array([12.0, 13.0]), np.eye(2), 1.0)
+    U = np.zeros((nmpc.problem.N, 3))
+    it = Iterate(U, None, 1.0, 0.0, 1.0, 0.0)
+    g, h = 1e-3, 2.0  # a 1-D model: gradient g, curvature h, one input entry moves
+
+    def proposal(rho: float) -> Proposal:
+        dU = np.zeros_like(U)
+        dU[0, 0] = -g / (h + 2 * rho)
+        return Proposal(dU, g * g * (h + 4 * rho) / (2 * (h + 2 * rho) ** 2), 0.5)
+
+    for rho, blocks in [(1.0, True), (h / 10, True), (h / 40, False), (1e-4, False)]:
+        s = SQPState(it=it, rho=rho, trust=1.0, status="max_iter")
+        assert sqp.stalled(s, proposal(rho)) is blocks, rho
+    s = SQPState(it=it, rho=RHO_MIN, trust=1.0, status="max_iter")
+    assert not sqp.stalled(s, proposal(RHO_MIN))  # nothing left to lower
+    big = Proposal(proposal(1.0).dU, 1.0, 0.5)  # a large predicted decrease is no stall
+    assert not sqp.stalled(SQPState(it=it, rho=1.0, trust=1.0, status="max_iter"), big)
+
+
 # ---------------------------------------------------------------------------- robot-stack API
 def _rb6(**extra):
     return fimrs.NMPC(fimrs.RigidBody6(), **rb6_setup(0.0, horizon=20, **extra))

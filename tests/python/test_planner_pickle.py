@@ -44,10 +44,11 @@ def test_a_restored_planner_continues_as_the_original(mode, extra):
     a, b = nmpc.solve(x, theta, P, t=3.0), restored.solve(x, theta, P, t=3.0)
     assert a.status == b.status
     # fresh Clarabel solvers equilibrate on the new data: the same plan to the QP
-    # tolerance (the rate-limited QP is the worst conditioned: its inputs agree to 1e-3 of
-    # their range, its cost to 1e-6)
-    np.testing.assert_allclose(b.u, a.u, rtol=0, atol=1e-3 if "du_max" in extra else 1e-5)
-    assert b.cost == pytest.approx(a.cost, rel=1e-6)
+    # tolerance. An RTI step is one QP whose objective falls from about 10 to 0.3 here:
+    # its 1e-6 relative gap is about 1e-5 absolute, 3e-5 of the cost after the step, and
+    # the inputs in the QP's flat directions agree to about the square root of that
+    np.testing.assert_allclose(b.u, a.u, rtol=0, atol=1e-3)
+    assert b.cost == pytest.approx(a.cost, rel=3e-5)
 
 
 def test_a_cold_planner_pickles_and_plans():

@@ -366,10 +366,12 @@ SHORT = {"t_final": 6.0, "planner": {"horizon": 8}}
 
 
 @pytest.mark.parametrize("name", ["paper-3dof", "paper-6dof"])
-def test_loop_with_model_plant_reproduces_the_loop_before_plants(name: str) -> None:
-    """The arrays of ``data/loop_reference.npz`` were recorded by the loop that integrated
-    the truth itself (before plants existed, same machine type); the loop stepping a
-    ModelPlant reproduces them."""
+def test_loop_with_model_plant_integrates_the_truth_as_the_loop_before_plants(name: str) -> None:
+    """The loop before plants integrated the truth itself, ``x_{j+1} = model.step(x_j,
+    u_applied_j, θ, dt_meas, substeps=dt_meas / truth.dt)``; the loop stepping a ModelPlant
+    does exactly that (bit for bit), with or without an explicit plant, and it poses the
+    same first planning problem (the first plan's cost of ``data/loop_reference.npz``,
+    recorded by the loop before plants, to the planner's tolerance)."""
     from fimrs.faults import StuckThruster
     from fimrs.sim import build_estimator, build_planner, run_loop
 
@@ -377,22 +379,21 @@ def test_loop_with_model_plant_reproduces_the_loop_before_plants(name: str) -> N
     sc = fimrs.load_scenario(name).updated(SHORT)
     faults = [StuckThruster(input=1, value=0.2, t=2.0)] if name == "paper-6dof" else []
     key = name.replace("-", "_")
-    plant = ModelPlant(sc.build_model(), sc.truth.theta, sc.truth.dt)
+    model = sc.build_model()
+    plant = ModelPlant(model, sc.truth.theta, sc.truth.dt)
     runs = (
         fimrs.simulate(sc, seed=3, faults=faults),
         run_loop(sc, build_planner(sc), build_estimator(sc), seed=3, faults=faults, plant=plant),
     )
     arrays = ("x", "u", "u_applied", "y", "theta_hat", "theta_std", "nis", "u_plan", "cost")
+    n = round(sc.dt_meas / sc.truth.dt)
     for r in runs:
-        # Bit for bit between the two ways of running it on this machine; close to the
-        # stored arrays: the planner's QP assembly and tracking cost have moved from numpy
-        # to Rust since they were recorded (the same formulas, summed in another order),
-        # and the closed loop amplifies those last-bit differences to about 1e-6 relative
-        # (another CPU may also round a last bit differently).
         for a in arrays:
             np.testing.assert_array_equal(getattr(r, a), getattr(runs[0], a), err_msg=a)
-            np.testing.assert_allclose(
-                getattr(r, a), ref[f"{key}_{a}"], rtol=1e-5, atol=1e-8, err_msg=a
-            )
+        x = r.x[0]
+        for j, u in enumerate(r.u_applied):
+            x = model.step(x, u, np.asarray(sc.truth.theta), sc.dt_meas, substeps=n)
+            np.testing.assert_array_equal(x, r.x[j + 1], err_msg=f"truth step {j}")
+        assert r.cost[0] == pytest.approx(ref[f"{key}_cost"][0], rel=1e-5)
         np.testing.assert_array_equal(r.theta_truth, np.tile(sc.truth.theta, (len(r.t), 1)))
         assert r.options["plant"] == "ModelPlant" and r.events == []

@@ -1,7 +1,8 @@
 """Capture reference closed-loop arrays (run on the loop before plants: commit c5d3c16).
 
 Usage: ``python capture_loop_reference.py loop_reference.npz``. test_plant.py checks that the
-loop stepping a ModelPlant reproduces these arrays bit for bit.
+loop stepping a ModelPlant poses the same first planning problem (the first plan's cost); the
+later arrays depend on every detail of the planner's iterations, which have changed since.
 """
 
 import sys
