@@ -7,11 +7,13 @@ each. The truth (θ = [9.7, 7, 7, 10]) starts at the paper-6dof start; the plann
 from θ̂ = [12, 5, 5, 13] with σ = 3.
 
 * loop A is driven by the first input of fimrs ``sqp``; at every visited state fimrs ``sqp``,
-  ``sqp`` with a 20 ms budget and ``fimrs.reference.CasadiNMPC`` (IPOPT, exact Hessian,
+  ``sqp`` with a 20 ms budget, ``sqp`` with the Riccati QP method (``qp_solver="riccati"``)
+  and ``fimrs.reference.CasadiNMPC`` (IPOPT, exact Hessian,
   multiple shooting, primal-dual warm start) each solve from their own warm start (their
   previous plan shifted by one interval), so times and costs compare at the same states;
 * loop B is driven by fimrs ``rti`` (one QP per step along its own trajectory, as in a real
-  RTI loop); a tightly converged ``sqp`` solves at the same states as the quality reference.
+  RTI loop); ``rti`` with the Riccati QP method and a tightly converged ``sqp`` (the quality
+  reference) solve at the same states.
 
 ``--estimator frozen`` keeps θ̂ and P_θ at the initial guess (the paper's no-update case: the
 information term keeps pulling, the hard case); ``proxy`` (default) stands in for the UKF
@@ -160,7 +162,7 @@ def best_ipopt_ratio(rec: dict, name: str) -> None:
     ratio = np.array(rec[name]["cost"]) / best
     print(
         f"\n{name} cost / the better IPOPT solve (its own warm start, or started from "
-        f"{name}'s plan), per step: median {np.median(ratio):.4f}, p90 "
+        f"the driver's plan), per step: median {np.median(ratio):.4f}, p90 "
         f"{np.percentile(ratio, 90):.4f}, max {np.max(ratio):.4f}, min {np.min(ratio):.4f} "
         "(target: median <= 1.01)"
     )
@@ -206,6 +208,7 @@ def main() -> None:
     planners: dict[str, object] = {
         "sqp": fimrs.NMPC(model, mode="sqp", **problem()),
         "sqp-20ms": fimrs.NMPC(model, mode="sqp", time_limit=0.02, **problem()),
+        "sqp-riccati": fimrs.NMPC(model, mode="sqp", qp_solver="riccati", **problem()),
     }
     if args.coupled:
         planners["sqp-coupled"] = fimrs.NMPC(model, mode="sqp", decouple=False, **problem())
@@ -218,6 +221,7 @@ def main() -> None:
     # loop B: driven by fimrs rti (its own warm starts along its own trajectory)
     planners_b: dict[str, object] = {
         "rti": fimrs.NMPC(model, mode="rti", **problem()),
+        "rti-riccati": fimrs.NMPC(model, mode="rti", qp_solver="riccati", **problem()),
         "sqp (ref)": fimrs.NMPC(model, mode="sqp", tol=1e-7, max_iter=100, **problem()),
     }
     if args.coupled:
@@ -232,6 +236,7 @@ def main() -> None:
     med_b = report("loop B, driven by fimrs rti", rec_b, "sqp (ref)")
     if not args.no_ipopt:
         best_ipopt_ratio(rec_a, "sqp")
+        best_ipopt_ratio(rec_a, "sqp-riccati")
         print("\nspeed-up over warm-started IPOPT (ratio of medians):")
         for name, m in [*med_a.items(), *med_b.items()]:
             if name not in ("ipopt", "sqp (ref)", POLISH):

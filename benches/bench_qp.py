@@ -1,9 +1,11 @@
 """Benchmark: the NMPC's QP backends, Rust ``QpStage`` against Python ``HorizonQP`` groups.
 
-Four variants of the same planner: ``rust`` (the default: the Rust stage assembles the
-QPs and solves the groups on two threads), ``rust-serial`` (Rust assembly, one thread),
-``rust-numpy`` (numpy assembly, Rust update and solve on one thread: the path before the
-Rust assembly) and ``python`` (numpy assembly, one Clarabel Python solver per group).
+Five variants of the same planner: ``rust`` (the default: the Rust stage assembles the
+QPs and solves the groups with Clarabel on two threads), ``rust-riccati`` (the same with
+the Riccati interior-point method, ``qp_solver="riccati"``), ``rust-serial`` (Rust
+assembly, Clarabel, one thread), ``rust-numpy`` (numpy assembly, Rust update and solve on
+one thread: the path before the Rust assembly) and ``python`` (numpy assembly, one
+Clarabel Python solver per group).
 
 The paper's 6DoF problem (the settings of ``bench_nmpc.py``) in an RTI loop with the
 estimate frozen at the poor initial guess (the information term keeps pulling, so every
@@ -28,12 +30,15 @@ from bench_nmpc import P0, THETA0, problem, start_state
 
 import fimrs
 
-VARIANTS = ("rust", "rust-serial", "rust-numpy", "python")
+VARIANTS = ("rust", "rust-riccati", "rust-serial", "rust-numpy", "python")
 
 
 def variant(model, name: str) -> fimrs.NMPC:
     """The RTI planner of one variant (see the module docstring)."""
-    nmpc = fimrs.NMPC(model, mode="rti", qp_backend=name.split("-")[0], **problem())
+    solver = "riccati" if name == "rust-riccati" else "clarabel"
+    nmpc = fimrs.NMPC(
+        model, mode="rti", qp_backend=name.split("-")[0], qp_solver=solver, **problem()
+    )
     if name in ("rust-serial", "rust-numpy"):
         nmpc._stage.parallel = False
     if name == "rust-numpy":
@@ -91,6 +96,10 @@ def main() -> None:
     print(
         "  rust / rust-numpy (wall, the Rust assembly and two threads against the path "
         f"before them): {ms(rec['rust']['wall']) / ms(rec['rust-numpy']['wall']):.2f}"
+    )
+    print(
+        "  rust-riccati / rust (wall, the Riccati method against Clarabel): "
+        f"{ms(rec['rust-riccati']['wall']) / ms(rec['rust']['wall']):.2f}"
     )
 
 

@@ -673,6 +673,11 @@ class QpStage:
     parallel : bool, optional
         Solve the groups on two threads, split by size (the results do not depend on
         it); also the attribute :attr:`parallel`.
+    solver : {"clarabel", "riccati"}, optional
+        The interior-point method of the groups whose only inequalities are their input
+        bounds: Clarabel on the sparse KKT system, or Mehrotra's predictor-corrector
+        whose Newton steps are Riccati recursions (same tolerance semantics; groups
+        with keep-out rows or optional blocks always use Clarabel).
     """
 
     parallel: bool
@@ -693,6 +698,7 @@ class QpStage:
         rate_limits: bool = False,
         soft: ArrayLike | None = None,
         parallel: bool = True,
+        solver: Literal["clarabel", "riccati"] = "clarabel",
     ) -> Self: ...
     def solve(
         self,

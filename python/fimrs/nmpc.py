@@ -317,6 +317,12 @@ class NMPC:
         Clarabel settings, assembled in numpy; slower). With input-rate limits, soft
         state bounds or the Gauss-Newton lift, the Rust stage solves QPs assembled in
         numpy.
+    qp_solver : {"clarabel", "riccati"}, optional
+        The interior-point method of the QP groups in the Rust stage: Clarabel on the
+        sparse KKT system (default), or Mehrotra's predictor-corrector with each Newton
+        step a Riccati recursion over the horizon, which exploits the groups'
+        optimal-control structure (same tolerance; a group with keep-out rows, rate
+        limits, soft bounds or the lift is solved by Clarabel).
 
     Notes
     -----
@@ -407,6 +413,7 @@ class NMPC:
         globalize: bool = True,
         poor_start: float = 1.0,
         qp_backend: str = "rust",
+        qp_solver: str = "clarabel",
         hessian: str = "proximal",
     ) -> None:
         self.problem = Problem(
@@ -459,6 +466,11 @@ class NMPC:
         self.decouple = bool(decouple)
         if qp_backend not in ("rust", "python"):
             raise fail("qp_backend", "'rust' or 'python'", repr(qp_backend))
+        if qp_solver not in ("clarabel", "riccati"):
+            raise fail("qp_solver", "'clarabel' or 'riccati'", repr(qp_solver))
+        if qp_solver == "riccati" and qp_backend != "rust":
+            raise fail("qp_solver", "'clarabel' with qp_backend='python'", repr(qp_solver))
+        self.qp_solver = qp_solver
         if hessian not in HESSIANS:
             raise fail("hessian", f"one of {HESSIANS}", repr(hessian))
         if hessian == "gauss-newton" and self.problem.criterion != "A":
@@ -521,7 +533,9 @@ class NMPC:
         self._objective_of: tuple | None = None
         self._assembles = not (blocks["lift_rank"] or blocks["rate_limits"]) and p.soft is None
         if self.qp_backend == "rust":
-            self._stage = QpStage(p.N, defs, *pats, tol=self.qp_tol, **blocks)
+            self._stage = QpStage(
+                p.N, defs, *pats, tol=self.qp_tol, solver=self.qp_solver, **blocks
+            )
             return [_Group(sx, su) for sx, su in defs]
         self._assembles = False
         return [HorizonQP(p.N, sx, su, *pats, tol=self.qp_tol, **blocks) for sx, su in defs]

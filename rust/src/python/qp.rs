@@ -6,7 +6,7 @@ use super::models::AnyModel;
 use crate::model::Model;
 use crate::qp::{
     Attitude, BlockData, Blocks, ErrorKind, Linearization, Objective, Patterns, QpData, QpSettings,
-    QpStage, StageDims, StageOutcome,
+    QpSolver, QpStage, StageDims, StageOutcome,
 };
 use numpy::ndarray::Array2;
 use numpy::{AllowTypeChange, IntoPyArray, PyArray1, PyArray2, PyArrayLikeDyn};
@@ -201,6 +201,12 @@ fn result(py: Python<'_>, n: usize, nu: usize, out: StageOutcome) -> SolveResult
 /// parallel : bool, optional
 ///     Solve the groups on two threads (split by size; the results do not
 ///     depend on it). Also settable as the attribute ``parallel``.
+/// solver : {"clarabel", "riccati"}, optional
+///     The interior-point method of the groups whose only inequalities are
+///     their input bounds: Clarabel on the sparse KKT system, or a
+///     Mehrotra predictor-corrector whose Newton steps are Riccati
+///     recursions (the same tolerance semantics; groups with keep-out rows or
+///     optional blocks always use Clarabel).
 ///
 /// Notes
 /// -----
@@ -225,9 +231,9 @@ impl PyQpStage {
 #[pymethods]
 impl PyQpStage {
     #[new]
-    #[pyo3(signature = (horizon, groups, Hx_pat, Hu_pat, A_pat, B_pat, pos, n_keep_out=0, *, tol=1e-6, max_iter=100, lift_rank=0, rate_limits=false, soft=None, parallel=true))]
+    #[pyo3(signature = (horizon, groups, Hx_pat, Hu_pat, A_pat, B_pat, pos, n_keep_out=0, *, tol=1e-6, max_iter=100, lift_rank=0, rate_limits=false, soft=None, parallel=true, solver="clarabel"))]
     #[pyo3(
-        text_signature = "(horizon, groups, Hx_pat, Hu_pat, A_pat, B_pat, pos, n_keep_out=0, *, tol=1e-06, max_iter=100, lift_rank=0, rate_limits=False, soft=None, parallel=True)"
+        text_signature = "(horizon, groups, Hx_pat, Hu_pat, A_pat, B_pat, pos, n_keep_out=0, *, tol=1e-06, max_iter=100, lift_rank=0, rate_limits=False, soft=None, parallel=True, solver='clarabel')"
     )]
     #[allow(non_snake_case, clippy::too_many_arguments)]
     fn py_new(
@@ -245,6 +251,7 @@ impl PyQpStage {
         rate_limits: bool,
         soft: Option<&Bound<'_, PyAny>>,
         parallel: bool,
+        solver: &str,
     ) -> PyResult<Self> {
         if horizon == 0 {
             return Err(FimrsError::new_err(
@@ -301,7 +308,11 @@ impl PyQpStage {
             nu,
             n_keep_out,
         };
-        let settings = QpSettings { tol, max_iter };
+        let settings = QpSettings {
+            tol,
+            max_iter,
+            solver: solver.parse::<QpSolver>().py()?,
+        };
         let blocks = Blocks {
             lift_rank,
             rate_limits,

@@ -19,7 +19,8 @@
 
 use super::data::{check_indices, Blocks, Patterns, QpData, StageDims};
 use super::pattern::{CscPattern, Scatter};
-use super::solver::{FixedQp, QpOutcome, QpSettings};
+use super::riccati::{GroupPattern, RiccatiQp};
+use super::solver::{FixedQp, QpOutcome, QpSettings, QpSolver};
 use crate::error::Result;
 
 /// Entries of a pattern restricted to rows `ri` and columns `ci`: local
@@ -69,6 +70,10 @@ pub struct HorizonQp {
     /// order).
     soft: Vec<usize>,
     qp: FixedQp,
+    /// The Riccati solver, when the settings ask for it and the group's only
+    /// inequalities are its input bounds.
+    riccati: Option<RiccatiQp>,
+    settings: QpSettings,
 }
 
 impl HorizonQp {
@@ -133,6 +138,16 @@ impl HorizonQp {
         let a_pat = layout.a_pattern(&a, &b, &pos_local)?;
         debug_assert_eq!(a_pat.n, layout.nv());
         let qp = FixedQp::new(p_pat, a_pat, layout.n_eq(), layout.n_in(), settings)?;
+        let bounds_only = n_keep_out == 0 && blocks.is_empty();
+        let riccati = (settings.solver == QpSolver::Riccati && bounds_only).then(|| {
+            let pattern = GroupPattern {
+                hx: hx.clone(),
+                hu: hu.clone(),
+                a: a.clone(),
+                b: b.clone(),
+            };
+            RiccatiQp::new(dims, sx, su, pattern)
+        });
         let flat = |v: &[(usize, usize, usize)]| v.iter().map(|e| e.2).collect();
         Ok(Self {
             dims,
@@ -148,6 +163,8 @@ impl HorizonQp {
             rate_limits: blocks.rate_limits,
             soft: soft_local.iter().map(|&i| sx[i]).collect(),
             qp,
+            riccati,
+            settings,
         })
     }
 
@@ -183,6 +200,10 @@ impl HorizonQp {
     /// # Errors
     /// Non-finite data or a Clarabel setup/update failure.
     pub fn solve(&mut self, d: &QpData<'_>, du: &mut [f64]) -> Result<QpOutcome> {
+        if let Some(ric) = &mut self.riccati {
+            let s = self.settings;
+            return Ok(ric.solve(d, &self.dims, s.tol, s.max_iter, du));
+        }
         self.fill(d);
         let v = self.qp.values();
         let zero = v.q.iter().all(|&x| x == 0.0) && v.b[self.n_eq()..].iter().all(|&x| x >= 0.0);

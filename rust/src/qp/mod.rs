@@ -6,12 +6,15 @@
 //! * [`assembly`]: the stacked arrays of an iteration from a rollout;
 //! * [`data`]: dimensions, structural patterns and per-iteration data;
 //! * [`horizon`]: one decoupled group of error states and inputs;
+//! * [`riccati`]: a Riccati-based interior-point method for groups with input
+//!   bounds only;
 //! * [`stage`]: all the groups of one NMPC in one call.
 
 pub mod assembly;
 pub mod data;
 pub mod horizon;
 pub mod pattern;
+pub mod riccati;
 pub mod solver;
 pub mod stage;
 
@@ -19,5 +22,6 @@ pub use assembly::{Attitude, ErrorKind, Linearization, Objective, QpArrays};
 pub use data::{BlockData, Blocks, Patterns, QpData, StageDims};
 pub use horizon::HorizonQp;
 pub use pattern::CscPattern;
-pub use solver::{FixedQp, QpOutcome, QpSettings, QpValues};
+pub use riccati::{GroupPattern, RiccatiQp};
+pub use solver::{FixedQp, QpOutcome, QpSettings, QpSolver, QpValues};
 pub use stage::{QpStage, StageOutcome};

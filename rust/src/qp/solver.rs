@@ -27,6 +27,34 @@ pub struct QpSettings {
     pub tol: f64,
     /// Interior-point iteration cap.
     pub max_iter: u32,
+    /// The solver of the groups whose only inequalities are the input bounds.
+    pub solver: QpSolver,
+}
+
+/// Which interior-point method solves a group's QP.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
+pub enum QpSolver {
+    /// Clarabel on the sparse KKT system (every group).
+    #[default]
+    Clarabel,
+    /// The Riccati-based method of [`super::riccati`] for groups with input
+    /// bounds only (Clarabel for groups with keep-out or optional blocks).
+    Riccati,
+}
+
+impl std::str::FromStr for QpSolver {
+    type Err = FimError;
+    fn from_str(s: &str) -> Result<Self> {
+        match s {
+            "clarabel" => Ok(QpSolver::Clarabel),
+            "riccati" => Ok(QpSolver::Riccati),
+            _ => Err(FimError::value(
+                "qp_solver",
+                "'clarabel' or 'riccati'",
+                format!("{s:?}"),
+            )),
+        }
+    }
 }
 
 impl Default for QpSettings {
@@ -34,6 +62,7 @@ impl Default for QpSettings {
         Self {
             tol: 1e-6,
             max_iter: 100,
+            solver: QpSolver::Clarabel,
         }
     }
 }
@@ -284,7 +313,11 @@ mod tests {
         let rows = [0, 0, 1, 2, 3, 4];
         let cols = [0, 1, 0, 1, 0, 1];
         let a = CscPattern::from_triplets(5, 2, &rows, &cols).unwrap();
-        let settings = QpSettings { tol, max_iter: 100 };
+        let settings = QpSettings {
+            tol,
+            max_iter: 100,
+            ..QpSettings::default()
+        };
         let mut qp = FixedQp::new(p, a, 1, 4, settings).unwrap();
         set(&mut qp, &[-1.0, -4.0], &[0.0, 1.0, 1.0, 1.0, 1.0]);
         qp

@@ -327,6 +327,7 @@ mod tests {
         let settings = QpSettings {
             tol: 1e-10,
             max_iter: 100,
+            ..QpSettings::default()
         };
         QpStage::with_blocks(dims, &pat, &groups, settings, blocks).unwrap()
     }
