@@ -559,8 +559,8 @@ def main() -> None:
     # the true state leaves the plan), which makes fimrs rti run a full globalized solve;
     # a poor_start that never fires gives the one-QP-per-step RTI
     planners["fimrs rti pure"] = fimrs.NMPC(model, mode="rti", poor_start=1e9, **kw)
-    # the QP groups by the Riccati interior-point method instead of Clarabel
-    planners["fimrs rti riccati"] = fimrs.NMPC(model, mode="rti", qp_solver="riccati", **kw)
+    # the QP groups by Clarabel instead of the (default) Riccati interior-point method
+    planners["fimrs rti clarabel"] = fimrs.NMPC(model, mode="rti", qp_solver="clarabel", **kw)
     if args.ipopt:
         t0 = time.perf_counter()
         planners["ipopt (warm)"] = fimrs.reference.CasadiNMPC(model, **kw)

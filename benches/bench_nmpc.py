@@ -7,12 +7,12 @@ each. The truth (θ = [9.7, 7, 7, 10]) starts at the paper-6dof start; the plann
 from θ̂ = [12, 5, 5, 13] with σ = 3.
 
 * loop A is driven by the first input of fimrs ``sqp``; at every visited state fimrs ``sqp``,
-  ``sqp`` with a 20 ms budget, ``sqp`` with the Riccati QP method (``qp_solver="riccati"``)
-  and ``fimrs.reference.CasadiNMPC`` (IPOPT, exact Hessian,
+  ``sqp`` with a 20 ms budget, ``sqp`` with Clarabel for the QPs (``qp_solver="clarabel"``;
+  the default is the Riccati method) and ``fimrs.reference.CasadiNMPC`` (IPOPT, exact Hessian,
   multiple shooting, primal-dual warm start) each solve from their own warm start (their
   previous plan shifted by one interval), so times and costs compare at the same states;
 * loop B is driven by fimrs ``rti`` (one QP per step along its own trajectory, as in a real
-  RTI loop); ``rti`` with the Riccati QP method and a tightly converged ``sqp`` (the quality
+  RTI loop); ``rti`` with Clarabel for the QPs and a tightly converged ``sqp`` (the quality
   reference) solve at the same states.
 
 ``--estimator frozen`` keeps θ̂ and P_θ at the initial guess (the paper's no-update case: the
@@ -208,7 +208,7 @@ def main() -> None:
     planners: dict[str, object] = {
         "sqp": fimrs.NMPC(model, mode="sqp", **problem()),
         "sqp-20ms": fimrs.NMPC(model, mode="sqp", time_limit=0.02, **problem()),
-        "sqp-riccati": fimrs.NMPC(model, mode="sqp", qp_solver="riccati", **problem()),
+        "sqp-clarabel": fimrs.NMPC(model, mode="sqp", qp_solver="clarabel", **problem()),
     }
     if args.coupled:
         planners["sqp-coupled"] = fimrs.NMPC(model, mode="sqp", decouple=False, **problem())
@@ -221,7 +221,7 @@ def main() -> None:
     # loop B: driven by fimrs rti (its own warm starts along its own trajectory)
     planners_b: dict[str, object] = {
         "rti": fimrs.NMPC(model, mode="rti", **problem()),
-        "rti-riccati": fimrs.NMPC(model, mode="rti", qp_solver="riccati", **problem()),
+        "rti-clarabel": fimrs.NMPC(model, mode="rti", qp_solver="clarabel", **problem()),
         "sqp (ref)": fimrs.NMPC(model, mode="sqp", tol=1e-7, max_iter=100, **problem()),
     }
     if args.coupled:
@@ -236,7 +236,7 @@ def main() -> None:
     med_b = report("loop B, driven by fimrs rti", rec_b, "sqp (ref)")
     if not args.no_ipopt:
         best_ipopt_ratio(rec_a, "sqp")
-        best_ipopt_ratio(rec_a, "sqp-riccati")
+        best_ipopt_ratio(rec_a, "sqp-clarabel")
         print("\nspeed-up over warm-started IPOPT (ratio of medians):")
         for name, m in [*med_a.items(), *med_b.items()]:
             if name not in ("ipopt", "sqp (ref)", POLISH):

@@ -1,8 +1,8 @@
 """Benchmark: the NMPC's QP backends, Rust ``QpStage`` against Python ``HorizonQP`` groups.
 
-Five variants of the same planner: ``rust`` (the default: the Rust stage assembles the
-QPs and solves the groups with Clarabel on two threads), ``rust-riccati`` (the same with
-the Riccati interior-point method, ``qp_solver="riccati"``), ``rust-serial`` (Rust
+Five variants of the same planner: ``rust`` (the Rust stage assembles the QPs and solves
+the groups with Clarabel on two threads), ``rust-riccati`` (the same with the Riccati
+interior-point method, ``qp_solver="riccati"``: the default), ``rust-serial`` (Rust
 assembly, Clarabel, one thread), ``rust-numpy`` (numpy assembly, Rust update and solve on
 one thread: the path before the Rust assembly) and ``python`` (numpy assembly, one
 Clarabel Python solver per group).

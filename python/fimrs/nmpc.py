@@ -317,12 +317,13 @@ class NMPC:
         Clarabel settings, assembled in numpy; slower). With input-rate limits, soft
         state bounds or the Gauss-Newton lift, the Rust stage solves QPs assembled in
         numpy.
-    qp_solver : {"clarabel", "riccati"}, optional
-        The interior-point method of the QP groups in the Rust stage: Clarabel on the
-        sparse KKT system (default), or Mehrotra's predictor-corrector with each Newton
-        step a Riccati recursion over the horizon, which exploits the groups'
-        optimal-control structure (same tolerance; a group with keep-out rows, rate
-        limits, soft bounds or the lift is solved by Clarabel).
+    qp_solver : {"riccati", "clarabel"}, optional
+        The interior-point method of the QP groups: Mehrotra's predictor-corrector with
+        each Newton step a Riccati recursion over the horizon, which exploits the
+        groups' optimal-control structure (default with the Rust backend), or Clarabel on
+        the sparse KKT system (default, and the only choice, with the Python backend).
+        Both stop at the same tolerance and reach the same optimum; a group with keep-out
+        rows, rate limits, soft bounds or the lift is always solved by Clarabel.
 
     Notes
     -----
@@ -413,7 +414,7 @@ class NMPC:
         globalize: bool = True,
         poor_start: float = 1.0,
         qp_backend: str = "rust",
-        qp_solver: str = "clarabel",
+        qp_solver: str | None = None,
         hessian: str = "proximal",
     ) -> None:
         self.problem = Problem(
@@ -466,6 +467,8 @@ class NMPC:
         self.decouple = bool(decouple)
         if qp_backend not in ("rust", "python"):
             raise fail("qp_backend", "'rust' or 'python'", repr(qp_backend))
+        if qp_solver is None:
+            qp_solver = "riccati" if qp_backend == "rust" else "clarabel"
         if qp_solver not in ("clarabel", "riccati"):
             raise fail("qp_solver", "'clarabel' or 'riccati'", repr(qp_solver))
         if qp_solver == "riccati" and qp_backend != "rust":

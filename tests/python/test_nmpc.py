@@ -206,7 +206,10 @@ def test_decoupled_and_coupled_qps_give_the_same_step():
     assert len(dec.groups) == 4 and len(cpl.groups) == 1  # x, y, z translation; rotation
     a = dec.solve(rb6_start(), THETA0_6, 9.0 * np.eye(4), t=0.0)
     b = cpl.solve(rb6_start(), THETA0_6, 9.0 * np.eye(4), t=0.0)
-    np.testing.assert_allclose(a.u, b.u, atol=1e-5)
+    # the same QPs solved as four groups or one, to the SQP's tolerance: the same cost to
+    # 1e-6, the inputs to 1e-4 (their flat directions are set only to about √tol)
+    assert b.cost == pytest.approx(a.cost, rel=1e-6)
+    np.testing.assert_allclose(a.u, b.u, atol=1e-4)
 
 
 def test_warm_start_is_the_shifted_plan():

@@ -55,7 +55,7 @@ def test_plans_with_riccati_equal_plans_with_clarabel():
     model = fimrs.RigidBody6("inertial")
     kw, x0, theta = CASES["paper-6dof"][1]()
     P = np.diag(np.full(4, 9.0))
-    a_nmpc = fimrs.NMPC(model, mode="sqp", **kw)
+    a_nmpc = fimrs.NMPC(model, mode="sqp", qp_solver="clarabel", **kw)
     b_nmpc = fimrs.NMPC(model, mode="sqp", qp_solver="riccati", **kw)
     truth = np.array([9.7, 7.0, 7.0, 10.0])
     x = x0
@@ -79,6 +79,13 @@ def test_groups_with_keep_out_rows_use_clarabel():
     _, data = qp_data(py, x0, theta, seed=0)
     a, b = rust._stage.solve(*data), ric._stage.solve(*data)
     np.testing.assert_allclose(b[0], a[0], rtol=0, atol=1e-6)
+
+
+def test_riccati_is_the_default_of_the_rust_backend():
+    make_model, make_setup = CASES["paper-6dof"]
+    kw, _, _ = make_setup()
+    assert fimrs.NMPC(make_model(), **kw).qp_solver == "riccati"
+    assert fimrs.NMPC(make_model(), qp_backend="python", **kw).qp_solver == "clarabel"
 
 
 def test_bad_qp_solver_is_a_clear_error():

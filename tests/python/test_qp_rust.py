@@ -1,5 +1,7 @@
 """The Rust QP stage (``fimrs._core.QpStage``) against the Python ``HorizonQP`` groups
-on real SQP subproblems, its failure reporting, shape errors and in-place updates."""
+on real SQP subproblems, its failure reporting, shape errors and in-place updates. Both
+sides solve with Clarabel (``qp_solver="clarabel"``: the comparison is of the stage, to
+1e-7); the Riccati method is checked against Clarabel in test_qp_riccati.py."""
 
 from __future__ import annotations
 
@@ -80,7 +82,7 @@ def planners(case: str, **extra) -> tuple[fimrs.NMPC, fimrs.NMPC, np.ndarray, np
     make_model, make_setup = CASES[case]
     model = make_model()
     kw, x0, theta = make_setup()
-    rust = fimrs.NMPC(model, **kw, **extra)
+    rust = fimrs.NMPC(model, **{"qp_solver": "clarabel", **kw, **extra})
     py = fimrs.NMPC(model, qp_backend="python", **kw, **extra)
     return rust, py, x0, theta
 
@@ -210,7 +212,7 @@ def test_rust_assembly_of_a_quaternion_inside_the_state(attitude):
         Sigma=np.diag(np.full(4, 0.01**2)), gamma=0.5, info_scale="nominal",
         Q_terminal=np.full(8, 5.0), attitude_error=attitude,
     )  # fmt: skip
-    rust = fimrs.NMPC(model, **kw)
+    rust = fimrs.NMPC(model, qp_solver="clarabel", **kw)
     py = fimrs.NMPC(model, qp_backend="python", **kw)
     x0 = np.zeros(9)
     x0[0], x0[1:5] = 0.7, Rotation.from_rotvec([0.4, -1.9, 0.8]).as_quat()
@@ -253,7 +255,7 @@ def test_plans_use_the_rust_assembly_and_match_numpy():
     model = fimrs.RigidBody6("inertial")
     kw, x0, theta = rb6("inertial")
     P = np.diag(np.full(4, 9.0))
-    rust = fimrs.NMPC(model, mode="rti", **kw)
+    rust = fimrs.NMPC(model, mode="rti", qp_solver="clarabel", **kw)
     py = fimrs.NMPC(model, mode="rti", qp_backend="python", **kw)
     X_ref, U_ref = reference(rust, x0, theta, 2)
     for t in range(3):
@@ -293,7 +295,7 @@ def test_nmpc_plans_agree_between_backends():
     P = np.diag(np.full(4, 9.0))
     plans = {}
     for backend in ("rust", "python"):
-        nmpc = fimrs.NMPC(model, mode="rti", qp_backend=backend, **kw)
+        nmpc = fimrs.NMPC(model, mode="rti", qp_backend=backend, qp_solver="clarabel", **kw)
         plans[backend] = [nmpc.solve(x0, theta, P, t=float(t)) for t in range(3)]
     for a, b in zip(plans["rust"], plans["python"], strict=True):
         assert a.status == b.status

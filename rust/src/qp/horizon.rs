@@ -202,7 +202,7 @@ impl HorizonQp {
     pub fn solve(&mut self, d: &QpData<'_>, du: &mut [f64]) -> Result<QpOutcome> {
         if let Some(ric) = &mut self.riccati {
             let s = self.settings;
-            return Ok(ric.solve(d, &self.dims, s.tol, s.max_iter, du));
+            return ric.solve(d, &self.dims, s.tol, s.max_iter, du);
         }
         self.fill(d);
         let v = self.qp.values();

@@ -32,6 +32,7 @@
 
 use super::data::{QpData, StageDims};
 use super::solver::QpOutcome;
+use crate::error::{check_finite, Result};
 use clarabel::solver::SolverStatus;
 
 /// Fraction of the distance to the boundary a step may travel.
@@ -284,7 +285,11 @@ impl RiccatiQp {
     }
 
     /// Solve the group's QP with the data `d`, writing its inputs into `du`
-    /// (`(N, nu)`, the group's columns only).
+    /// (`(N, nu)`, the group's columns only). A QP the method cannot solve
+    /// is an outcome with `ok == false`.
+    ///
+    /// # Errors
+    /// Non-finite data (as the Clarabel groups: `P`, `q`, `A` or `b`).
     pub fn solve(
         &mut self,
         d: &QpData<'_>,
@@ -292,8 +297,21 @@ impl RiccatiQp {
         tol: f64,
         max_iter: u32,
         du: &mut [f64],
-    ) -> QpOutcome {
+    ) -> Result<QpOutcome> {
         self.fill(d, dims);
+        let blocks = [
+            ("P", &self.q),
+            ("P", &self.r),
+            ("q", &self.qv),
+            ("q", &self.rv),
+            ("A", &self.a),
+            ("A", &self.b),
+            ("b", &self.lo),
+            ("b", &self.hi),
+        ];
+        for (what, x) in blocks {
+            check_finite(&format!("QP data {what}"), x)?;
+        }
         let (nu, ni) = (dims.nu, self.ni);
         if self.zero_is_optimal() {
             // as the Clarabel groups: no linear term and a box around zero, the
@@ -301,15 +319,15 @@ impl RiccatiQp {
             for k in 0..self.n {
                 self.su.iter().for_each(|&c| du[k * nu + c] = 0.0);
             }
-            return QpOutcome::zero();
+            return Ok(QpOutcome::zero());
         }
         let Some((pt, iterations, status)) = self.interior_point(tol, max_iter) else {
-            return QpOutcome {
+            return Ok(QpOutcome {
                 status: SolverStatus::NumericalError,
                 ok: false,
                 iterations: 0,
                 objective: f64::NAN,
-            };
+            });
         };
         for k in 0..self.n {
             for (j, &c) in self.su.iter().enumerate() {
@@ -318,12 +336,12 @@ impl RiccatiQp {
         }
         let objective = self.objective(&pt.u);
         let ok = status == SolverStatus::Solved && objective.is_finite();
-        QpOutcome {
+        Ok(QpOutcome {
             status,
             ok,
             iterations,
             objective: if ok { objective } else { f64::NAN },
-        }
+        })
     }
 
     /// No linear term and `lo <= 0 <= hi`: `δu = 0` is the optimum.
@@ -788,7 +806,7 @@ mod tests {
             assert!(oc.ok, "{seed}: clarabel {:?}", oc.status);
             let mut ric = RiccatiQp::new(dims, &sx, &su, full_pattern(ne, nu, &sx, &su));
             let mut du_r = vec![0.0; n * nu];
-            let or = ric.solve(&d, &dims, 1e-10, 200, &mut du_r);
+            let or = ric.solve(&d, &dims, 1e-10, 200, &mut du_r).unwrap();
             assert!(
                 or.ok,
                 "{seed}: riccati {:?} after {}",
@@ -815,6 +833,28 @@ mod tests {
     }
 
     #[test]
+    fn non_finite_data_is_an_error() {
+        let (n, ne, nu) = (5, 2, 1);
+        let dims = StageDims {
+            horizon: n,
+            ne,
+            nu,
+            n_keep_out: 0,
+        };
+        let mut v = problem(11, n, ne, nu, 0.3);
+        v[7][2] = f64::NAN;
+        let (sx, su): (Vec<usize>, Vec<usize>) = ((0..ne).collect(), (0..nu).collect());
+        let mut du = vec![0.0; n * nu];
+        let err = RiccatiQp::new(dims, &sx, &su, full_pattern(ne, nu, &sx, &su))
+            .solve(&data(&v), &dims, 1e-8, 100, &mut du)
+            .unwrap_err();
+        assert!(
+            err.to_string().contains("QP data b must be finite"),
+            "{err}"
+        );
+    }
+
+    #[test]
     fn zero_linear_terms_give_an_exact_zero_step() {
         let (n, ne, nu) = (8, 3, 2);
         let dims = StageDims {
@@ -835,6 +875,7 @@ mod tests {
             100,
             &mut du,
         );
+        let out = out.unwrap();
         assert!(out.ok && out.iterations == 0 && out.objective == 0.0);
         assert!(du.iter().all(|&x| x == 0.0));
     }
@@ -872,7 +913,8 @@ mod tests {
         let d = data(&v);
         let mut du = vec![0.0; n * nu];
         let out = RiccatiQp::new(dims, &[1, 3], &[1], full_pattern(ne, nu, &[1, 3], &[1]))
-            .solve(&d, &dims, 1e-10, 100, &mut du);
+            .solve(&d, &dims, 1e-10, 100, &mut du)
+            .unwrap();
         assert!(out.ok);
         assert!(
             (0..n).all(|k| du[k * nu] == 0.0),
