@@ -42,7 +42,10 @@ from fimrs.models import ModelDescription
 from fimrs.nmpc import Plan, Status
 from fimrs.problem import Problem
 
-__all__ = ["CasadiNMPC"]
+__all__ = ["CasadiNMPC", "MAX_NTHETA"]
+
+#: The most parameters the casadi reference is built for (see :class:`CasadiNMPC`).
+MAX_NTHETA = 4
 
 
 def _needed_sensitivities(problem: Problem) -> np.ndarray:
@@ -203,6 +206,16 @@ class CasadiNMPC:
         )
         if self.problem.criterion == "E":
             raise fail("criterion", "'A' or 'D' for the casadi reference", "'E'")
+        if model.ntheta > MAX_NTHETA:
+            # the criterion is written with explicit minors, whose cofactor expansion grows
+            # like ntheta! (about 2e7 instructions per node for 10 parameters): refuse
+            # before building, instead of exhausting memory
+            raise fail(
+                "CasadiNMPC model",
+                f"at most {MAX_NTHETA} parameters (the casadi reference writes the "
+                "criterion with explicit minors)",
+                f"{model.ntheta} ({model.name})",
+            )
         if mode not in ("sqp", "rti"):
             raise fail("mode", "'sqp' or 'rti'", repr(mode))
         self.max_iter = as_positive_int(max_iter, "max_iter")

@@ -429,3 +429,11 @@ def test_unknown_criterion_is_rejected_by_both(name):
     U = np.zeros((4, 3))
     with pytest.raises(fimrs.FimrsError, match="criterion: expected one of 'A', 'D', 'E'"):
         fimrs.info_cost(model, PLANAR, U, THETA0_3, 1.0, SIGMA3, np.eye(2), name)
+
+
+def test_the_casadi_reference_refuses_models_beyond_its_size_up_front():
+    """Ten parameters would exhaust memory while building the NLP: a clear error instead."""
+    model = fimrs.RigidBody6("body", inertia="full")
+    kw = rb6_setup(1.0, horizon=5)
+    with pytest.raises(fimrs.FimrsError, match="at most 4 parameters.*got 10"):
+        CasadiNMPC(model, **kw)
