@@ -8,11 +8,16 @@ Two sets of problems, each solved cold by ``fimrs.NMPC(mode="sqp")`` and by
   reproducible but not tuned for): start position in a 2 m cube, attitude error uniform up
   to 170° about a random axis, small random velocities, a physical estimate (mass
   5-20 kg, principal inertias 2-15 kg m² satisfying the triangle inequalities), a random
-  diagonal prior (σ 5-50% of the estimate), the paper's weights and γ schedule at t = 0.
+  diagonal prior (σ 5-50% of the estimate), the paper's weights and γ schedule at t = 0;
+* with ``--tumbling``, the same random problems started from a tumbling, drifting state:
+  body rates up to 0.3 rad/s and velocities up to 0.1 m/s per axis (a free flyer released
+  by a manipulator, or after a collision). From such a start the zero-input rollout keeps
+  turning for the whole horizon; IPOPT started from zero input often settles in a plan
+  that turns the body through full revolutions, so there ``sqp`` is often far below it.
 
 For each problem it prints both costs, the ratio, the SQP's status, iterations and time,
 and at the end the counts within 1% and 5% of IPOPT. Run
-``python benches/planner_quality.py [--random 20] [--seed 2026] [--no-scenarios]``.
+``python benches/planner_quality.py [--random 20] [--seed 2026] [--tumbling] [--no-scenarios]``.
 """
 
 from __future__ import annotations
@@ -43,16 +48,19 @@ def random_theta(rng: np.random.Generator) -> np.ndarray:
             return np.concatenate([[rng.uniform(5.0, 20.0)], inertia])
 
 
-def random_problem(rng: np.random.Generator):
-    """``(x0, theta, P_theta)`` of one random cold 6DoF problem."""
+def random_problem(rng: np.random.Generator, rate: float = 0.02, speed: float = 0.02):
+    """``(x0, theta, P_theta)`` of one random cold 6DoF problem.
+
+    ``rate`` and ``speed`` bound the initial body rates (rad/s) and velocities (m/s) per axis.
+    """
     x = np.zeros(13)
     x[:3] = rng.uniform(-1.0, 1.0, size=3)
     axis = rng.normal(size=3)
     axis /= np.linalg.norm(axis)
     angle = np.deg2rad(rng.uniform(0.0, 170.0))
     x[3:7] = Rotation.from_rotvec(axis * angle).as_quat()
-    x[7:10] = rng.uniform(-0.02, 0.02, size=3)
-    x[10:13] = rng.uniform(-0.02, 0.02, size=3)
+    x[7:10] = rng.uniform(-speed, speed, size=3)
+    x[10:13] = rng.uniform(-rate, rate, size=3)
     theta = random_theta(rng)
     sigma = theta * rng.uniform(0.05, 0.5, size=4)
     return x, theta, np.diag(sigma**2)
@@ -98,6 +106,11 @@ def main() -> None:
     ap.add_argument("--random", type=int, default=20)
     ap.add_argument("--seed", type=int, default=2026)
     ap.add_argument("--no-scenarios", action="store_true")
+    ap.add_argument(
+        "--tumbling",
+        action="store_true",
+        help="random starts with body rates up to 0.3 rad/s and velocities up to 0.1 m/s",
+    )
     args = ap.parse_args()
     if not args.no_scenarios:
         rows = []
@@ -118,10 +131,13 @@ def main() -> None:
         model = fimrs.RigidBody6(force_frame="inertial")
         sqp = fimrs.NMPC(model, mode="sqp", **paper_kwargs())
         ipopt = CasadiNMPC(model, **paper_kwargs())
+        spin = dict(rate=0.3, speed=0.1) if args.tumbling else {}
         rows = [
-            compare(f"random {i}", sqp, ipopt, *random_problem(rng)) for i in range(args.random)
+            compare(f"random {i}", sqp, ipopt, *random_problem(rng, **spin))
+            for i in range(args.random)
         ]
-        summary(rows, f"random cold (seed {args.seed})")
+        kind = "tumbling" if args.tumbling else "cold"
+        summary(rows, f"random {kind} (seed {args.seed})")
 
 
 if __name__ == "__main__":

@@ -42,6 +42,7 @@ import numpy as np
 from fimrs import error_state as es
 from fimrs._core import NumericalError, QpStage
 from fimrs.errors import as_positive_int, as_vector, fail
+from fimrs.feedback import feedback_guess, lqr_gains
 from fimrs.gamma import Schedule
 from fimrs.models import ModelDescription
 from fimrs.problem import Problem
@@ -164,26 +165,6 @@ HESSIANS = ("proximal", "gauss-newton")
 GN_RANK = 10
 #: Input trust region of a cold start, as a fraction of the input range.
 COLD_TRUST = 0.1
-
-
-def lqr_gains(H: np.ndarray, Hu: np.ndarray, At: np.ndarray, Bt: np.ndarray) -> np.ndarray:
-    """Feedback gains ``K_k`` (``δu_k = K_k δx_k``) of the QP's unconstrained model.
-
-    Backward Riccati recursion on ``Σ ½ δx_kᵀ H_k δx_k + ½ δu_kᵀ H_u δu_k`` subject to
-    ``δx_{k+1} = Ã_k δx_k + B̃_k δu_k`` (``H[k]`` weighs ``δx_{k+1}``); shape ``(N, nu, ne)``.
-    """
-    N = len(At)
-    S = H[-1].copy()
-    K = np.empty((N, Bt.shape[2], At.shape[1]))
-    for k in range(N - 1, -1, -1):
-        SB = S @ Bt[k]
-        Quu = Hu + Bt[k].T @ SB
-        Qux = SB.T @ At[k]
-        K[k] = -np.linalg.solve(Quu, Qux)
-        if k:
-            S = H[k - 1] + At[k].T @ S @ At[k] + Qux.T @ K[k]
-            S = 0.5 * (S + S.T)
-    return K
 
 
 def _components(n: int, edges: Sequence[tuple[int, int]]) -> list[np.ndarray]:
@@ -338,14 +319,23 @@ class NMPC:
     1. the SQP at ``γ`` from the guess (the warm start, or zero input);
     2. the homotopy: the SQP at ``γ = 0`` (pure tracking, whose basin from rest is the
        direct motion to the goal) from the same guess, continued at the actual ``γ``;
-    3. only if that tracking solve carried a node's attitude error across 180° (where
-       the error map jumps and the QP's linear model does not see it, so early
-       inaccurate steps can leave a full turn in the tail of the horizon): the same
-       homotopy with such steps rejected.
+    3. the same homotopy from the *feedback guess*: the goal's LQR (the tracking cost's
+       weights, the dynamics linearized at the goal) flown closed loop on the model from
+       the current state (:mod:`fimrs.feedback`). From rest it is close to the direct
+       motion; from a tumbling or drifting state it brakes first, where the zero-input
+       rollout keeps turning for the whole horizon and the tracking solve from it
+       settles in plans that turn the body through full revolutions (360° is no
+       attitude error) at tens of times the cost;
+    4. for either homotopy, only if its tracking solve carried a node's attitude error
+       across 180° (where the error map jumps and the QP's linear model does not see it,
+       so early inaccurate steps can leave a full turn in the tail of the horizon): the
+       same homotopy with such steps rejected.
 
-    On the shipped paper problems and random cold 6DoF problems the homotopy is the
-    better candidate in most cases (``benches/planner_quality.py`` measures it against
-    IPOPT); the cost is two to three solves on those calls and nothing on warm steps. A
+    On the shipped paper problems and random cold 6DoF problems started near rest a
+    homotopy is the better candidate in most cases; from tumbling starts the feedback
+    guess's is (``benches/planner_quality.py [--tumbling]`` measures both sets against
+    IPOPT, which :class:`fimrs.reference.CasadiNMPC` runs with the same candidates); the
+    cost is three to five solves on those calls and nothing on warm steps. A
     cold start also begins with a small input trust region (a tenth of the range), so
     the first Gauss-Newton step cannot spin the body into a far basin. Together with the
     geodesic attitude error, a plan from a large attitude error does not go round the
@@ -823,11 +813,24 @@ class NMPC:
             p.X_ref, p.U_ref = saved
 
     def _homotopy(self, x, theta, prior, gamma, U0, deadline) -> SQPState | None:
-        """The γ = 0 solution from ``U0`` continued at ``γ`` (see Notes).
+        """The γ = 0 solutions from ``U0`` and from the feedback guess, continued at ``γ``.
 
-        If the tracking solve carried a node across the 180° attitude cut, it is run again
-        with the cut guarded and the better of the two continuations is kept.
+        The better continuation is kept (see Notes). If a tracking solve carried a node
+        across the 180° attitude cut, it is run again with the cut guarded.
         """
+        best = None
+        for guess in (lambda: U0, lambda: feedback_guess(self.problem, x, theta, self._u_prev)):
+            if deadline is not None and time.perf_counter() > deadline:
+                break
+            start = guess()
+            if start is not None:
+                best = self._better_of(
+                    best, self._continuation(x, theta, prior, gamma, start, deadline)
+                )
+        return best
+
+    def _continuation(self, x, theta, prior, gamma, U0, deadline) -> SQPState | None:
+        """The γ = 0 solution from ``U0`` continued at ``γ`` (the cut guarded if needed)."""
         best = None
         for guard in (False, True):
             track = SQP(self, x, theta, prior, 0.0, deadline, cut_guard=guard)
@@ -842,10 +845,17 @@ class NMPC:
                 for k, v in s0.timing.items():
                     s1.timing[k] += v
                 s1 = cont.run(s1, self.max_iter)
-                best = s1 if best is None else self._better(best, s1)
+                best = self._better_of(best, s1)
             if not s0.crossed:
                 break
         return best
+
+    @classmethod
+    def _better_of(cls, a: SQPState | None, b: SQPState | None) -> SQPState | None:
+        """:meth:`_better` where either candidate may be missing."""
+        if a is None:
+            return b
+        return cls._better(a, b)
 
     @staticmethod
     def _better(a: SQPState, b: SQPState | None) -> SQPState:

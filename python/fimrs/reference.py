@@ -37,6 +37,7 @@ import numpy as np
 from fimrs import error_state as es
 from fimrs._core import fisher_information
 from fimrs.errors import as_positive_int, fail
+from fimrs.feedback import feedback_guess
 from fimrs.gamma import Schedule
 from fimrs.models import ModelDescription
 from fimrs.nmpc import Plan, Status
@@ -486,8 +487,9 @@ class CasadiNMPC:
         """Solve the NLP with IPOPT; the same signature and result as :meth:`fimrs.NMPC.solve`.
 
         The same initialization strategy as :class:`fimrs.NMPC`: on a cold start with
-        ``γ > 0``, IPOPT also solves the ``γ = 0`` problem from the guess and
-        continues from its solution at ``γ``; the plan with the lower ``J`` is kept.
+        ``γ > 0``, IPOPT also solves the ``γ = 0`` problem from the guess and from the
+        feedback guess (the goal's LQR flown closed loop, :mod:`fimrs.feedback`) and
+        continues from each solution at ``γ``; the plan with the lowest ``J`` is kept.
 
         The status is ``"converged"`` when IPOPT reports success, ``"max_iter"`` or
         ``"time_limit"`` when it stops on its budget, and ``"qp_failed"`` otherwise (the
@@ -515,15 +517,16 @@ class CasadiNMPC:
         J = p.evaluate(x, U, theta, prior, gamma)[0]
         cold = self._warm is None and u_guess is None
         if self.globalize and gamma > 0 and cold:
-            duals = self._duals
-            U_track, _, it0 = self._ipopt(x, theta, prior, 0.0, U0, None)
-            U_h, status_h, it1 = self._ipopt(x, theta, prior, gamma, U_track, None)
-            J_h = p.evaluate(x, U_h, theta, prior, gamma)[0]
-            iters += it0 + it1
-            if J_h < J:
-                U, status, J = U_h, status_h, J_h
-            else:
-                self._duals = duals
+            for start in (U0, feedback_guess(p, x, theta, self._u_prev)):
+                if start is None:
+                    continue
+                duals = self._duals
+                U_h, status_h, J_h, it_h = self._continuation(x, theta, prior, gamma, start)
+                iters += it_h
+                if J_h < J:
+                    U, status, J = U_h, status_h, J_h
+                else:
+                    self._duals = duals
         J, track, info = p.evaluate(x, U, theta, prior, gamma)
         self._warm = (float(t), U.copy())
         X = p.model.propagate(x, U, theta, p.dt, p.substeps)
@@ -543,6 +546,13 @@ class CasadiNMPC:
             timing={"nlp": time.perf_counter() - t_start},
             violation=p.violation(X),
         )
+
+    def _continuation(self, x, theta, prior, gamma: float, U0):
+        """IPOPT at ``γ = 0`` from ``U0``, continued at ``γ``: ``(U, status, J, iterations)``."""
+        U_track, _, it0 = self._ipopt(x, theta, prior, 0.0, U0, None)
+        U, status, it1 = self._ipopt(x, theta, prior, gamma, U_track, None)
+        J = self.problem.evaluate(x, U, theta, prior, gamma)[0]
+        return U, status, J, it0 + it1
 
     def _ipopt(self, x, theta, prior, gamma: float, U0, shift: int | None):
         """One IPOPT solve from ``U0`` (multipliers shifted by ``shift`` stages if given).

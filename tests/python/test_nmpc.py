@@ -288,9 +288,10 @@ def test_budgets_are_statuses():
     one = fimrs.NMPC(model, max_iter=1, globalize=False, **kw)
     plan = one.solve(rb6_start(), THETA0_6, 9 * np.eye(4), t=0.0)
     assert plan.status == Status.MAX_ITER and plan.iterations == 1
-    # globalized: each candidate (direct, γ = 0, continuation) has the budget
+    # globalized: each candidate run (direct; γ = 0 and its continuation from the guess
+    # and from the feedback guess) has the budget
     plan = fimrs.NMPC(model, max_iter=1, **kw).solve(rb6_start(), THETA0_6, 9 * np.eye(4), t=0.0)
-    assert plan.status == Status.MAX_ITER and plan.iterations == 3
+    assert plan.status == Status.MAX_ITER and plan.iterations == 5
     plan = fimrs.NMPC(model, time_limit=1e-9, **kw).solve(
         rb6_start(), THETA0_6, 9 * np.eye(4), t=0.0
     )

@@ -1,0 +1,122 @@
+"""The feedback guess of the planner's globalization (:mod:`fimrs.feedback`).
+
+From a tumbling start the zero-input rollout keeps turning for the whole horizon and the
+tracking solve from it settles in plans that turn the body through full revolutions; the
+goal's LQR flown closed loop brakes first. Oracles: scipy's discrete algebraic Riccati
+equation for the gains, the model's own rollout for the guess, IPOPT for the optimum.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+import scipy.linalg
+from scipy.spatial.transform import Rotation
+
+import fimrs
+from fimrs.feedback import feedback_guess, goal_feedback_inputs, lqr_gains
+
+THETA0_6 = np.array([12.0, 5.0, 5.0, 13.0])
+P0_6 = 9.0 * np.eye(4)
+
+
+def rb6_kwargs(horizon: int = 40, **extra) -> dict:
+    return dict(
+        horizon=horizon, dt=1.0, Q=np.ones(12), R=np.full(6, 0.01), u_min=-1.0, u_max=1.0,
+        Sigma=np.diag(np.full(6, 0.005**2)), gamma=fimrs.gamma.paper(20.0),
+        measurements_per_step=10.0, info_scale="nominal", **extra,
+    )  # fmt: skip
+
+
+def tumbling_start() -> np.ndarray:
+    """Drifting at ~0.2 m/s and turning at ~0.4 rad/s, 37° from the goal attitude."""
+    x = np.zeros(13)
+    x[:3] = [0.79, -0.30, 0.30]
+    x[3:7] = [0.231, 0.218, 0.011, 0.948]
+    x[3:7] /= np.linalg.norm(x[3:7])
+    x[7:10] = [-0.206, 0.19, -0.19]
+    x[10:13] = [-0.285, -0.277, -0.047]
+    return x
+
+
+def attitude_error_deg(X: np.ndarray) -> np.ndarray:
+    return np.degrees(Rotation.from_quat(X[:, 3:7]).magnitude())
+
+
+def test_lqr_gains_reach_the_infinite_horizon_gain():
+    rng = np.random.default_rng(3)
+    n, m, N = 4, 2, 200
+    A = np.eye(n) + 0.1 * rng.normal(size=(n, n))
+    B = rng.normal(size=(n, m))
+    H, Hu = np.diag([1.0, 2.0, 0.5, 1.0]), np.diag([0.3, 0.7])
+    K = lqr_gains(np.repeat(H[None], N, 0), Hu, np.repeat(A[None], N, 0), np.repeat(B[None], N, 0))
+    S = scipy.linalg.solve_discrete_are(A, B, H, Hu)
+    K_inf = -np.linalg.solve(Hu + B.T @ S @ B, B.T @ S @ A)
+    np.testing.assert_allclose(K[0], K_inf, rtol=1e-7)  # scipy's DARE to ~1e-9
+
+
+def test_feedback_guess_brakes_a_tumbling_body():
+    model = fimrs.RigidBody6("inertial")
+    planner = fimrs.NMPC(model, **rb6_kwargs())
+    x = tumbling_start()
+    U = goal_feedback_inputs(planner.problem, x, THETA0_6)
+    assert U.shape == (40, 6) and np.all(np.abs(U) <= 1.0)
+    X = model.propagate(x, U, THETA0_6, 1.0)
+    assert np.linalg.norm(X[-1, 10:13]) < 1e-2 and np.linalg.norm(X[-1, 7:10]) < 1e-2
+    assert np.linalg.norm(X[-1, :3]) < 0.05 and attitude_error_deg(X[-1:])[0] < 2.0
+    # without input the body turns through more than a revolution over the horizon
+    X0 = model.propagate(x, np.zeros_like(U), THETA0_6, 1.0)
+    R = Rotation.from_quat(X0[:, 3:7])
+    turned = np.degrees(np.linalg.norm((R[1:] * R[:-1].inv()).as_rotvec(), axis=1)).sum()
+    assert turned > 360.0
+
+
+def test_feedback_guess_respects_rate_limits():
+    model = fimrs.RigidBody6("inertial")
+    planner = fimrs.NMPC(model, **rb6_kwargs(du_max=0.2))
+    u_prev = np.full(6, 0.5)
+    U = feedback_guess(planner.problem, tumbling_start(), THETA0_6, u_prev)
+    d = np.diff(np.vstack([u_prev, U]), axis=0)
+    assert np.all(np.abs(d) <= 0.2 + 1e-12)
+
+
+def test_feedback_guess_of_a_planar_model_with_wrapped_heading():
+    model = fimrs.Planar3()
+    kw = dict(
+        horizon=30, dt=1.0, Q=np.ones(6), R=np.full(3, 0.01), u_min=-1.0, u_max=1.0,
+        Sigma=np.diag(np.full(3, 0.005**2)), gamma=0.0,
+    )  # fmt: skip
+    planner = fimrs.NMPC(model, **kw)
+    x = np.array([0.5, -0.4, 3.0, 0.1, 0.0, 0.6])  # heading near π, spinning
+    theta = np.array([12.0, 13.0])
+    U = goal_feedback_inputs(planner.problem, x, theta)
+    X = model.propagate(x, U, theta, 1.0)
+    assert np.all(np.abs(X[-1, 3:]) < 1e-2)
+    heading = np.angle(np.exp(1j * X[-1, 2]))
+    assert abs(heading) < 1e-2 and np.linalg.norm(X[-1, :2]) < 0.02
+
+
+def test_cold_solve_from_a_tumbling_start_brakes_instead_of_turning_round():
+    model = fimrs.RigidBody6("inertial")
+    x = tumbling_start()
+    plan = fimrs.NMPC(model, **rb6_kwargs()).solve(x, THETA0_6, P0_6, t=2.0)
+    # the homotopy from zero input alone: the plan turns through two revolutions
+    zero = fimrs.NMPC(model, **rb6_kwargs())
+    zero_only = zero._continuation(
+        x, THETA0_6, np.linalg.inv(P0_6), plan.gamma, np.zeros((40, 6)), None
+    )
+    assert zero_only.it.J > 20.0 * plan.cost
+    assert attitude_error_deg(plan.x).max() <= attitude_error_deg(x[None])[0] + 1.0
+    assert np.all(plan.x[:, 6] > 0.0)  # never through the quaternion's sign
+
+
+@pytest.mark.filterwarnings("ignore::UserWarning")
+def test_cold_solve_from_a_tumbling_start_matches_ipopt():
+    """IPOPT with the same initialization strategy reaches the same plan."""
+    model = fimrs.RigidBody6("inertial")
+    x = tumbling_start()
+    kw = rb6_kwargs(horizon=30)
+    a = fimrs.NMPC(model, **kw).solve(x, THETA0_6, P0_6, t=2.0)
+    b = fimrs.reference.CasadiNMPC(model, **kw).solve(x, THETA0_6, P0_6, t=2.0)
+    assert a.cost <= 1.01 * b.cost
+    assert b.cost <= 1.01 * a.cost  # IPOPT finds the same basin, not a lower one
