@@ -9,9 +9,12 @@ Both loops are :func:`fimrs.sim.run_loop` on the same scenario (100 planning ste
   ``[v, ω, log θ]`` with the same sigma-point parameters, process and measurement noise,
   its process model the same RK4 (``model.step``).
 
-Run ``python benches/bench_loop.py [--repeat 5] [--ref-repeat 1] [--planner rti|sqp]``. It prints
-the median wall time of each loop, the time split (planner / estimator / rest), the ratio and
-the machine. Targets: fimrs ≤ 2 s and ≥ 10x faster than the reference loop.
+Run ``python benches/bench_loop.py [--scenario paper-6dof] [--repeat 5] [--ref-repeat 1]
+[--planner rti|sqp]``. It prints the median wall time of each loop, the time split (planner /
+estimator / rest), the ratio and the machine. Targets: fimrs ≤ 2 s and ≥ 10x faster than the
+reference loop. ``--scenario payload-grasp`` (90 s, 180 plans at 2 Hz, 900 UKF steps of the
+10-parameter model, MuJoCo truth) runs without the reference (the casadi reference is built
+for at most 4 parameters); its target is ≤ 5 s.
 """
 
 from __future__ import annotations
@@ -179,8 +182,16 @@ def main() -> None:
     )
     one_loop(sc, reference=False, planner=args.planner)  # warm-up: imports, first allocation
     ours = [one_loop(sc, reference=False, planner=args.planner) for _ in range(args.repeat)]
+    ntheta = sc.build_model().ntheta
+    if ntheta > fimrs.reference.MAX_NTHETA and args.ref_repeat:
+        print(
+            f"no reference loop: the casadi/IPOPT reference is built for at most "
+            f"{fimrs.reference.MAX_NTHETA} parameters, this model has {ntheta}"
+        )
+        args.ref_repeat = 0
     ref = [one_loop(sc, reference=True, planner=args.planner) for _ in range(args.ref_repeat)]
     rows = [(f"fimrs ({args.planner} + Rust UKF)", ours), ("reference (IPOPT + filterpy)", ref)]
+    rows = [(name, runs) for name, runs in rows if runs]
     print(
         "\n| loop | runs | median wall [s] | planner [s] | estimator [s] | rest [s] | "
         "final pos. err. [mm] | Izz err. [%] |"
@@ -193,6 +204,11 @@ def main() -> None:
             f"{_median(runs, 'rest'):.3f} | {_median(runs, 'final_pos_mm'):.3g} | "
             f"{_median(runs, 'Izz_err_pct'):+.2f} |"
         )
+    limit = 5.0 if sc.name == "payload-grasp" else 2.0
+    if not ref:
+        verdict = "met" if _median(ours, "wall") <= limit else "missed"
+        print(f"\ntarget: fimrs <= {limit:g} s: {verdict}")
+        return
     ratio = _median(ref, "wall") / _median(ours, "wall")
     print(
         f"\nspeed-up (reference / fimrs, median wall): {ratio:.1f}x "
@@ -200,7 +216,8 @@ def main() -> None:
         f"{_median(ref, 'estimator') / _median(ours, 'estimator'):.1f}x)"
     )
     print(
-        f"targets: fimrs <= 2 s: {'met' if _median(ours, 'wall') <= 2 else 'missed'}; "
+        f"targets: fimrs <= {limit:g} s: "
+        f"{'met' if _median(ours, 'wall') <= limit else 'missed'}; "
         f">= 10x: {'met' if ratio >= 10 else 'missed'}"
     )
 

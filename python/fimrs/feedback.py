@@ -17,7 +17,14 @@ import numpy as np
 from fimrs import error_state as es
 from fimrs._core import NumericalError
 
-__all__ = ["lqr_gains", "goal_lqr", "goal_feedback_inputs", "feedback_guess"]
+__all__ = [
+    "StateDifference",
+    "feedback_guess",
+    "fly_closed_loop",
+    "goal_feedback_inputs",
+    "goal_lqr",
+    "lqr_gains",
+]
 
 #: Relative floor added to the input weight of the feedback guess's LQR (``R`` may be 0).
 R_FLOOR = 1e-6
@@ -65,6 +72,58 @@ def goal_lqr(problem, theta: np.ndarray) -> np.ndarray:
     return lqr_gains(H, Hu, np.repeat(At, p.N, axis=0), np.repeat(Bt, p.N, axis=0))
 
 
+class StateDifference:
+    """``x ⊖ x_ref`` of single states: one row of :func:`fimrs.error_state.tangent_difference`.
+
+    The same map (the rotation's tangent coordinates ``δϑ = 2 s·vec(q_ref* ⊗ q)/|q_ref|²``
+    with the short-way sign ``s``, wrapped angles, plain differences otherwise) with the
+    state layout resolved once, for the closed loops below that call it once per node.
+    """
+
+    def __init__(self, model) -> None:
+        lay = es._layout(model)
+        self.q, self.full, self.tangent, self.angles = lay.q, lay.full, lay.tangent, lay.angles
+        self.ne = es.error_dim(model)
+
+    def __call__(self, x: np.ndarray, xref: np.ndarray) -> np.ndarray:
+        if self.q is None:
+            d = x - xref
+        else:
+            qx, qy, qz, qw = x[self.q : self.q + 4].tolist()
+            rx, ry, rz, rw = xref[self.q : self.q + 4].tolist()
+            # vec(r* ⊗ q) = r_w q_v − q_w r_v − r_v × q_v, scalar part r_w q_w + r_v·q_v
+            vec = (
+                rw * qx - qw * rx - (ry * qz - rz * qy),
+                rw * qy - qw * ry - (rz * qx - rx * qz),
+                rw * qz - qw * rz - (rx * qy - ry * qx),
+            )
+            sign = 1.0 if rw * qw + rx * qx + ry * qy + rz * qz >= 0.0 else -1.0
+            scale = 2.0 * sign / (rx * rx + ry * ry + rz * rz + rw * rw)
+            d = np.empty(self.ne)
+            d[self.tangent] = x[self.full] - xref[self.full]
+            d[self.q : self.q + 3] = (scale * vec[0], scale * vec[1], scale * vec[2])
+        if self.angles.size:
+            a = d[self.angles]
+            d[self.angles] = np.arctan2(np.sin(a), np.cos(a))
+        return d
+
+
+def fly_closed_loop(problem, x, theta, U: np.ndarray, K: np.ndarray, Xref: np.ndarray):
+    """``u_j = clip(U_j + K_j (x_j ⊖ Xref_j))`` flown on the model from ``x``: the inputs.
+
+    ``x_{j+1}`` is the model's step from ``x_j`` with ``theta``; ``U`` (``(N, nu)``, not
+    modified), ``K`` (``(N, nu, ne)``) and ``Xref`` (``(N, nx)``, the reference of ``x_j``).
+    """
+    p, m = problem, problem.model
+    diff = StateDifference(m)
+    out = np.array(U, dtype=float)
+    xj = np.asarray(x, dtype=float)
+    for j in range(p.N):
+        out[j] = np.clip(out[j] + K[j] @ diff(xj, Xref[j]), p.u_min, p.u_max)
+        xj = np.asarray(m.step(xj, out[j], theta, p.dt, p.substeps, renormalize=True))
+    return out
+
+
 def goal_feedback_inputs(problem, x: np.ndarray, theta: np.ndarray) -> np.ndarray:
     """The goal's LQR flown closed loop from ``x`` on the model: the feedback guess.
 
@@ -72,16 +131,10 @@ def goal_feedback_inputs(problem, x: np.ndarray, theta: np.ndarray) -> np.ndarra
     first target for ``x_0``) and ``x_{j+1}`` the model's step from ``x_j`` with the
     estimate ``theta``; inputs ``(N, nu)``, within the bounds.
     """
-    p, m = problem, problem.model
-    K = goal_lqr(p, theta)
+    p = problem
     G = np.asarray(p.node_targets())
-    U = np.zeros((p.N, m.nu)) if p.U_ref is None else p.U_ref.copy()
-    xj = np.asarray(x, dtype=float)
-    for j in range(p.N):
-        d = es.tangent_difference(m, xj[None, :], G[max(j - 1, 0)][None, :])[0]
-        U[j] = np.clip(U[j] + K[j] @ d, p.u_min, p.u_max)
-        xj = np.asarray(m.step(xj, U[j], theta, p.dt, p.substeps, renormalize=True))
-    return U
+    U = np.zeros((p.N, p.model.nu)) if p.U_ref is None else p.U_ref
+    return fly_closed_loop(p, x, theta, U, goal_lqr(p, theta), np.vstack([G[:1], G[:-1]]))
 
 
 def feedback_guess(problem, x: np.ndarray, theta: np.ndarray, u_prev=None) -> np.ndarray | None:

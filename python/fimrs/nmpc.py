@@ -42,7 +42,7 @@ import numpy as np
 from fimrs import error_state as es
 from fimrs._core import NumericalError, QpStage
 from fimrs.errors import as_positive_int, as_vector, fail
-from fimrs.feedback import feedback_guess, lqr_gains
+from fimrs.feedback import feedback_guess, fly_closed_loop, lqr_gains
 from fimrs.gamma import Schedule
 from fimrs.models import ModelDescription
 from fimrs.problem import Problem
@@ -752,7 +752,7 @@ class NMPC:
         inputs) and ``x̂`` the plan's predicted states: the warm start then stays near the
         plan instead of drifting open loop.
         """
-        p, m, w = self.problem, self.problem.model, self._warm
+        p, w = self.problem, self._warm
         k = p.elapsed_intervals(t, w.t)
         U = p.shifted(w.U, k)
         data = self._qp_data(*w.qp)
@@ -760,11 +760,7 @@ class NMPC:
         H, At, Bt = (np.concatenate([a[k:], np.repeat(a[-1:], k, axis=0)]) for a in (H, At, Bt))
         K = lqr_gains(H, Hu, At, Bt)
         Xref = np.concatenate([w.X[k:], np.repeat(w.X[-1:], k, axis=0)])
-        xj = np.asarray(x, dtype=float)
-        for j in range(p.N):
-            d = es.tangent_difference(m, xj[None, :], Xref[j][None, :])[0]
-            U[j] = np.clip(U[j] + K[j] @ d, p.u_min, p.u_max)
-            xj = np.asarray(m.step(xj, U[j], theta, p.dt, p.substeps, renormalize=True))
+        U = fly_closed_loop(p, x, theta, U, K, Xref)
         return p.rate_feasible(U, self._u_prev)
 
     def _previous_input(self, t: float, u_prev) -> np.ndarray | None:

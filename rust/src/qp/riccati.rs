@@ -40,6 +40,61 @@ const STEP_TO_BOUNDARY: f64 = 0.99;
 /// The most inputs a group may have (the models' maximum).
 const MAX_INPUTS: usize = crate::model::MAXN;
 
+/// Block sizes of a group: compile-time constants for the common groups (so
+/// that the small dense loops unroll and lose their bounds checks) or
+/// run-time values for any other.
+trait Dims: Copy {
+    fn ns(self) -> usize;
+    fn ni(self) -> usize;
+}
+
+/// `ns` states and `ni` inputs known at compile time.
+#[derive(Clone, Copy)]
+struct Fixed<const NS: usize, const NI: usize>;
+
+impl<const NS: usize, const NI: usize> Dims for Fixed<NS, NI> {
+    #[inline(always)]
+    fn ns(self) -> usize {
+        NS
+    }
+    #[inline(always)]
+    fn ni(self) -> usize {
+        NI
+    }
+}
+
+/// Sizes known at run time.
+#[derive(Clone, Copy)]
+struct Runtime {
+    ns: usize,
+    ni: usize,
+}
+
+impl Dims for Runtime {
+    #[inline(always)]
+    fn ns(self) -> usize {
+        self.ns
+    }
+    #[inline(always)]
+    fn ni(self) -> usize {
+        self.ni
+    }
+}
+
+/// `$self.$method(dims, args...)` with the group's sizes as constants when
+/// they are those of the built-in models' groups: a position axis with its
+/// velocity (2, 1), attitude with rates (6, 3), a coupled rigid body (12, 6).
+macro_rules! with_dims {
+    ($self:ident, $method:ident($($arg:expr),*)) => {
+        match ($self.ns, $self.ni) {
+            (2, 1) => $self.$method(Fixed::<2, 1>, $($arg),*),
+            (6, 3) => $self.$method(Fixed::<6, 3>, $($arg),*),
+            (12, 6) => $self.$method(Fixed::<12, 6>, $($arg),*),
+            (ns, ni) => $self.$method(Runtime { ns, ni }, $($arg),*),
+        }
+    };
+}
+
 /// A group's pattern entries `(local row, local column, flat index)`.
 #[derive(Debug, Clone, Default)]
 pub struct GroupPattern {
@@ -54,6 +109,7 @@ pub struct GroupPattern {
 }
 
 /// `out (m x n) = a (m x k) · b (k x n)`, row-major.
+#[inline(always)]
 fn mm(out: &mut [f64], a: &[f64], b: &[f64], m: usize, k: usize, n: usize) {
     for i in 0..m {
         let o = &mut out[i * n..(i + 1) * n];
@@ -70,6 +126,7 @@ fn mm(out: &mut [f64], a: &[f64], b: &[f64], m: usize, k: usize, n: usize) {
 }
 
 /// `out (m x n) += aᵀ · b` with `a (k x m)`, `b (k x n)`, row-major.
+#[inline(always)]
 fn mtm_add(out: &mut [f64], a: &[f64], b: &[f64], m: usize, k: usize, n: usize) {
     for l in 0..k {
         let brow = &b[l * n..(l + 1) * n];
@@ -85,6 +142,7 @@ fn mtm_add(out: &mut [f64], a: &[f64], b: &[f64], m: usize, k: usize, n: usize) 
 }
 
 /// `out (m) = a (m x n) · x + c · out`.
+#[inline(always)]
 fn mv(out: &mut [f64], a: &[f64], x: &[f64], m: usize, n: usize, c: f64) {
     for i in 0..m {
         let s: f64 = a[i * n..(i + 1) * n]
@@ -97,6 +155,7 @@ fn mv(out: &mut [f64], a: &[f64], x: &[f64], m: usize, n: usize, c: f64) {
 }
 
 /// `out (n) += aᵀ · x` with `a (m x n)`.
+#[inline(always)]
 fn mtv_add(out: &mut [f64], a: &[f64], x: &[f64], m: usize, n: usize) {
     for i in 0..m {
         let xi = x[i];
@@ -111,6 +170,7 @@ fn mtv_add(out: &mut [f64], a: &[f64], x: &[f64], m: usize, n: usize) {
 /// In-place lower Cholesky factor of the symmetric `n x n` matrix `g`
 /// (row-major; the upper triangle is left as is). False if not positive
 /// definite.
+#[inline(always)]
 fn cholesky(g: &mut [f64], n: usize) -> bool {
     for j in 0..n {
         let mut d = g[j * n + j];
@@ -134,6 +194,7 @@ fn cholesky(g: &mut [f64], n: usize) -> bool {
 }
 
 /// Solve `L Lᵀ y = b` in place with the factor of [`cholesky`].
+#[inline(always)]
 fn chol_solve(l: &[f64], b: &mut [f64], n: usize) {
     for i in 0..n {
         let mut s = b[i];
@@ -321,7 +382,9 @@ impl RiccatiQp {
             }
             return Ok(QpOutcome::zero());
         }
-        let Some((pt, iterations, status)) = self.interior_point(tol, max_iter) else {
+        let Some((pt, iterations, status)) =
+            crate::simd::dispatch!(with_dims!(self, interior_point(tol, max_iter)))
+        else {
             return Ok(QpOutcome {
                 status: SolverStatus::NumericalError,
                 ok: false,
@@ -334,7 +397,7 @@ impl RiccatiQp {
                 du[k * nu + c] = pt.u[k * ni + j];
             }
         }
-        let objective = self.objective(&pt.u);
+        let objective = with_dims!(self, objective(&pt.u));
         let ok = status == SolverStatus::Solved && objective.is_finite();
         Ok(QpOutcome {
             status,
@@ -355,8 +418,8 @@ impl RiccatiQp {
     }
 
     /// The states of the inputs `u` into `self.x` (`x[k]` is `δx_{k+1}`).
-    fn states(&mut self, u: &[f64]) {
-        let (ns, ni) = (self.ns, self.ni);
+    fn states<D: Dims>(&mut self, d: D, u: &[f64]) {
+        let (ns, ni) = (d.ns(), d.ni());
         for k in 0..self.n {
             let (prev, cur) = self.x.split_at_mut(k * ns);
             let xk = &mut cur[..ns];
@@ -384,9 +447,9 @@ impl RiccatiQp {
     }
 
     /// `½ zᵀ P z + qᵀ z` at the inputs `u`.
-    fn objective(&mut self, u: &[f64]) -> f64 {
-        self.states(u);
-        let (ns, ni) = (self.ns, self.ni);
+    fn objective<D: Dims>(&mut self, d: D, u: &[f64]) -> f64 {
+        self.states(d, u);
+        let (ns, ni) = (d.ns(), d.ni());
         let mut f = 0.0;
         for k in 0..self.n {
             let uk = &u[k * ni..(k + 1) * ni];
@@ -400,23 +463,42 @@ impl RiccatiQp {
 
     /// The reduced gradient `∇_u f` into `grad` (one adjoint sweep) and the
     /// node gradients `Q_k x_k + q_k` into `self.qbar`.
-    fn gradient(&mut self, u: &[f64], grad: &mut [f64]) {
-        self.states(u);
-        let (n, ns, ni) = (self.n, self.ns, self.ni);
+    fn gradient<D: Dims>(&mut self, d: D, u: &[f64], grad: &mut [f64]) {
+        self.states(d, u);
+        let (n, ns, ni) = (self.n, d.ns(), d.ni());
         for k in 0..n {
             let qb = &mut self.qbar[k * ns..(k + 1) * ns];
             qb.copy_from_slice(&self.qv[k * ns..(k + 1) * ns]);
-            mv(qb, &self.q[k * ns * ns..], &self.x[k * ns..], ns, ns, 1.0);
+            mv(
+                qb,
+                &self.q[k * ns * ns..(k + 1) * ns * ns],
+                &self.x[k * ns..(k + 1) * ns],
+                ns,
+                ns,
+                1.0,
+            );
         }
         self.vs.copy_from_slice(&self.qbar[(n - 1) * ns..]); // λ_N
         for k in (0..n).rev() {
             let gk = &mut grad[k * ni..(k + 1) * ni];
             gk.copy_from_slice(&self.rv[k * ni..(k + 1) * ni]);
-            mv(gk, &self.r, &u[k * ni..], ni, ni, 1.0);
-            mtv_add(gk, &self.b[k * ns * ni..], &self.vs, ns, ni);
+            mv(gk, &self.r, &u[k * ni..(k + 1) * ni], ni, ni, 1.0);
+            mtv_add(
+                gk,
+                &self.b[k * ns * ni..(k + 1) * ns * ni],
+                &self.vs,
+                ns,
+                ni,
+            );
             if k > 0 {
                 self.vs2.copy_from_slice(&self.qbar[(k - 1) * ns..k * ns]);
-                mtv_add(&mut self.vs2, &self.a[k * ns * ns..], &self.vs, ns, ns);
+                mtv_add(
+                    &mut self.vs2,
+                    &self.a[k * ns * ns..(k + 1) * ns * ns],
+                    &self.vs,
+                    ns,
+                    ns,
+                );
                 std::mem::swap(&mut self.vs, &mut self.vs2);
             }
         }
@@ -424,8 +506,8 @@ impl RiccatiQp {
 
     /// Factor the LQ problem with `R + diag(dg_k)` at every stage; false if a
     /// `G_k` is not positive definite.
-    fn factor(&mut self, dg: &[f64]) -> bool {
-        let (n, ns, ni) = (self.n, self.ns, self.ni);
+    fn factor<D: Dims>(&mut self, d: D, dg: &[f64]) -> bool {
+        let (n, ns, ni) = (self.n, d.ns(), d.ni());
         self.p.copy_from_slice(&self.q[(n - 1) * ns * ns..]);
         for k in (0..n).rev() {
             let a = &self.a[k * ns * ns..(k + 1) * ns * ns];
@@ -477,19 +559,31 @@ impl RiccatiQp {
 
     /// The LQ step for the input linear terms `rho` (the node terms are
     /// `self.qbar`) with the last factorization, into `du`.
-    fn lq_step(&mut self, rho: &[f64], du: &mut [f64]) {
-        let (n, ns, ni) = (self.n, self.ns, self.ni);
+    fn lq_step<D: Dims>(&mut self, d: D, rho: &[f64], du: &mut [f64]) {
+        let (n, ns, ni) = (self.n, d.ns(), d.ni());
         self.vs.copy_from_slice(&self.qbar[(n - 1) * ns..]);
         for k in (0..n).rev() {
             let f = &mut self.ff[k * ni..(k + 1) * ni];
             f.copy_from_slice(&rho[k * ni..(k + 1) * ni]);
-            mtv_add(f, &self.b[k * ns * ni..], &self.vs, ns, ni);
-            chol_solve(&self.l[k * ni * ni..], f, ni);
+            mtv_add(f, &self.b[k * ns * ni..(k + 1) * ns * ni], &self.vs, ns, ni);
+            chol_solve(&self.l[k * ni * ni..(k + 1) * ni * ni], f, ni);
             f.iter_mut().for_each(|v| *v = -*v);
             if k > 0 {
                 self.vs2.copy_from_slice(&self.qbar[(k - 1) * ns..k * ns]);
-                mtv_add(&mut self.vs2, &self.a[k * ns * ns..], &self.vs, ns, ns);
-                mtv_add(&mut self.vs2, &self.hxu[k * ni * ns..], f, ni, ns);
+                mtv_add(
+                    &mut self.vs2,
+                    &self.a[k * ns * ns..(k + 1) * ns * ns],
+                    &self.vs,
+                    ns,
+                    ns,
+                );
+                mtv_add(
+                    &mut self.vs2,
+                    &self.hxu[k * ni * ns..(k + 1) * ni * ns],
+                    f,
+                    ni,
+                    ns,
+                );
                 std::mem::swap(&mut self.vs, &mut self.vs2);
             }
         }
@@ -497,25 +591,46 @@ impl RiccatiQp {
         for k in 0..n {
             let uk = &mut du[k * ni..(k + 1) * ni];
             uk.copy_from_slice(&self.ff[k * ni..(k + 1) * ni]);
-            mv(uk, &self.gain[k * ni * ns..], &self.vs, ni, ns, 1.0);
-            mv(&mut self.vs2, &self.a[k * ns * ns..], &self.vs, ns, ns, 0.0);
-            mv(&mut self.vs2, &self.b[k * ns * ni..], uk, ns, ni, 1.0);
+            mv(
+                uk,
+                &self.gain[k * ni * ns..(k + 1) * ni * ns],
+                &self.vs,
+                ni,
+                ns,
+                1.0,
+            );
+            mv(
+                &mut self.vs2,
+                &self.a[k * ns * ns..(k + 1) * ns * ns],
+                &self.vs,
+                ns,
+                ns,
+                0.0,
+            );
+            mv(
+                &mut self.vs2,
+                &self.b[k * ns * ni..(k + 1) * ns * ni],
+                uk,
+                ns,
+                ni,
+                1.0,
+            );
             std::mem::swap(&mut self.vs, &mut self.vs2);
         }
     }
 
     /// The starting point: the unconstrained minimizer (lightly regularized),
     /// slacks at least a hundredth of the box, unit multipliers.
-    fn start(&mut self) -> Option<Point> {
-        let len = self.n * self.ni;
-        if !self.factor(&vec![1e-8; len]) {
+    fn start<D: Dims>(&mut self, d: D) -> Option<Point> {
+        let len = self.n * d.ni();
+        if !self.factor(d, &vec![1e-8; len]) {
             return None;
         }
         let mut pt = Point::zeros(len);
         let mut grad = vec![0.0; len];
-        self.gradient(&pt.u, &mut grad);
+        self.gradient(d, &pt.u, &mut grad);
         let mut u = vec![0.0; len];
-        self.lq_step(&grad, &mut u);
+        self.lq_step(d, &grad, &mut u);
         for e in 0..len {
             let floor = 1e-2 * (1.0 + (self.hi[e] - self.lo[e]).abs());
             pt.sl[e] = (u[e] - self.lo[e]).max(floor);
@@ -529,10 +644,15 @@ impl RiccatiQp {
 
     /// Mehrotra's predictor-corrector; `(point, iterations, status)`, or
     /// `None` if a Newton system could not be factored.
-    fn interior_point(&mut self, tol: f64, max_iter: u32) -> Option<(Point, u32, SolverStatus)> {
-        let len = self.n * self.ni;
+    fn interior_point<D: Dims>(
+        &mut self,
+        d: D,
+        tol: f64,
+        max_iter: u32,
+    ) -> Option<(Point, u32, SolverStatus)> {
+        let len = self.n * d.ni();
         let m = (2 * len) as f64;
-        let mut pt = self.start()?;
+        let mut pt = self.start(d)?;
         let bound_scale = 1.0
             + self
                 .lo
@@ -543,7 +663,7 @@ impl RiccatiQp {
         let (mut rpl, mut rpu) = (vec![0.0; len], vec![0.0; len]);
         let (mut aff, mut dir) = (Point::zeros(len), Point::zeros(len));
         for it in 0..=max_iter {
-            self.gradient(&pt.u, &mut grad);
+            self.gradient(d, &pt.u, &mut grad);
             for e in 0..len {
                 rpl[e] = pt.sl[e] - pt.u[e] + self.lo[e];
                 rpu[e] = pt.su[e] + pt.u[e] - self.hi[e];
@@ -556,7 +676,7 @@ impl RiccatiQp {
             let gscale = 1.0 + grad.iter().fold(0.0_f64, |a, &b| a.max(b.abs()));
             let rp = rpl.iter().chain(&rpu).fold(0.0_f64, |a, &b| a.max(b.abs()));
             if rp <= tol * bound_scale && rd <= tol * gscale {
-                let f = self.objective(&pt.u);
+                let f = self.objective(d, &pt.u);
                 if gap <= tol * (1.0 + f.abs()) {
                     return Some((pt, it, SolverStatus::Solved));
                 }
@@ -567,11 +687,11 @@ impl RiccatiQp {
             for e in 0..len {
                 dg[e] = pt.zl[e] / pt.sl[e] + pt.zu[e] / pt.su[e];
             }
-            if !self.factor(&dg) {
+            if !self.factor(d, &dg) {
                 return None;
             }
             // predictor (complementarity target 0), then the corrector
-            self.direction(&pt, &rpl, &rpu, None, 0.0, &mut rho, &mut aff);
+            self.direction(d, &pt, &rpl, &rpu, None, 0.0, &mut rho, &mut aff);
             let a_aff = max_step(&pt, &aff);
             let mu_aff = (0..len)
                 .map(|e| {
@@ -581,7 +701,16 @@ impl RiccatiQp {
                 .sum::<f64>()
                 / m;
             let sigma = (mu_aff / mu).powi(3).clamp(0.0, 1.0);
-            self.direction(&pt, &rpl, &rpu, Some(&aff), sigma * mu, &mut rho, &mut dir);
+            self.direction(
+                d,
+                &pt,
+                &rpl,
+                &rpu,
+                Some(&aff),
+                sigma * mu,
+                &mut rho,
+                &mut dir,
+            );
             let alpha = (STEP_TO_BOUNDARY * max_step(&pt, &dir)).min(1.0);
             for e in 0..len {
                 pt.u[e] += alpha * dir.u[e];
@@ -601,8 +730,9 @@ impl RiccatiQp {
     /// `R u + r − z_l + z_u − c`, `c = (t_l + z_l rp_l)/s_l − (t_u + z_u rp_u)/s_u`
     /// (its states carry `self.qbar`), so its reduced gradient is `rd − c`.
     #[allow(clippy::too_many_arguments)]
-    fn direction(
+    fn direction<D: Dims>(
         &mut self,
+        d: D,
         pt: &Point,
         rpl: &[f64],
         rpu: &[f64],
@@ -611,12 +741,12 @@ impl RiccatiQp {
         rho: &mut [f64],
         out: &mut Point,
     ) {
-        let (n, ni) = (self.n, self.ni);
+        let (n, ni) = (self.n, d.ni());
         let corr = |e: usize| aff.map_or((0.0, 0.0), |a| (a.sl[e] * a.zl[e], a.su[e] * a.zu[e]));
         for k in 0..n {
             let rk = &mut rho[k * ni..(k + 1) * ni];
             rk.copy_from_slice(&self.rv[k * ni..(k + 1) * ni]);
-            mv(rk, &self.r, &pt.u[k * ni..], ni, ni, 1.0);
+            mv(rk, &self.r, &pt.u[k * ni..(k + 1) * ni], ni, ni, 1.0);
             for j in 0..ni {
                 let e = k * ni + j;
                 let (cl, cu) = corr(e);
@@ -626,7 +756,7 @@ impl RiccatiQp {
                 rk[j] += -pt.zl[e] + pt.zu[e] - c;
             }
         }
-        self.lq_step(rho, &mut out.u);
+        self.lq_step(d, rho, &mut out.u);
         for e in 0..n * ni {
             let (cl, cu) = corr(e);
             let tl = target - pt.sl[e] * pt.zl[e] - cl;
@@ -639,11 +769,13 @@ impl RiccatiQp {
     }
 }
 
+#[inline(always)]
 fn dot(a: &[f64], b: &[f64]) -> f64 {
     a.iter().zip(b).map(|(x, y)| x * y).sum()
 }
 
 /// `½ xᵀ M x` for the `n x n` row-major `m`, `n = x.len()`.
+#[inline(always)]
 fn quad(m: &[f64], x: &[f64]) -> f64 {
     let n = x.len();
     let mut s = 0.0;
@@ -777,6 +909,8 @@ mod tests {
             (3, 40, 3, 1, 10.0), // bounds inactive
             (4, 25, 2, 2, 0.02), // most bounds active
             (5, 40, 6, 3, 1.0),
+            (6, 40, 2, 1, 0.5),
+            (7, 30, 12, 6, 0.5),
         ] {
             let dims = StageDims {
                 horizon: n,
@@ -829,6 +963,38 @@ mod tests {
             for k in 0..n * nu {
                 assert!(du_r[k] >= v[6][k] - 1e-9 && du_r[k] <= v[7][k] + 1e-9);
             }
+        }
+    }
+
+    #[test]
+    fn compile_time_and_run_time_block_sizes_give_the_same_iterates() {
+        for (seed, ne, nu) in [(11, 2, 1), (12, 6, 3), (13, 12, 6)] {
+            let n = 30;
+            let dims = StageDims {
+                horizon: n,
+                ne,
+                nu,
+                n_keep_out: 0,
+            };
+            let v = problem(seed, n, ne, nu, 0.3);
+            let d = data(&v);
+            let (sx, su): (Vec<usize>, Vec<usize>) = ((0..ne).collect(), (0..nu).collect());
+            let mut ric = RiccatiQp::new(dims, &sx, &su, full_pattern(ne, nu, &sx, &su));
+            ric.fill(&d, &dims);
+            let mut other = ric.clone();
+            let fixed = with_dims!(ric, interior_point(1e-10, 200)).unwrap();
+            let runtime = other
+                .interior_point(Runtime { ns: ne, ni: nu }, 1e-10, 200)
+                .unwrap();
+            assert_eq!(fixed.1, runtime.1, "{seed}: iteration counts");
+            let err = fixed
+                .0
+                .u
+                .iter()
+                .zip(&runtime.0.u)
+                .map(|(a, b)| (a - b).abs())
+                .fold(0.0, f64::max);
+            assert!(err <= 1e-13, "{seed}: iterates differ by {err}");
         }
     }
 
