@@ -165,7 +165,9 @@ def error_quaternion_scalar(X: np.ndarray, goal: np.ndarray, index: int = 3) -> 
     The quaternion is ``x[index:index+4]`` (the model's ``quaternion``).
     """
     q = index
-    return _apply_left(_conj(goal[..., q : q + 4]), np.atleast_2d(X)[:, q : q + 4])[:, 3]
+    # (q_g* ⊗ q)_w = g_w q_w + g_v · q_v: a dot product of the two quaternions
+    g = np.asarray(goal, dtype=float)[..., q : q + 4]
+    return np.sum(np.atleast_2d(X)[:, q : q + 4] * g, axis=-1)
 
 
 def _log_scale(qe: np.ndarray) -> tuple[np.ndarray, np.ndarray]:

@@ -161,11 +161,50 @@ class SQP:
         return Iterate(U, X, track, info, J, p.violation(X))
 
     def start(self, U0: np.ndarray, rho: float, trust: float) -> SQPState | None:
-        """The state at the guess ``U0``; ``None`` if the guess itself cannot be evaluated."""
+        """The state at the guess ``U0``, linearized there; ``None`` if the guess itself
+        cannot be evaluated.
+
+        The rollout with derivatives and the information gradient that the first
+        iteration needs also give the true cost, so the guess is not evaluated twice
+        (with the Gauss-Newton lift the first iteration linearizes on its own).
+        """
+        if self.gamma > 0 and self.planner.lift_rank:
+            return self._start_unlinearized(U0, rho, trust)
+        p, m = self.problem, self.problem.model
+        t0 = time.perf_counter()
+        try:
+            roll = m.rollout(self.x, U0, self.theta, p.dt, p.substeps)
+            if self.gamma > 0:
+                info, g = p.information(self.x, U0, self.theta, self.prior, gradient=True)
+            else:
+                info, g = self._info_value(U0), np.zeros_like(U0)
+        except NumericalError:
+            # the cost alone may still be defined; the first iteration then reports
+            # what overflowed
+            return self._start_unlinearized(U0, rho, trust)
+        seconds = time.perf_counter() - t0
+        X = roll.x
+        track = self.planner._tracking(X, U0)
+        J = track + (self.gamma * float(info) if self.gamma > 0 else 0.0)
+        it = Iterate(U0, X, track, float(info), J, p.violation(X))
+        s = SQPState(it=it, rho=rho, trust=trust, status="max_iter")
+        s.timing["rollout"] += seconds
+        g_info = self.gamma * g if self.gamma > 0 else g
+        if all_finite((roll.x, roll.A, roll.B, g_info)):
+            s.roll, s.g_info, s.fresh = roll, g_info, True
+        return s
+
+    def _start_unlinearized(self, U0: np.ndarray, rho: float, trust: float) -> SQPState | None:
         it = self.evaluate(U0)
-        if it is None:
-            return None
-        return SQPState(it=it, rho=rho, trust=trust, status="max_iter")
+        return None if it is None else SQPState(it=it, rho=rho, trust=trust, status="max_iter")
+
+    def _info_value(self, U: np.ndarray) -> float:
+        """``Σ crit`` of ``U`` for a ``γ = 0`` run (only reported): ``inf`` if it overflows."""
+        p = self.problem
+        try:
+            return float(p.information(self.x, U, self.theta, self.prior)[0])
+        except NumericalError:
+            return math.inf
 
     # ------------------------------------------------------------------ steps
     def linearize(self, s: SQPState) -> bool:
