@@ -254,7 +254,11 @@ class NMPC:
         Only these parameters count in the criterion.
     time_limit : float, optional
         Wall-time budget per call (s): no new SQP iteration is started when the previous
-        one would not fit in the remaining time; status ``"time_limit"``.
+        one would not fit in the remaining time; status ``"time_limit"``. A time-limited
+        solve never carries a node across the 180° attitude cut, and where the solve would
+        be globalized (or its guess costs more than ``poor_start`` above the last plan) it
+        starts from the guess or the feedback guess, whichever costs less, before any
+        globalization candidate that still fits (see Notes).
     excitation : float, optional
         Amplitude of the excitation probe against the zero-input pitfall, as a fraction
         of the half input range (0 disables it); see Notes.
@@ -703,14 +707,19 @@ class NMPC:
         full = self.mode == "sqp" or cold or poor
         self._changed = False
         # a real-time step never carries a node across the 180° attitude cut: the next
-        # single steps could not remove the turn it would leave in the plan
-        main = SQP(self, x, theta, prior, gamma, deadline, cut_guard=not full)
+        # single steps could not remove the turn it would leave in the plan; nor does a
+        # solve with a time limit, which may not have the time for the candidates that
+        # would compare it with a plan that does not turn
+        guard_cut = self.time_limit is not None
+        main = SQP(self, x, theta, prior, gamma, deadline, cut_guard=not full or guard_cut)
         state = main.start(U0, rho, trust)
         if state is not None and not full and self._drifted(state.it.X, t):
             U0 = self._feedback_shift(x, theta, t)
             state = main.start(U0, rho, trust)
         if state is None:  # the guess itself overflows the dynamics or the FIM
             return self._failed_plan(x, theta, U0, gamma, t, t_start)
+        if self.time_limit is not None and self.globalize and full:
+            state = self._timed_start(main, state, x, theta, cold or poor)
         best = main.run(state, self.max_iter if full else 1)
         if self.mode == "rti" and not full and best.status == "max_iter":
             best.status = Status.RTI.value
@@ -726,6 +735,22 @@ class NMPC:
             float(t), best.it.U.copy(), best.it.J, best.rho, best.trust, best.it.X, best.lin
         )
         return self._plan(best, gamma, t_start)
+
+    def _timed_start(self, main: SQP, state: SQPState, x, theta, requested: bool) -> SQPState:
+        """With a time limit, the guess or the feedback guess, whichever has the lower ``J``.
+
+        Only when the solve would be globalized (``requested``: a cold start or a changed
+        problem) or its guess costs more than ``poor_start`` above the last plan: the
+        candidates of the globalization may not fit in the budget, and a plan left in a
+        far basin (a full turn, say) is then kept by every later warm start.
+        """
+        w = self._warm
+        poor_guess = w is not None and state.it.J > (1.0 + self.poor_start) * w.J
+        if not (requested or poor_guess) or main.out_of_time(state, 0.0):
+            return state
+        U = feedback_guess(self.problem, x, theta, self._u_prev)
+        fb = None if U is None else main.start(U, self.rho0, 1.0)
+        return fb if fb is not None and fb.it.J < state.it.J else state
 
     def _drifted(self, X: np.ndarray, t: float) -> bool:
         """The shifted warm start's rollout crosses the attitude cut where its plan did not.

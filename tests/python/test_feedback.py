@@ -120,3 +120,35 @@ def test_cold_solve_from_a_tumbling_start_matches_ipopt():
     b = fimrs.reference.CasadiNMPC(model, **kw).solve(x, THETA0_6, P0_6, t=2.0)
     assert a.cost <= 1.01 * b.cost
     assert b.cost <= 1.01 * a.cost  # IPOPT finds the same basin, not a lower one
+
+
+def test_a_time_limited_solve_starts_from_the_feedback_guess_when_it_is_better():
+    """A budget too short for the globalization's candidates still avoids the far basin."""
+    model = fimrs.RigidBody6("inertial")
+    x = tumbling_start()
+    planner = fimrs.NMPC(model, time_limit=0.05, **rb6_kwargs())
+    zero = planner.evaluate(x, THETA0_6, P0_6, np.zeros((40, 6)), 2.0)[0]
+    guess = feedback_guess(planner.problem, x, THETA0_6)
+    fb = planner.evaluate(x, THETA0_6, P0_6, guess, 2.0)[0]
+    assert fb < 0.5 * zero
+    plan = planner.solve(x, THETA0_6, P0_6, t=2.0)
+    assert plan.cost <= fb + 1e-12  # the SQP descends from the better start
+    assert np.all(plan.x[:, 6] > 0.0)  # no turn through the quaternion's sign
+
+
+def test_a_time_limited_planner_in_a_loop_is_not_left_in_a_far_basin():
+    """Driven by an unlimited planner's inputs, a 20 ms planner used to keep a plan with a
+    full turn (J about 50 where the unlimited planner's plans cost 0.01-2.5)."""
+    model = fimrs.RigidBody6("inertial")
+    truth = np.array([9.7, 7.0, 7.0, 10.0])
+    x = np.zeros(13)
+    x[:3] = [1.0, -0.5, 0.5]
+    x[3:7] = Rotation.from_rotvec(np.array([1.0, 1.0, 0.0]) / np.sqrt(2) * np.pi / 3).as_quat()
+    free = fimrs.NMPC(model, **rb6_kwargs())
+    timed = fimrs.NMPC(model, time_limit=0.2, **rb6_kwargs())
+    for k in range(5):
+        a = free.solve(x, THETA0_6, P0_6, t=float(k))
+        b = timed.solve(x, THETA0_6, P0_6, t=float(k))
+        x = model.step(x, a.u0, truth, 1.0, substeps=10)
+    assert b.cost <= 1.5 * a.cost
+    assert np.all(b.x[:, 6] > 0.0)
