@@ -148,17 +148,17 @@ class SQP:
         p, m = self.problem, self.problem.model
         try:
             X = m.propagate(self.x, U, self.theta, p.dt, p.substeps)
+            if self.gamma > 0:
+                info = float(p.information(self.x, U, self.theta, self.prior)[0])
         except NumericalError:
             return None
+        return self._iterate(U, X, info if self.gamma > 0 else self._info_value(U))
+
+    def _iterate(self, U: np.ndarray, X: np.ndarray, info: float) -> Iterate:
+        """The iterate of ``U`` with states ``X`` and criterion value ``info``."""
         track = self.planner._tracking(X, U)
-        try:
-            info = float(p.information(self.x, U, self.theta, self.prior)[0])
-        except NumericalError:
-            if self.gamma > 0:
-                return None
-            info = math.inf  # only reported when γ = 0
         J = track + (self.gamma * info if self.gamma > 0 else 0.0)
-        return Iterate(U, X, track, info, J, p.violation(X))
+        return Iterate(U, X, track, info, J, self.problem.violation(X))
 
     def start(self, U0: np.ndarray, rho: float, trust: float) -> SQPState | None:
         """The state at the guess ``U0``, linearized there; ``None`` if the guess itself
@@ -183,11 +183,9 @@ class SQP:
             # what overflowed
             return self._start_unlinearized(U0, rho, trust)
         seconds = time.perf_counter() - t0
-        X = roll.x
-        track = self.planner._tracking(X, U0)
-        J = track + (self.gamma * float(info) if self.gamma > 0 else 0.0)
-        it = Iterate(U0, X, track, float(info), J, p.violation(X))
-        s = SQPState(it=it, rho=rho, trust=trust, status="max_iter")
+        s = SQPState(
+            it=self._iterate(U0, roll.x, float(info)), rho=rho, trust=trust, status="max_iter"
+        )
         s.timing["rollout"] += seconds
         g_info = self.gamma * g if self.gamma > 0 else g
         if all_finite((roll.x, roll.A, roll.B, g_info)):

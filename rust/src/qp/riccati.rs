@@ -491,17 +491,24 @@ impl RiccatiQp {
                 ni,
             );
             if k > 0 {
-                self.vs2.copy_from_slice(&self.qbar[(k - 1) * ns..k * ns]);
-                mtv_add(
-                    &mut self.vs2,
-                    &self.a[k * ns * ns..(k + 1) * ns * ns],
-                    &self.vs,
-                    ns,
-                    ns,
-                );
+                self.costate_step(k, ns);
                 std::mem::swap(&mut self.vs, &mut self.vs2);
             }
         }
+    }
+
+    /// `vs2 = q̄_{k−1} + A_kᵀ vs`: one step of the adjoint (costate) recursion, shared
+    /// by the reduced gradient and the LQ step.
+    #[inline(always)]
+    fn costate_step(&mut self, k: usize, ns: usize) {
+        self.vs2.copy_from_slice(&self.qbar[(k - 1) * ns..k * ns]);
+        mtv_add(
+            &mut self.vs2,
+            &self.a[k * ns * ns..(k + 1) * ns * ns],
+            &self.vs,
+            ns,
+            ns,
+        );
     }
 
     /// Factor the LQ problem with `R + diag(dg_k)` at every stage; false if a
@@ -569,18 +576,11 @@ impl RiccatiQp {
             chol_solve(&self.l[k * ni * ni..(k + 1) * ni * ni], f, ni);
             f.iter_mut().for_each(|v| *v = -*v);
             if k > 0 {
-                self.vs2.copy_from_slice(&self.qbar[(k - 1) * ns..k * ns]);
-                mtv_add(
-                    &mut self.vs2,
-                    &self.a[k * ns * ns..(k + 1) * ns * ns],
-                    &self.vs,
-                    ns,
-                    ns,
-                );
+                self.costate_step(k, ns);
                 mtv_add(
                     &mut self.vs2,
                     &self.hxu[k * ni * ns..(k + 1) * ni * ns],
-                    f,
+                    &self.ff[k * ni..(k + 1) * ni],
                     ni,
                     ns,
                 );
