@@ -19,6 +19,8 @@ __all__ = [
     "fisher_information",
     "info_cost",
     "info_gauss_newton",
+    "lqr_gains",
+    "fly_closed_loop",
     "UKF",
     "UKFHistory",
     "ChangeDetector",
@@ -382,6 +384,26 @@ def info_gauss_newton(
     ``grad = 2 J^T r`` of shape ``(N, nu)``, ``r`` of shape ``(n_r,)`` and
     ``J = dr/dU`` of shape ``(n_r, N * nu)``.
     """
+
+def lqr_gains(H: ArrayLike, Hu: ArrayLike, At: ArrayLike, Bt: ArrayLike) -> NDArray[np.float64]:
+    """Gains ``K_k`` (``du_k = K_k dx_k``, shape ``(N, nu, ne)``) of the unconstrained LQ
+    problem with state weights ``H (N, ne, ne)``, input weight ``Hu (nu, nu)`` and dynamics
+    ``At (N, ne, ne)``, ``Bt (N, ne, nu)``, by the backward Riccati recursion."""
+
+def fly_closed_loop(
+    model: _Model,
+    x: ArrayLike,
+    U: ArrayLike,
+    K: ArrayLike,
+    X_ref: ArrayLike,
+    theta: ArrayLike,
+    dt: float,
+    u_min: ArrayLike,
+    u_max: ArrayLike,
+    substeps: int = 1,
+) -> NDArray[np.float64]:
+    """``u_j = clip(U_j + K_j (x_j - X_ref_j), u_min, u_max)`` flown on the model from ``x``
+    (quaternion re-normalized at every step); the inputs, shape ``(N, nu)``."""
 
 @final
 class UKFHistory:

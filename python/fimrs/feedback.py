@@ -14,6 +14,7 @@ from __future__ import annotations
 
 import numpy as np
 
+from fimrs import _core
 from fimrs import error_state as es
 from fimrs._core import NumericalError
 
@@ -34,20 +35,15 @@ def lqr_gains(H: np.ndarray, Hu: np.ndarray, At: np.ndarray, Bt: np.ndarray) -> 
     """Feedback gains ``K_k`` (``δu_k = K_k δx_k``) of an unconstrained LQ problem.
 
     Backward Riccati recursion on ``Σ ½ δx_kᵀ H_k δx_k + ½ δu_kᵀ H_u δu_k`` subject to
-    ``δx_{k+1} = Ã_k δx_k + B̃_k δu_k`` (``H[k]`` weighs ``δx_{k+1}``); shape ``(N, nu, ne)``.
+    ``δx_{k+1} = Ã_k δx_k + B̃_k δu_k`` (``H[k]`` weighs ``δx_{k+1}``), in Rust
+    (:func:`fimrs._core.lqr_gains`); shape ``(N, nu, ne)``.
+
+    Raises
+    ------
+    fimrs.NumericalError
+        ``H_u + B̃_kᵀ S_{k+1} B̃_k`` is singular.
     """
-    N = len(At)
-    S = H[-1].copy()
-    K = np.empty((N, Bt.shape[2], At.shape[1]))
-    for k in range(N - 1, -1, -1):
-        SB = S @ Bt[k]
-        Quu = Hu + Bt[k].T @ SB
-        Qux = SB.T @ At[k]
-        K[k] = -np.linalg.solve(Quu, Qux)
-        if k:
-            S = H[k - 1] + At[k].T @ S @ At[k] + Qux.T @ K[k]
-            S = 0.5 * (S + S.T)
-    return K
+    return _core.lqr_gains(H, Hu, At, Bt)
 
 
 def goal_lqr(problem, theta: np.ndarray) -> np.ndarray:
@@ -111,17 +107,14 @@ class StateDifference:
 def fly_closed_loop(problem, x, theta, U: np.ndarray, K: np.ndarray, Xref: np.ndarray):
     """``u_j = clip(U_j + K_j (x_j ⊖ Xref_j))`` flown on the model from ``x``: the inputs.
 
-    ``x_{j+1}`` is the model's step from ``x_j`` with ``theta``; ``U`` (``(N, nu)``, not
-    modified), ``K`` (``(N, nu, ne)``) and ``Xref`` (``(N, nx)``, the reference of ``x_j``).
+    ``x_{j+1}`` is the model's step from ``x_j`` with ``theta`` (the quaternion
+    re-normalized); ``⊖`` is :class:`StateDifference`. ``U`` (``(N, nu)``, not modified),
+    ``K`` (``(N, nu, ne)``) and ``Xref`` (``(N, nx)``, the reference of ``x_j``). The loop
+    runs in Rust (:func:`fimrs._core.fly_closed_loop`).
     """
-    p, m = problem, problem.model
-    diff = StateDifference(m)
-    out = np.array(U, dtype=float)
-    xj = np.asarray(x, dtype=float)
-    for j in range(p.N):
-        out[j] = np.clip(out[j] + K[j] @ diff(xj, Xref[j]), p.u_min, p.u_max)
-        xj = np.asarray(m.step(xj, out[j], theta, p.dt, p.substeps, renormalize=True))
-    return out
+    p = problem
+    lo, hi = (np.broadcast_to(b, (p.model.nu,)) for b in (p.u_min, p.u_max))
+    return _core.fly_closed_loop(p.model, x, U, K, Xref, theta, p.dt, lo, hi, p.substeps)
 
 
 def goal_feedback_inputs(problem, x: np.ndarray, theta: np.ndarray) -> np.ndarray:

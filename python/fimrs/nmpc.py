@@ -159,6 +159,15 @@ class _Warm:
     qp: tuple | None = None  # its last linearization: the arguments of NMPC._qp_data
 
 
+@dataclass(frozen=True)
+class _Linearized:
+    """The parts of a :class:`fimrs.Rollout` a stored linearization needs (picklable)."""
+
+    x: np.ndarray
+    A: np.ndarray
+    B: np.ndarray
+
+
 #: Models of the information term's curvature in the QP.
 HESSIANS = ("proximal", "gauss-newton")
 #: Rank of the lifted Gauss-Newton factor.
@@ -276,7 +285,9 @@ class NMPC:
         after a poor warm start (see Notes).
     poor_start : float, optional
         In ``"sqp"`` mode, a warm-started solve is poor when it ends with a ``J`` more than
-        this fraction above the previous plan's (default: double).
+        this fraction above the previous plan's (default: double); in ``"rti"`` mode a
+        shifted warm start that costs more than this fraction above the previous plan
+        competes with its feedback shift (see Notes).
     hessian : {"proximal", "gauss-newton"}, optional
         Curvature of the information term in the QP: only the Levenberg-Marquardt
         proximal ``ρ‖δu‖²`` (default), or in addition the Gauss-Newton model of the
@@ -347,7 +358,12 @@ class NMPC:
     later call is one QP step, unless the problem changed, and never a step that
     carries a node across the attitude cut (with a wrong model, a single step from the
     shifted plan otherwise left a full turn in the plan that the following steps kept and
-    eventually flew: excursions of 50-100° every 40 s at the goal). The test is on the cost the
+    eventually flew: excursions of 50-100° every 40 s at the goal). Such a step starts
+    from the *feedback shift* instead: the shifted plan flown closed loop about its
+    predicted states, with the LQR gains of its last QP. The feedback shift also
+    competes on ``J`` with the shifted plan whenever that costs more than ``poor_start``
+    above the last plan (the model's open-loop tail no longer fits the state the robot
+    reached), and the cheaper start takes the step. In ``"sqp"`` mode the test is on the cost the
     warm-started SQP reaches, not on the cost of the shifted guess: with a poor
     estimate, the shifted open-loop plan from the true state costs tens of times its
     prediction on every step of the paper's loop, yet it is usually a good start.
@@ -572,17 +588,16 @@ class NMPC:
     def __getstate__(self) -> dict:
         """The planner without its QP solvers (rebuilt on unpickling).
 
-        The warm start (last plan, its time, ρ and trust region) is kept, so a planner
-        restored on another node continues where it stopped; only the last plan's
-        linearization is dropped, which the next solve does not need (it is used to fly
-        a drifted warm start closed loop, and a restored planner then flies it open loop
-        once).
+        The warm start (last plan, its time, ρ, trust region and last linearization) is
+        kept, so a planner restored on another node continues exactly where it stopped.
         """
         state = dict(self.__dict__)
         for key in ("_stage", "_groups", "_objective_of"):
             state.pop(key, None)
-        if self._warm is not None:
-            state["_warm"] = dataclasses.replace(self._warm, qp=None)
+        w = self._warm
+        if w is not None and w.qp is not None:
+            roll = _Linearized(np.asarray(w.qp[0].x), np.asarray(w.qp[0].A), np.asarray(w.qp[0].B))
+            state["_warm"] = dataclasses.replace(w, qp=(roll, *w.qp[1:]))
         return state
 
     def __setstate__(self, state: dict) -> None:
@@ -713,9 +728,8 @@ class NMPC:
         guard_cut = self.time_limit is not None
         main = SQP(self, x, theta, prior, gamma, deadline, cut_guard=not full or guard_cut)
         state = main.start(U0, rho, trust)
-        if state is not None and not full and self._drifted(state.it.X, t):
-            U0 = self._feedback_shift(x, theta, t)
-            state = main.start(U0, rho, trust)
+        if state is not None and not full:
+            state = self._real_time_start(main, state, x, theta, t)
         if state is None:  # the guess itself overflows the dynamics or the FIM
             return self._failed_plan(x, theta, U0, gamma, t, t_start)
         if self.time_limit is not None and self.globalize and full:
@@ -752,6 +766,37 @@ class NMPC:
         fb = None if U is None else main.start(U, self.rho0, 1.0)
         return fb if fb is not None and fb.it.J < state.it.J else state
 
+    def _real_time_start(self, main: SQP, state: SQPState, x, theta, t: float):
+        """The warm start of a real-time step: the shifted plan, or its feedback shift.
+
+        The feedback shift replaces the shifted plan when that plan's rollout crosses the
+        attitude cut (:meth:`_drifted`), and competes with it on ``J`` when the shifted
+        plan costs more than ``poor_start`` above the last plan (the model drifted from
+        the state the robot reached, so the open-loop tail no longer fits). Returns
+        ``None`` if the start that must be taken cannot be evaluated.
+        """
+        if not self._shiftable(t):
+            return state
+        drifted = self._drifted(state.it.X, t)
+        if not drifted and state.it.J <= (1.0 + self.poor_start) * self._warm.J:
+            return state
+        try:
+            U = self._feedback_shift(x, theta, t)
+        except NumericalError:  # the closed loop overflows the model: keep the plan
+            return state
+        shifted = main.start(U, state.rho, state.trust)
+        if drifted:
+            return shifted
+        return shifted if shifted is not None and shifted.it.J < state.it.J else state
+
+    def _shiftable(self, t: float) -> bool:
+        """The last plan can be feedback-shifted to ``t``: it has predicted states and a
+        linearization, and ``t`` lies within its horizon."""
+        w, p = self._warm, self.problem
+        if w is None or w.X is None or w.qp is None:
+            return False
+        return 0 < p.elapsed_intervals(t, w.t) < p.N
+
     def _drifted(self, X: np.ndarray, t: float) -> bool:
         """The shifted warm start's rollout crosses the attitude cut where its plan did not.
 
@@ -759,11 +804,9 @@ class NMPC:
         the robot actually reached, and it can go round through 180° of attitude error.
         """
         w, p = self._warm, self.problem
+        if p.attitude_cut_side(X[1:]) is None:
+            return False
         k = p.elapsed_intervals(t, w.t)
-        if w.X is None or w.qp is None or p.attitude_cut_side(X[1:]) is None:
-            return False
-        if not 0 < k < p.N:
-            return False
         g, n = p.node_targets(), p.N - k
         side = p.attitude_cut_side
         before, after = side(w.X[k + 1 :], g[:n]), side(X[1 : n + 1], g[:n])
@@ -780,13 +823,23 @@ class NMPC:
         p, w = self.problem, self._warm
         k = p.elapsed_intervals(t, w.t)
         U = p.shifted(w.U, k)
-        data = self._qp_data(*w.qp)
-        H, Hu, At, Bt = (data[i] for i in (0, 2, 4, 5))
+        H, Hu, At, Bt = self._lq_arrays(w.qp)
         H, At, Bt = (np.concatenate([a[k:], np.repeat(a[-1:], k, axis=0)]) for a in (H, At, Bt))
         K = lqr_gains(H, Hu, At, Bt)
-        Xref = np.concatenate([w.X[k:], np.repeat(w.X[-1:], k, axis=0)])
+        Xref = np.concatenate([w.X[k:], np.repeat(w.X[-1:], k - 1, axis=0)])  # (N, nx)
         U = fly_closed_loop(p, x, theta, U, K, Xref)
         return p.rate_feasible(U, self._u_prev)
+
+    def _lq_arrays(self, lin: tuple):
+        """``H, Hu, Ã, B̃`` of the QP at the linearization ``lin`` (assembled in Rust when
+        the stage assembles its QPs, otherwise in numpy)."""
+        roll, U, g_info, rho, trust, lift = lin
+        if lift is None and self._sync_objective():
+            self._stage.assemble(roll.x, roll.A, roll.B, U, g_info, rho, trust)
+            data = self._stage.assembled
+        else:
+            data = self._qp_data(*lin)
+        return data[0], data[2], data[4], data[5]
 
     def _previous_input(self, t: float, u_prev) -> np.ndarray | None:
         p = self.problem

@@ -21,6 +21,7 @@
 #![allow(clippy::needless_range_loop)]
 
 pub mod error;
+pub mod feedback;
 pub mod fisher;
 pub mod gauss_newton;
 pub mod hyper;

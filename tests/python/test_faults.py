@@ -93,13 +93,15 @@ def test_a_noise_five_times_r_is_reported(scenario):
 def test_a_stuck_torque_biases_izz_but_the_robot_still_reaches_its_goal(scenario):
     """τz stuck at zero while the planner and the estimator believe it is applied: a model
     error the velocity residuals cannot tell from inertia. The documented outcome: Izz absorbs
-    it (biased by tens of percent, not flagged), mass stays right, the goal is reached."""
+    it (biased by tens of percent, not flagged), mass stays right, the goal is reached. Yaw
+    has no torque once the rates have died out, so the final attitude error is what the
+    transient leaves (0.006° or 0.18° depending on how the real-time steps start)."""
     r = fimrs.simulate(scenario, seed=0, faults=[StuckThruster(input=5, value=0.0)])
     np.testing.assert_array_equal(r.u_applied[:, 5], 0.0)
     assert np.any(r.u[:, 5] != 0.0)
     err = np.abs(final(r) / TRUTH - 1)
     assert err[0] < 0.02 and err[3] > 0.1
-    assert r.metrics["final_attitude_error_deg"] < 0.1
+    assert r.metrics["final_attitude_error_deg"] < 0.5
     assert r.metrics["final_position_error_m"] < 0.01
 
 

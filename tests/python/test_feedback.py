@@ -14,7 +14,13 @@ import scipy.linalg
 from scipy.spatial.transform import Rotation
 
 import fimrs
-from fimrs.feedback import feedback_guess, goal_feedback_inputs, lqr_gains
+from fimrs.feedback import (
+    StateDifference,
+    feedback_guess,
+    fly_closed_loop,
+    goal_feedback_inputs,
+    lqr_gains,
+)
 
 THETA0_6 = np.array([12.0, 5.0, 5.0, 13.0])
 P0_6 = 9.0 * np.eye(4)
@@ -53,6 +59,88 @@ def test_lqr_gains_reach_the_infinite_horizon_gain():
     S = scipy.linalg.solve_discrete_are(A, B, H, Hu)
     K_inf = -np.linalg.solve(Hu + B.T @ S @ B, B.T @ S @ A)
     np.testing.assert_allclose(K[0], K_inf, rtol=1e-7)  # scipy's DARE to ~1e-9
+
+
+def riccati_reference(H, Hu, A, B):
+    """The finite-horizon Riccati recursion written out in numpy (the oracle)."""
+    N = len(A)
+    S, K = H[-1], np.empty((N, B.shape[2], A.shape[1]))
+    for k in range(N - 1, -1, -1):
+        K[k] = -np.linalg.solve(Hu + B[k].T @ S @ B[k], B[k].T @ S @ A[k])
+        if k:
+            S = H[k - 1] + A[k].T @ S @ A[k] + (B[k].T @ S @ A[k]).T @ K[k]
+    return K
+
+
+def test_lqr_gains_of_a_time_varying_problem_match_the_recursion():
+    rng = np.random.default_rng(8)
+    N, n, m = 7, 5, 3
+    A = np.eye(n) + 0.3 * rng.normal(size=(N, n, n))
+    B = rng.normal(size=(N, n, m))
+    L = rng.normal(size=(N, n, n))
+    H = L @ np.swapaxes(L, 1, 2)
+    Hu = np.diag([0.2, 1.0, 3.0])
+    np.testing.assert_allclose(lqr_gains(H, Hu, A, B), riccati_reference(H, Hu, A, B),
+                               rtol=1e-10, atol=1e-12)  # fmt: skip
+
+
+def test_lqr_gains_errors():
+    A, B = np.ones((2, 1, 1)), np.ones((2, 1, 1))
+    with pytest.raises(fimrs.NumericalError, match="singular at interval 1"):
+        lqr_gains(np.zeros((2, 1, 1)), np.zeros((1, 1)), A, B)
+    with pytest.raises(fimrs.FimrsError, match=r"H: expected shape \(2, 1, 1\)"):
+        lqr_gains(np.zeros((3, 1, 1)), np.ones((1, 1)), A, B)
+    with pytest.raises(fimrs.FimrsError, match="Hu must be finite"):
+        lqr_gains(np.zeros((2, 1, 1)), np.full((1, 1), np.nan), A, B)
+
+
+def closed_loop_reference(problem, x, theta, U, K, Xref):
+    """The closed loop written out in Python with :class:`StateDifference` (the oracle)."""
+    m, diff = problem.model, StateDifference(problem.model)
+    out, xj = np.array(U, dtype=float), np.asarray(x, dtype=float)
+    for j in range(len(out)):
+        out[j] = np.clip(out[j] + K[j] @ diff(xj, Xref[j]), problem.u_min, problem.u_max)
+        xj = np.asarray(m.step(xj, out[j], theta, problem.dt, problem.substeps))
+    return out
+
+
+@pytest.mark.parametrize("kind", ["rigid", "planar"])
+def test_fly_closed_loop_matches_the_python_loop(kind):
+    rng = np.random.default_rng(5)
+    if kind == "rigid":
+        model, theta, x = fimrs.RigidBody6("body"), THETA0_6, tumbling_start()
+        planner = fimrs.NMPC(model, **rb6_kwargs(horizon=12))
+    else:
+        model, theta = fimrs.Planar3(), np.array([2.0, 0.5])
+        x = np.array([0.5, -0.2, 3.0, 0.1, 0.0, 0.3])  # heading near π: the error wraps
+        planner = fimrs.NMPC(
+            model, horizon=12, dt=0.5, Q=np.ones(6), R=np.full(3, 0.1), u_min=-0.5,
+            u_max=0.5, Sigma=np.eye(3) * 1e-4, gamma=0.0, substeps=2,
+        )  # fmt: skip
+    p = planner.problem
+    N, nu, ne = p.N, model.nu, p.ne
+    U = 0.3 * rng.normal(size=(N, nu))
+    K = 0.5 * rng.normal(size=(N, nu, ne))
+    Xref = model.propagate(x, 0.5 * U, theta, p.dt, p.substeps)[1:]
+    if kind == "planar":
+        Xref[:, 2] = -3.0  # 0.28 rad from the state's heading the short way
+    got = fly_closed_loop(p, x, theta, U, K, Xref)
+    np.testing.assert_allclose(got, closed_loop_reference(p, x, theta, U, K, Xref),
+                               rtol=1e-12, atol=1e-13)  # fmt: skip
+    assert np.any(np.abs(got) == p.u_max) and np.all(np.abs(got) <= p.u_max)
+
+
+def test_fly_closed_loop_errors():
+    model = fimrs.RigidBody6()
+    x, U = tumbling_start(), np.zeros((3, 6))
+    K, Xref = np.zeros((3, 6, 12)), np.tile(x, (3, 1))
+    lo, hi = -np.ones(6), np.ones(6)
+    with pytest.raises(fimrs.FimrsError, match=r"K: expected shape \(3, 6, 12\)"):
+        fimrs._core.fly_closed_loop(model, x, U, K[:, :, :11], Xref, THETA0_6, 1.0, lo, hi)
+    with pytest.raises(fimrs.FimrsError, match="u_min <= u_max"):
+        fimrs._core.fly_closed_loop(model, x, U, K, Xref, THETA0_6, 1.0, hi, lo)
+    with pytest.raises(fimrs.NumericalError, match="feedback input"):
+        fimrs._core.fly_closed_loop(model, x, U, K + 1.0, 0 * Xref, THETA0_6, 1.0, lo, hi)
 
 
 def test_feedback_guess_brakes_a_tumbling_body():

@@ -348,6 +348,25 @@ def test_rti_with_a_wrong_model_stays_at_the_goal():
     assert att[r.t >= 20.0].max() < 1.0
 
 
+def test_rti_with_a_wrong_model_starts_from_the_feedback_shift():
+    """Frozen wrong estimate, γ on, the paper's problem: the shifted open-loop plan, flown
+    from the state the robot reached, costs many times its prediction. The real-time step
+    then starts from the cheaper of it and its feedback shift; from the shifted plan alone
+    its plans cost about 80 times a converged solve's at the same states."""
+    model = fimrs.RigidBody6()
+    kw = rb6_setup(fimrs.gamma.paper(20.0))
+    rti = fimrs.NMPC(model, mode="rti", **kw)
+    ref = fimrs.NMPC(model, mode="sqp", tol=1e-7, max_iter=100, **kw)
+    truth, P = np.array([9.7, 7.0, 7.0, 10.0]), np.diag(np.full(4, 9.0))
+    x, excess = rb6_start(), []
+    for k in range(10):
+        plan = rti.solve(x, THETA0_6, P, t=float(k))
+        best = ref.solve(x, THETA0_6, P, t=float(k))
+        excess.append(plan.cost / best.cost - 1.0)
+        x = model.step(x, plan.u0, truth, 1.0, substeps=10)
+    assert np.median(excess[1:]) < 5.0, excess
+
+
 # ---------------------------------------------------------------------------- hopeless inputs
 def _hopeless_cases(nth: int):
     return {

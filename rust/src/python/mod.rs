@@ -3,6 +3,7 @@
 
 pub mod convert;
 pub mod detection;
+pub mod feedback;
 pub mod fisher;
 pub mod models;
 pub mod qp;
@@ -32,5 +33,7 @@ fn _core(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add_function(wrap_pyfunction!(ukf::restore_ukf, m)?)?;
     m.add_class::<ukf::PyUkfHistory>()?;
     m.add_class::<detection::PyChangeDetector>()?;
+    m.add_function(wrap_pyfunction!(feedback::lqr_gains, m)?)?;
+    m.add_function(wrap_pyfunction!(feedback::fly_closed_loop, m)?)?;
     Ok(())
 }
