@@ -124,8 +124,7 @@ def main() -> None:
     for frame in ("inertial", "body"):
         model = fimrs.RigidBody6(force_frame=frame)
         tape = twin(model)
-        bench_core.MODEL = model
-        _, croll, cinfo = bench_core.casadi_functions()
+        _, croll, cinfo = bench_core.casadi_functions(model)
         check(model, tape, croll, cinfo)
         cases = kernels(model, tape, croll, cinfo)
         for name, (fb, ft, fc, (rep, num)) in cases.items():

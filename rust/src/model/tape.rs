@@ -461,9 +461,26 @@ impl Tape {
             match self.instr[i] {
                 Instr::Const(_) => {}
                 Instr::Input { arg, nz } => g[arg][nz] += bar,
+                // the linear operations without their unit partials (the same values:
+                // `bar · 1` is `bar`), which dominate casadi's listings
+                Instr::Unary(Unary::Neg, a) => adj[a] -= bar,
+                Instr::Unary(Unary::Twice, a) => adj[a] += bar * 2.0,
                 Instr::Unary(op, a) => {
                     let d = unary_partial(op, work[a], work[i]);
                     adj[a] += bar * d;
+                }
+                Instr::Binary(Binary::Add, a, b) => {
+                    adj[a] += bar;
+                    adj[b] += bar;
+                }
+                Instr::Binary(Binary::Sub, a, b) => {
+                    adj[a] += bar;
+                    adj[b] -= bar;
+                }
+                Instr::Binary(Binary::Mul, a, b) => {
+                    let (wa, wb) = (work[a], work[b]);
+                    adj[a] += bar * wb;
+                    adj[b] += bar * wa;
                 }
                 Instr::Binary(op, a, b) => {
                     let (da, db) = binary_partials(op, work[a], work[b], work[i]);
