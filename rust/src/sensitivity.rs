@@ -260,6 +260,13 @@ pub fn rollout<M: Model, const D: usize>(
     );
     check_horizon(model, x0, u, theta, dt, substeps)?;
     let (pat, lane, lanes) = cached_colouring::<M, D>(model, dt, substeps);
+    // (a constant condition first: a model without a limit compiles no sweeps)
+    if M::MAX_LANES < usize::MAX && lanes > M::MAX_LANES {
+        let width = M::MAX_LANES.max(1);
+        return rollout_in_sweeps::<M, D>(
+            model, &pat, &lane, lanes, width, x0, u, theta, dt, substeps,
+        );
+    }
     macro_rules! with_lanes {
         ($c:literal) => {
             crate::simd::dispatch!(rollout_impl::<M, D, $c>(
@@ -360,23 +367,233 @@ fn rollout_impl<M: Model, const D: usize, const C: usize>(
                 out.theta_jac[row * np + l] = entry(g, i, dp + l);
             }
         }
-        // φ_{k+1} = A_k φ_k + Θ_k (row-wise axpys: independent accumulators, and
-        // the structural zeros of A_k skipped)
-        let (head, tail) = out.phi.split_at_mut((k + 1) * nx * np);
-        let phi_k = &head[k * nx * np..];
+        sensitivity_step(&mut out, k);
+    }
+    crate::integrate::check_trajectory(&out.x, nx)?;
+    Ok(out)
+}
+
+/// The rollout of a model whose Jacobian has more compressed columns (`lanes`)
+/// than it evaluates at once (`width`, see [`Model::MAX_LANES`]): one sweep over
+/// the horizon per group of `width` lanes (column `c` in sweep `lane / width`,
+/// at slot `lane % width`), then the sensitivities.
+#[allow(clippy::too_many_arguments)]
+fn rollout_in_sweeps<M: Model, const D: usize>(
+    model: &M,
+    pat: &[[bool; D]; MAXN],
+    lane: &[usize; D],
+    lanes: usize,
+    width: usize,
+    x0: &[f64],
+    u: &[f64],
+    theta: &[f64],
+    dt: f64,
+    substeps: usize,
+) -> Result<Rollout> {
+    let (nx, nu, np) = (model.nx(), model.nu(), model.np());
+    let n = u.len() / nu;
+    let mut out = Rollout {
+        n,
+        nx,
+        nu,
+        np,
+        x: vec![0.0; (n + 1) * nx],
+        a: vec![0.0; n * nx * nx],
+        b: vec![0.0; n * nx * nu],
+        theta_jac: vec![0.0; n * nx * np],
+        phi: vec![0.0; (n + 1) * nx * np],
+    };
+    out.x[..nx].copy_from_slice(x0);
+    for pass in 0..lanes.div_ceil(width) {
+        let mut slot = [None; D];
+        for c in 0..seeded_columns(model) {
+            if lane[c] / width == pass {
+                slot[c] = Some(lane[c] % width);
+            }
+        }
+        macro_rules! with_lanes {
+            ($c:expr) => {
+                crate::simd::dispatch!(jacobian_sweep::<M, D, $c>(
+                    model,
+                    pat,
+                    &slot,
+                    pass == 0,
+                    u,
+                    theta,
+                    dt,
+                    substeps,
+                    Jacobians {
+                        x: &mut out.x,
+                        a: &mut out.a,
+                        b: &mut out.b,
+                        theta_jac: &mut out.theta_jac,
+                    },
+                ))
+            };
+        }
+        match width {
+            0..=4 => with_lanes!(4),
+            5..=8 => with_lanes!(8),
+            9..=13 => with_lanes!(13),
+            14..=18 => with_lanes!(18),
+            _ => with_lanes!(D),
+        }?;
+    }
+    for k in 0..n {
+        sensitivity_step(&mut out, k);
+    }
+    crate::integrate::check_trajectory(&out.x, nx)?;
+    Ok(out)
+}
+
+/// The arrays a sweep of the rollout writes (separate borrows, so that the
+/// compiler knows they do not alias).
+struct Jacobians<'a> {
+    x: &'a mut [f64],
+    a: &'a mut [f64],
+    b: &'a mut [f64],
+    theta_jac: &'a mut [f64],
+}
+
+/// One sweep of the rollout: the states from `out.x[0]` and the Jacobian
+/// entries of the columns seeded in this sweep (`slot[c]`: the dual lane of
+/// column `c`, `None` if another sweep computes it); the first sweep also
+/// writes the unit columns of `A` of the cyclic states.
+#[inline(always)]
+#[allow(clippy::too_many_arguments)]
+fn jacobian_sweep<M: Model, const D: usize, const C: usize>(
+    model: &M,
+    pat: &[[bool; D]; MAXN],
+    slot: &[Option<usize>; D],
+    first: bool,
+    u: &[f64],
+    theta: &[f64],
+    dt: f64,
+    substeps: usize,
+    out: Jacobians<'_>,
+) -> Result<()> {
+    let (nx, nu, np) = (model.nx(), model.nu(), model.np());
+    let n = u.len() / nu;
+    let cols = Columns::of(model);
+    let (du, dp) = (cols.du, cols.dp);
+    let seed = |re: f64, col: usize| match slot[col] {
+        Some(s) => Jet::<C>::variable(re, s),
+        None => Jet::<C>::constant(re),
+    };
+    // entry (row, col) of the Jacobian from the compressed tangents
+    let entry = |g: &[f64; C], row: usize, s: usize, col: usize| {
+        if pat[row][col] {
+            g[s]
+        } else {
+            0.0
+        }
+    };
+    let mut td = [Jet::<C>::constant(0.0); MAXN];
+    for (j, &t) in theta.iter().enumerate() {
+        td[j] = seed(t, dp + j);
+    }
+    let mut xd = [Jet::<C>::constant(0.0); MAXN];
+    let mut ud = [Jet::<C>::constant(0.0); MAXN];
+    let mut yd = [Jet::<C>::constant(0.0); MAXN];
+    let mut poll = Poll::new();
+    for k in 0..n {
+        poll.tick()?;
         for i in 0..nx {
+            let re = out.x[k * nx + i];
+            xd[i] = cols.state[i].map_or(Jet::<C>::constant(re), |c| seed(re, c));
+        }
+        for j in 0..nu {
+            ud[j] = seed(u[k * nu + j], du + j);
+        }
+        rk4(
+            model,
+            &xd[..nx],
+            &ud[..nu],
+            &td[..np],
+            dt,
+            substeps,
+            &mut yd[..nx],
+            None,
+        );
+        for i in 0..nx {
+            out.x[(k + 1) * nx + i] = yd[i].re;
+            let g = &yd[i].eps;
             let row = k * nx + i;
-            let acc = &mut tail[i * np..(i + 1) * np];
-            acc.copy_from_slice(&out.theta_jac[row * np..(row + 1) * np]);
-            for (l, &a) in out.a[row * nx..(row + 1) * nx].iter().enumerate() {
-                if a != 0.0 {
-                    for (s, p) in acc.iter_mut().zip(&phi_k[l * np..(l + 1) * np]) {
-                        *s += a * p;
+            for l in 0..nx {
+                match cols.state[l] {
+                    Some(c) => {
+                        if let Some(s) = slot[c] {
+                            out.a[row * nx + l] = entry(g, i, s, c);
+                        }
                     }
+                    None if first => out.a[row * nx + l] = (l == i) as u8 as f64,
+                    None => {}
+                }
+            }
+            for j in 0..nu {
+                if let Some(s) = slot[du + j] {
+                    out.b[row * nu + j] = entry(g, i, s, du + j);
+                }
+            }
+            for l in 0..np {
+                if let Some(s) = slot[dp + l] {
+                    out.theta_jac[row * np + l] = entry(g, i, s, dp + l);
                 }
             }
         }
     }
-    crate::integrate::check_trajectory(&out.x, nx)?;
-    Ok(out)
+    Ok(())
+}
+
+/// `φ_{k+1} = A_k φ_k + Θ_k` (row-wise axpys: independent accumulators, and
+/// the structural zeros of `A_k` skipped).
+#[inline(always)]
+fn sensitivity_step(out: &mut Rollout, k: usize) {
+    let (nx, np) = (out.nx, out.np);
+    let (head, tail) = out.phi.split_at_mut((k + 1) * nx * np);
+    let phi_k = &head[k * nx * np..];
+    for i in 0..nx {
+        let row = k * nx + i;
+        let acc = &mut tail[i * np..(i + 1) * np];
+        acc.copy_from_slice(&out.theta_jac[row * np..(row + 1) * np]);
+        for (l, &a) in out.a[row * nx..(row + 1) * nx].iter().enumerate() {
+            if a != 0.0 {
+                for (s, p) in acc.iter_mut().zip(&phi_k[l * np..(l + 1) * np]) {
+                    *s += a * p;
+                }
+            }
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::model::{ForceFrame, RigidBody6Full};
+
+    /// The sweeps of a lane-limited model give the one-sweep rollout bit for bit
+    /// (each dual lane's arithmetic does not depend on the other lanes).
+    #[test]
+    fn sweeps_equal_one_wide_sweep() {
+        for frame in [ForceFrame::Inertial, ForceFrame::Body] {
+            let model = RigidBody6Full::new(frame);
+            let (s, c) = (0.4f64.sin(), 0.4f64.cos());
+            let mut x0 = vec![0.3, -0.2, 0.1, s * 0.6, s * 0.8, 0.0, c, 0.05, 0.0, -0.02];
+            x0.extend([0.1, -0.05, 0.2]);
+            let u: Vec<f64> = (0..6 * 7).map(|i| 0.4 * (0.9 * i as f64).sin()).collect();
+            let th = [9.7, 0.05, -0.03, 0.08, 7.0, 7.5, 10.0, 0.3, -0.2, 0.4];
+            let (dt, sub) = (0.5, 2);
+            let (pat, lane, lanes) = cached_colouring::<RigidBody6Full, 26>(&model, dt, sub);
+            assert!(lanes > RigidBody6Full::MAX_LANES, "{lanes} lanes");
+            let wide =
+                rollout_impl::<RigidBody6Full, 26, 26>(&model, &pat, &lane, &x0, &u, &th, dt, sub)
+                    .unwrap();
+            let swept = rollout::<RigidBody6Full, 26>(&model, &x0, &u, &th, dt, sub).unwrap();
+            assert_eq!(swept.x, wide.x);
+            assert_eq!(swept.a, wide.a);
+            assert_eq!(swept.b, wide.b);
+            assert_eq!(swept.theta_jac, wide.theta_jac);
+            assert_eq!(swept.phi, wide.phi);
+        }
+    }
 }

@@ -197,6 +197,14 @@ pub trait Model: Clone + Send + Sync + 'static {
     fn dense_pattern(&self) -> bool {
         false
     }
+    /// Most dual lanes the rollout evaluates at once: a Jacobian with more
+    /// (compressed) columns is computed in several passes over the same step
+    /// on narrower duals. Pays for a hand-written model with many columns, whose
+    /// narrow duals stay in registers (the 10-parameter free flyer: two passes
+    /// of 13 lanes take half the time of one of 26); not for a tape, whose cost
+    /// is per instruction. Unlimited by default. (A constant, so that a model
+    /// without a limit compiles the one-sweep rollout alone.)
+    const MAX_LANES: usize = usize::MAX;
 
     /// Continuous dynamics `ẋ = f(x, u, θ)`.
     fn f<T: Scalar>(&self, x: &[T], u: &[T], theta: &[T], xdot: &mut [T]);

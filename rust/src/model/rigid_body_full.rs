@@ -142,6 +142,8 @@ impl Model for RigidBody6Full {
         POSITIVE.contains(&l)
     }
 
+    const MAX_LANES: usize = 13;
+
     fn structure(&self) -> u64 {
         2 + self.force_frame as u64
     }
