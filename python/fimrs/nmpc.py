@@ -168,6 +168,11 @@ class _Linearized:
     B: np.ndarray
 
 
+def _hold_last(a: np.ndarray, k: int) -> np.ndarray:
+    """``a`` shifted ``k`` entries ahead along its first axis, the last entry held."""
+    return np.concatenate([a[k:], np.repeat(a[-1:], k, axis=0)])
+
+
 #: Models of the information term's curvature in the QP.
 HESSIANS = ("proximal", "gauss-newton")
 #: Rank of the lifted Gauss-Newton factor.
@@ -758,9 +763,7 @@ class NMPC:
         candidates of the globalization may not fit in the budget, and a plan left in a
         far basin (a full turn, say) is then kept by every later warm start.
         """
-        w = self._warm
-        poor_guess = w is not None and state.it.J > (1.0 + self.poor_start) * w.J
-        if not (requested or poor_guess) or main.out_of_time(state, 0.0):
+        if not (requested or self._poor_guess(state)) or main.out_of_time(state, 0.0):
             return state
         U = feedback_guess(self.problem, x, theta, self._u_prev)
         fb = None if U is None else main.start(U, self.rho0, 1.0)
@@ -778,7 +781,7 @@ class NMPC:
         if not self._shiftable(t):
             return state
         drifted = self._drifted(state.it.X, t)
-        if not drifted and state.it.J <= (1.0 + self.poor_start) * self._warm.J:
+        if not (drifted or self._poor_guess(state)):
             return state
         try:
             U = self._feedback_shift(x, theta, t)
@@ -788,6 +791,11 @@ class NMPC:
         if drifted:
             return shifted
         return shifted if shifted is not None and shifted.it.J < state.it.J else state
+
+    def _poor_guess(self, state: SQPState) -> bool:
+        """The start costs more than ``poor_start`` above the last plan."""
+        w = self._warm
+        return w is not None and state.it.J > (1.0 + self.poor_start) * w.J
 
     def _shiftable(self, t: float) -> bool:
         """The last plan can be feedback-shifted to ``t``: it has predicted states and a
@@ -824,10 +832,8 @@ class NMPC:
         k = p.elapsed_intervals(t, w.t)
         U = p.shifted(w.U, k)
         H, Hu, At, Bt = self._lq_arrays(w.qp)
-        H, At, Bt = (np.concatenate([a[k:], np.repeat(a[-1:], k, axis=0)]) for a in (H, At, Bt))
-        K = lqr_gains(H, Hu, At, Bt)
-        Xref = np.concatenate([w.X[k:], np.repeat(w.X[-1:], k - 1, axis=0)])  # (N, nx)
-        U = fly_closed_loop(p, x, theta, U, K, Xref)
+        K = lqr_gains(_hold_last(H, k), Hu, _hold_last(At, k), _hold_last(Bt, k))
+        U = fly_closed_loop(p, x, theta, U, K, _hold_last(w.X[1:], k - 1))
         return p.rate_feasible(U, self._u_prev)
 
     def _lq_arrays(self, lin: tuple):
