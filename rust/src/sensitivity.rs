@@ -35,6 +35,26 @@ pub struct Rollout {
     pub phi: Vec<f64>,
 }
 
+impl Rollout {
+    /// A rollout of `n` intervals that starts at `x0`, every other entry zero.
+    fn from_start(x0: &[f64], n: usize, nu: usize, np: usize) -> Self {
+        let nx = x0.len();
+        let mut x = vec![0.0; (n + 1) * nx];
+        x[..nx].copy_from_slice(x0);
+        Self {
+            n,
+            nx,
+            nu,
+            np,
+            x,
+            a: vec![0.0; n * nx * nx],
+            b: vec![0.0; n * nx * nu],
+            theta_jac: vec![0.0; n * nx * np],
+            phi: vec![0.0; (n + 1) * nx * np],
+        }
+    }
+}
+
 /// Validate `x0`, `U` (flat, `N x nu`), `θ`, `dt`; returns `N`.
 pub fn check_horizon<M: Model>(
     model: &M,
@@ -302,18 +322,7 @@ fn rollout_impl<M: Model, const D: usize, const C: usize>(
     let cols = Columns::of(model);
     let (du, dp) = (cols.du, cols.dp);
     let n = u.len() / nu;
-    let mut out = Rollout {
-        n,
-        nx,
-        nu,
-        np,
-        x: vec![0.0; (n + 1) * nx],
-        a: vec![0.0; n * nx * nx],
-        b: vec![0.0; n * nx * nu],
-        theta_jac: vec![0.0; n * nx * np],
-        phi: vec![0.0; (n + 1) * nx * np],
-    };
-    out.x[..nx].copy_from_slice(x0);
+    let mut out = Rollout::from_start(x0, n, nu, np);
     let seed = |re: f64, col: usize| Jet::<C>::variable(re, lane[col]);
     // entry (row, col) of the Jacobian from the compressed tangents
     let entry = |g: &[f64; C], row: usize, col: usize| {
@@ -392,18 +401,7 @@ fn rollout_in_sweeps<M: Model, const D: usize>(
 ) -> Result<Rollout> {
     let (nx, nu, np) = (model.nx(), model.nu(), model.np());
     let n = u.len() / nu;
-    let mut out = Rollout {
-        n,
-        nx,
-        nu,
-        np,
-        x: vec![0.0; (n + 1) * nx],
-        a: vec![0.0; n * nx * nx],
-        b: vec![0.0; n * nx * nu],
-        theta_jac: vec![0.0; n * nx * np],
-        phi: vec![0.0; (n + 1) * nx * np],
-    };
-    out.x[..nx].copy_from_slice(x0);
+    let mut out = Rollout::from_start(x0, n, nu, np);
     for pass in 0..lanes.div_ceil(width) {
         let mut slot = [None; D];
         for c in 0..seeded_columns(model) {
