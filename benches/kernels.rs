@@ -114,6 +114,13 @@ fn full_inertia(c: &mut Criterion) {
     c.bench_function("full inertia: rollout with derivatives N=40", |b| {
         b.iter(|| model.rollout(black_box(&x0), &u, &theta, 1.0, 1).unwrap())
     });
+    c.bench_function("full inertia: info_cost value N=40", |b| {
+        b.iter(|| {
+            model
+                .info_cost(black_box(&x0), &u, &theta, 1.0, 1, &spec, false)
+                .unwrap()
+        })
+    });
     c.bench_function("full inertia: info_cost with gradient N=40", |b| {
         b.iter(|| {
             model

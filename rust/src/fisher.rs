@@ -16,7 +16,7 @@
 //! The `nθ` reverse sweeps run together, lane `j` of [`Lanes`] carrying sweep `j`.
 
 use crate::error::{FimError, Result};
-use crate::integrate::{rk4, rk4_vjp, Stages};
+use crate::integrate::{rk4_in, rk4_vjp_in, Stages, RK4_VJP_WORK, RK4_WORK};
 use crate::interrupt::Poll;
 use crate::jet::Jet;
 use crate::lanes::Lanes;
@@ -195,40 +195,42 @@ impl InfoSpec {
         })
     }
 
-    /// `Σ⁻¹ C φ` into `out` (row-major `m x nθ`); returns `C φ` likewise.
+    /// `Σ⁻¹ C φ` into `out` (row-major `m x nθ`, at least `m nθ` long).
     #[inline(always)]
-    pub(crate) fn weighted_rows(
-        &self,
-        phi: &[f64],
-        np: usize,
-        out: &mut [f64; MAXMP],
-    ) -> [f64; MAXMP] {
+    pub(crate) fn weighted_rows(&self, phi: &[f64], np: usize, out: &mut [f64]) {
         let m = self.measured.len();
-        let mut cphi = [0.0; MAXMP];
-        for (r, &row) in self.measured.iter().enumerate() {
-            cphi[r * np..(r + 1) * np].copy_from_slice(&phi[row * np..(row + 1) * np]);
-        }
         let sinv = self.sigma_inv.as_slice(); // symmetric: column-major = row-major
         for r in 0..m {
             let o = &mut out[r * np..(r + 1) * np];
             o.iter_mut().for_each(|v| *v = 0.0);
-            for q in 0..m {
+            for (q, &row) in self.measured.iter().enumerate() {
                 let a = sinv[r * m + q];
-                for (oj, cj) in o.iter_mut().zip(&cphi[q * np..(q + 1) * np]) {
+                for (oj, cj) in o.iter_mut().zip(&phi[row * np..(row + 1) * np]) {
                     *oj += a * cj;
                 }
             }
         }
-        cphi
     }
 
     /// Adds `w φᵀ M φ` to the row-major `nθ x nθ` buffer `f` (`φ` is row-major `nx x nθ`).
-    #[inline(always)]
     pub fn add_increment(&self, phi: &[f64], np: usize, w: f64, f: &mut [f64]) {
-        let mut tmp = [0.0; MAXMP];
-        let cphi = self.weighted_rows(phi, np, &mut tmp);
-        for r in 0..self.measured.len() {
-            let (c, t) = (&cphi[r * np..(r + 1) * np], &tmp[r * np..(r + 1) * np]);
+        let mut rows = [0.0; MAXMP];
+        self.add_increment_with(phi, np, w, f, &mut rows);
+    }
+
+    /// [`Self::add_increment`] with a caller-owned buffer of at least `m nθ` values.
+    #[inline(always)]
+    pub(crate) fn add_increment_with(
+        &self,
+        phi: &[f64],
+        np: usize,
+        w: f64,
+        f: &mut [f64],
+        rows: &mut [f64],
+    ) {
+        self.weighted_rows(phi, np, rows);
+        for (r, &row) in self.measured.iter().enumerate() {
+            let (c, t) = (&phi[row * np..(row + 1) * np], &rows[r * np..(r + 1) * np]);
             for i in 0..np {
                 let ci = w * c[i];
                 for (fij, tj) in f[i * np..(i + 1) * np].iter_mut().zip(t) {
@@ -238,15 +240,22 @@ impl InfoSpec {
         }
     }
 
-    /// `G = c M φ S` (row-major `nx x nθ`, zero outside the measured rows).
+    /// `G = c M φ S` (row-major `nx x nθ`, zero outside the measured rows);
+    /// `rows` is scratch of at least `m nθ` values.
     #[inline(always)]
-    fn m_phi_s<const P: usize>(&self, phi: &[f64], s: &SMatrix<f64, P, P>, c: f64, g: &mut [f64]) {
+    fn m_phi_s<const P: usize>(
+        &self,
+        phi: &[f64],
+        s: &SMatrix<f64, P, P>,
+        c: f64,
+        g: &mut [f64],
+        rows: &mut [f64],
+    ) {
         g.iter_mut().for_each(|v| *v = 0.0);
-        let mut tmp = [0.0; MAXMP];
-        self.weighted_rows(phi, P, &mut tmp);
+        self.weighted_rows(phi, P, rows);
         for (r, &dst) in self.measured.iter().enumerate() {
             for j in 0..P {
-                let acc: f64 = (0..P).map(|l| tmp[r * P + l] * s[(l, j)]).sum();
+                let acc: f64 = (0..P).map(|l| rows[r * P + l] * s[(l, j)]).sum();
                 g[dst * P + j] = c * acc;
             }
         }
@@ -257,6 +266,7 @@ impl InfoSpec {
     /// With scaling `D` the criterion is taken of `F̃ = D F D`; with a mask `S`
     /// (selector `E`) of the marginal covariance `Σ_S = (F̃⁻¹)_SS`, so that
     /// unselected (nuisance) parameters still count as unknown.
+    #[inline(always)]
     pub fn criterion_and_gradient<const P: usize>(
         &self,
         f: &SMatrix<f64, P, P>,
@@ -265,18 +275,31 @@ impl InfoSpec {
         if let Some(sc) = &self.scale {
             d.copy_from_slice(sc);
         }
-        let ft = SMatrix::<f64, P, P>::from_fn(|i, j| d[i] * f[(i, j)] * d[j]);
-        let chol = ft
-            .cholesky()
-            .ok_or_else(|| self.not_positive_definite(ft.as_slice()))?;
-        let sigma = chol.inverse();
+        let ft: [[f64; P]; P] =
+            std::array::from_fn(|i| std::array::from_fn(|j| d[i] * f[(i, j)] * d[j]));
+        let sigma =
+            spd_inverse(&ft).ok_or_else(|| self.not_positive_definite(ft.as_flattened()))?;
         let e = SVector::<f64, P>::from_fn(|i, _| match &self.mask {
             Some(mk) if !mk[i] => 0.0,
             _ => 1.0,
         });
+        if self.criterion == Criterion::A {
+            // tr(E Σ E), gradient −D Σ E Σ D, without nalgebra's out-of-line products.
+            let value = (0..P).map(|i| e[i] * sigma[i][i]).sum();
+            let mut grad = SMatrix::<f64, P, P>::zeros();
+            for i in 0..P {
+                for j in 0..=i {
+                    let acc: f64 = (0..P).map(|l| sigma[i][l] * e[l] * sigma[l][j]).sum();
+                    grad[(i, j)] = -d[i] * acc * d[j];
+                    grad[(j, i)] = grad[(i, j)];
+                }
+            }
+            return Ok((value, grad));
+        }
+        let sigma = SMatrix::<f64, P, P>::from_fn(|i, j| sigma[i][j]);
         let es = SMatrix::<f64, P, P>::from_fn(|i, j| e[i] * sigma[(i, j)] * e[j]);
         let (value, inner) = match self.criterion {
-            Criterion::A => (es.trace(), SMatrix::<f64, P, P>::from_diagonal(&e)),
+            Criterion::A => unreachable!("the A-criterion returned above"),
             Criterion::D => {
                 // Σ̂ = E Σ E + (I − E): det Σ̂ = det Σ_S, and Σ̂⁻¹ restricted to S is Σ_S⁻¹.
                 let hat = es + SMatrix::<f64, P, P>::from_diagonal(&e.map(|v| 1.0 - v));
@@ -303,6 +326,43 @@ impl InfoSpec {
             SMatrix::<f64, P, P>::from_fn(|i, j| d[i] * wt[(i, j)] * d[j]),
         ))
     }
+}
+
+/// The inverse of a symmetric positive definite matrix through its Cholesky
+/// factor `L` (`Σ = L⁻ᵀ L⁻¹`); `None` when a pivot is not positive (or NaN).
+/// Plain loops, inlined into the vectorized kernels.
+#[inline(always)]
+fn spd_inverse<const P: usize>(a: &[[f64; P]; P]) -> Option<[[f64; P]; P]> {
+    let mut l = [[0.0; P]; P];
+    for j in 0..P {
+        let d = a[j][j] - (0..j).map(|k| l[j][k] * l[j][k]).sum::<f64>();
+        if d.is_nan() || d <= 0.0 {
+            return None;
+        }
+        l[j][j] = d.sqrt();
+        for i in j + 1..P {
+            let s = a[i][j] - (0..j).map(|k| l[i][k] * l[j][k]).sum::<f64>();
+            l[i][j] = s / l[j][j];
+        }
+    }
+    // M = L⁻¹ (lower triangular), by forward substitution column by column
+    let mut m = [[0.0; P]; P];
+    for j in 0..P {
+        m[j][j] = 1.0 / l[j][j];
+        for i in j + 1..P {
+            let s: f64 = (j..i).map(|k| l[i][k] * m[k][j]).sum();
+            m[i][j] = -s / l[i][i];
+        }
+    }
+    let mut sigma = [[0.0; P]; P];
+    for i in 0..P {
+        for j in 0..=i {
+            let v: f64 = (i..P).map(|k| m[k][i] * m[k][j]).sum();
+            sigma[i][j] = v;
+            sigma[j][i] = v;
+        }
+    }
+    Some(sigma)
 }
 
 impl InfoSpec {
@@ -431,11 +491,16 @@ fn info_cost_impl<M: Model, const P: usize>(
         xd[i] = D::<P>::constant(x0[i]);
     }
     let mut ud = [zero; MAXN];
-    let cap = if with_gradient { 4 * substeps * n } else { 0 };
+    let cap = if with_gradient {
+        4 * substeps * n * nx
+    } else {
+        0
+    };
     let mut stages: Stages<D<P>> = Vec::with_capacity(cap);
     let mut phi = vec![0.0; (n + 1) * nx * P];
     let mut y = [zero; MAXN];
     let mut poll = Poll::new();
+    let mut work = vec![zero; RK4_WORK * nx];
     for k in 0..n {
         poll.tick()?;
         for j in 0..nu {
@@ -446,7 +511,7 @@ fn info_cost_impl<M: Model, const P: usize>(
         } else {
             None
         };
-        rk4(
+        rk4_in(
             model,
             &xd[..nx],
             &ud[..nu],
@@ -455,6 +520,7 @@ fn info_cost_impl<M: Model, const P: usize>(
             substeps,
             &mut y[..nx],
             rec,
+            &mut work,
         );
         for i in 0..nx {
             let at = ((k + 1) * nx + i) * P;
@@ -464,13 +530,14 @@ fn info_cost_impl<M: Model, const P: usize>(
     }
     check_propagation(&phi, nx * P)?;
     // F_i and ∂J/∂F_i
+    let mut rows = vec![0.0; spec.measured.len() * P];
     let mut f = SMatrix::<f64, P, P>::from_fn(|i, j| spec.prior[(i, j)]);
     let mut dfs = vec![SMatrix::<f64, P, P>::zeros(); n];
     let mut value = 0.0;
     for k in 1..=n {
         let phik = &phi[k * nx * P..(k + 1) * nx * P];
         // f is symmetric, so the column-major buffer takes the row-major increment.
-        spec.add_increment(phik, P, spec.weights[k - 1], f.as_mut_slice());
+        spec.add_increment_with(phik, P, spec.weights[k - 1], f.as_mut_slice(), &mut rows);
         if spec.accumulate == Accumulate::Sum || k == n {
             let (v, g) = spec.criterion_and_gradient(&f)?;
             value += v;
@@ -493,55 +560,16 @@ fn info_cost_impl<M: Model, const P: usize>(
         s += dfs[k - 1];
         let c = 2.0 * spec.weights[k - 1];
         let (lo, hi) = (k * nx * P, (k + 1) * nx * P);
-        spec.m_phi_s(&phi[lo..hi], &s, c, &mut g[lo..hi]);
+        spec.m_phi_s(&phi[lo..hi], &s, c, &mut g[lo..hi], &mut rows);
     }
-    // Reverse sweeps, one per parameter j, differentiated forward in θ_j: run as
-    // one sweep on `Lanes<P>`, lane j carrying sweep j.
-    let per = 4 * substeps;
+    // Reverse sweeps, one per parameter j, differentiated forward in θ_j, run
+    // in groups of `SWEEP_LANES` on `Lanes` (lane l of group `first` carrying
+    // sweep `first + l`): a narrow group keeps its values in vector registers.
     let mut grad = vec![0.0; n * nu];
-    let zero = Lanes::<P>::splat(0.0);
-    let mut tl = [zero; MAXN];
-    for l in 0..P {
-        tl[l] = Lanes::splat(theta[l]);
-        tl[l].eps[l] = 1.0;
-    }
-    let mut st: Vec<[Lanes<P>; MAXN]> = vec![[zero; MAXN]; per];
-    let mut lam = [zero; MAXN];
-    let mut ul = [zero; MAXN];
-    let (mut gu, mut gt) = ([zero; MAXN], [zero; MAXN]); // gt: ∂/∂θ, unused
-    for k in (0..n).rev() {
-        for i in 0..nx {
-            for j in 0..P {
-                lam[i].re[j] += g[((k + 1) * nx + i) * P + j];
-            }
-        }
-        for (s, dst) in st.iter_mut().enumerate() {
-            let src = &stages[k * per + s];
-            for i in 0..nx {
-                dst[i] = Lanes {
-                    re: [src[i].re; P],
-                    eps: src[i].eps,
-                };
-            }
-        }
-        for l in 0..nu {
-            ul[l] = Lanes::splat(u[k * nu + l]);
-        }
-        gu[..nu].iter_mut().for_each(|v| *v = zero);
-        rk4_vjp(
-            model,
-            &st,
-            &ul[..nu],
-            &tl[..P],
-            dt,
-            substeps,
-            &mut lam[..nx],
-            &mut gu[..nu],
-            &mut gt[..P],
+    for first in (0..P).step_by(SWEEP_LANES) {
+        reverse_sweeps::<M, P, SWEEP_LANES>(
+            model, &stages, &g, u, theta, dt, substeps, first, &mut grad,
         );
-        for l in 0..nu {
-            grad[k * nu + l] += gu[l].eps.iter().sum::<f64>();
-        }
     }
     if let Some(i) = grad.iter().position(|g| !g.is_finite()) {
         return Err(FimError::numerical(
@@ -557,4 +585,77 @@ fn info_cost_impl<M: Model, const P: usize>(
         ));
     }
     Ok((value, Some(grad)))
+}
+
+/// Lanes per group of reverse sweeps in [`info_cost`]: four doubles fill an
+/// AVX2 register, and a value of [`Lanes`]`<4>` (real and dual parts) fits
+/// in two, where one of `Lanes<10>` spilled to memory at every operation
+/// (measured 2.5x slower on the full-inertia model).
+const SWEEP_LANES: usize = 4;
+
+/// The reverse sweeps `first..first + G` (those beyond `P` run as zero lanes)
+/// of the information gradient, added into `grad` (flat `N x nu`). `stages`
+/// are the forward pass's RK4 stages on θ-directional duals, `g` holds
+/// `G_k = ∂J/∂φ_k` (flat `(N+1, nx, P)`).
+#[inline(always)]
+#[allow(clippy::too_many_arguments)]
+fn reverse_sweeps<M: Model, const P: usize, const G: usize>(
+    model: &M,
+    stages: &Stages<Jet<P>>,
+    g: &[f64],
+    u: &[f64],
+    theta: &[f64],
+    dt: f64,
+    substeps: usize,
+    first: usize,
+    grad: &mut [f64],
+) {
+    let (nx, nu) = (model.nx(), model.nu());
+    let n = grad.len() / nu;
+    let lanes = G.min(P - first);
+    let per = 4 * substeps;
+    let zero = Lanes::<G>::splat(0.0);
+    let mut tl = [zero; MAXN];
+    for l in 0..P {
+        tl[l] = Lanes::splat(theta[l]);
+    }
+    for l in 0..lanes {
+        tl[first + l].eps[l] = 1.0;
+    }
+    let mut st = vec![zero; per * nx];
+    let mut work = vec![zero; RK4_VJP_WORK * nx];
+    let mut lam = [zero; MAXN];
+    let mut ul = [zero; MAXN];
+    let (mut gu, mut gt) = ([zero; MAXN], [zero; MAXN]); // gt: ∂/∂θ, unused
+    for k in (0..n).rev() {
+        for i in 0..nx {
+            let at = ((k + 1) * nx + i) * P + first;
+            for l in 0..lanes {
+                lam[i].re[l] += g[at + l];
+            }
+        }
+        for (dst, src) in st.iter_mut().zip(&stages[k * per * nx..(k + 1) * per * nx]) {
+            dst.re = [src.re; G];
+            dst.eps[..lanes].copy_from_slice(&src.eps[first..first + lanes]);
+        }
+        for l in 0..nu {
+            ul[l] = Lanes::splat(u[k * nu + l]);
+        }
+        gu[..nu].iter_mut().for_each(|v| *v = zero);
+        rk4_vjp_in(
+            model,
+            &st,
+            &ul[..nu],
+            &tl[..P],
+            dt,
+            substeps,
+            &mut lam[..nx],
+            &mut gu[..nu],
+            &mut gt[..P],
+            &mut work,
+        );
+        for l in 0..nu {
+            grad[k * nu + l] += gu[l].eps[..lanes].iter().sum::<f64>();
+        }
+    }
 }

@@ -7,8 +7,9 @@ use crate::error::Result;
 use crate::interrupt::Poll;
 use crate::model::{Model, Scalar, MAXN};
 
-/// Stage inputs of one interval, `4 M` states (recorded for the reverse sweep).
-pub type Stages<T> = Vec<[T; MAXN]>;
+/// Stage inputs of one interval, `4 M` states of `nx` entries each, one after
+/// the other (recorded for the reverse sweep).
+pub type Stages<T> = Vec<T>;
 
 /// One RK4 interval of length `dt` with `substeps` substeps: writes `x⁺` into
 /// `out`; if `stages` is given, the four stage states of each substep are
@@ -25,16 +26,31 @@ pub fn rk4<M: Model, T: Scalar>(
     out: &mut [T],
     stages: Option<&mut Stages<T>>,
 ) {
-    rk4_steps(
-        model,
-        x,
-        u,
-        theta,
-        dt / substeps as f64,
-        substeps,
-        out,
-        stages,
-    );
+    let mut work = [T::zero(); RK4_WORK * MAXN];
+    rk4_in(model, x, u, theta, dt, substeps, out, stages, &mut work);
+}
+
+/// Scratch values per state of [`rk4_in`].
+pub const RK4_WORK: usize = 6;
+
+/// [`rk4`] with caller-owned scratch of at least `RK4_WORK · nx` values, so
+/// that a loop over a horizon does not clear fresh stack arrays at every
+/// interval (measurable for wide dual numbers).
+#[allow(clippy::too_many_arguments)]
+#[inline(always)]
+pub fn rk4_in<M: Model, T: Scalar>(
+    model: &M,
+    x: &[T],
+    u: &[T],
+    theta: &[T],
+    dt: f64,
+    substeps: usize,
+    out: &mut [T],
+    stages: Option<&mut Stages<T>>,
+    work: &mut [T],
+) {
+    let h = dt / substeps as f64;
+    rk4_steps(model, x, u, theta, h, substeps, out, stages, work);
 }
 
 /// `count` RK4 steps of length `h` (the loop of [`rk4`]).
@@ -49,15 +65,19 @@ fn rk4_steps<M: Model, T: Scalar>(
     count: usize,
     out: &mut [T],
     mut stages: Option<&mut Stages<T>>,
+    work: &mut [T],
 ) {
     let n = model.nx();
-    let mut xs = [T::zero(); MAXN];
-    xs[..n].copy_from_slice(&x[..n]);
-    let mut k = [[T::zero(); MAXN]; 4];
-    let mut stage = [T::zero(); MAXN];
+    let (xs, rest) = work.split_at_mut(n);
+    let (stage, rest) = rest.split_at_mut(n);
+    let (k0, rest) = rest.split_at_mut(n);
+    let (k1, rest) = rest.split_at_mut(n);
+    let (k2, k3) = rest.split_at_mut(n);
+    let k = [k0, k1, k2, &mut k3[..n]];
+    xs.copy_from_slice(&x[..n]);
     let coef = [0.5 * h, 0.5 * h, h];
     for _ in 0..count {
-        stage[..n].copy_from_slice(&xs[..n]);
+        stage.copy_from_slice(xs);
         for s in 0..4 {
             if s > 0 {
                 for i in 0..n {
@@ -65,15 +85,15 @@ fn rk4_steps<M: Model, T: Scalar>(
                 }
             }
             if let Some(st) = stages.as_deref_mut() {
-                st.push(stage);
+                st.extend_from_slice(&stage[..n]);
             }
-            model.f(&stage[..n], u, theta, &mut k[s][..n]);
+            model.f(stage, u, theta, k[s]);
         }
         for i in 0..n {
             xs[i] += (k[0][i] + (k[1][i] + k[2][i]) * 2.0 + k[3][i]) * (h / 6.0);
         }
     }
-    out[..n].copy_from_slice(&xs[..n]);
+    out[..n].copy_from_slice(xs);
 }
 
 /// Substeps per interrupt poll of [`rk4_interruptible`].
@@ -105,7 +125,18 @@ pub fn rk4_interruptible<M: Model>(
     while left > 0 {
         let count = left.min(SUBSTEP_CHUNK);
         let start = xs;
-        rk4_steps(model, &start[..n], u, theta, h, count, &mut xs[..n], None);
+        let mut work = [0.0; RK4_WORK * MAXN];
+        rk4_steps(
+            model,
+            &start[..n],
+            u,
+            theta,
+            h,
+            count,
+            &mut xs[..n],
+            None,
+            &mut work,
+        );
         left -= count;
         poll.tick()?;
     }
@@ -120,7 +151,7 @@ pub fn rk4_interruptible<M: Model>(
 #[inline(always)]
 pub fn rk4_vjp<M: Model, T: Scalar>(
     model: &M,
-    stages: &[[T; MAXN]],
+    stages: &[T],
     u: &[T],
     theta: &[T],
     dt: f64,
@@ -129,30 +160,54 @@ pub fn rk4_vjp<M: Model, T: Scalar>(
     gu: &mut [T],
     gtheta: &mut [T],
 ) {
+    let mut work = [T::zero(); RK4_VJP_WORK * MAXN];
+    rk4_vjp_in(
+        model, stages, u, theta, dt, substeps, lambda, gu, gtheta, &mut work,
+    );
+}
+
+/// Scratch values per state of [`rk4_vjp_in`].
+pub const RK4_VJP_WORK: usize = 3;
+
+/// [`rk4_vjp`] with caller-owned scratch of at least `RK4_VJP_WORK · nx` values.
+#[allow(clippy::too_many_arguments)]
+#[inline(always)]
+pub fn rk4_vjp_in<M: Model, T: Scalar>(
+    model: &M,
+    stages: &[T],
+    u: &[T],
+    theta: &[T],
+    dt: f64,
+    substeps: usize,
+    lambda: &mut [T],
+    gu: &mut [T],
+    gtheta: &mut [T],
+    work: &mut [T],
+) {
     let n = model.nx();
     let h = dt / substeps as f64;
     let w = [h / 6.0, h / 3.0, h / 3.0, h / 6.0];
     let back = [0.0, 0.5 * h, 0.5 * h, h];
-    let mut kbar = [[T::zero(); MAXN]; 4];
-    let mut gx = [T::zero(); MAXN];
+    // The adjoint of stage s's derivative is `λ⁺ w_s + back_{s+1} x̄_{s+1}`, with
+    // `λ⁺` the substep's outgoing adjoint and `x̄_{s+1}` the state adjoint that
+    // stage s + 1 returned.
+    let (lam_out, rest) = work.split_at_mut(n);
+    let (kb, gx) = rest.split_at_mut(n);
+    let gx = &mut gx[..n];
     for sub in (0..substeps).rev() {
-        let st = &stages[4 * sub..4 * sub + 4];
-        for s in 0..4 {
-            for i in 0..n {
-                kbar[s][i] = lambda[i] * w[s];
-            }
-        }
+        lam_out.copy_from_slice(&lambda[..n]);
         for s in (0..4).rev() {
-            gx[..n].iter_mut().for_each(|g| *g = T::zero());
-            let kb = kbar[s];
-            model.vjp(&st[s][..n], u, theta, &kb[..n], &mut gx[..n], gu, gtheta);
+            for i in 0..n {
+                kb[i] = lam_out[i] * w[s];
+                if s < 3 {
+                    kb[i] += gx[i] * back[s + 1];
+                }
+            }
+            gx.iter_mut().for_each(|g| *g = T::zero());
+            let st = &stages[(4 * sub + s) * n..(4 * sub + s + 1) * n];
+            model.vjp(st, u, theta, kb, gx, gu, gtheta);
             for i in 0..n {
                 lambda[i] += gx[i];
-            }
-            if s > 0 {
-                for i in 0..n {
-                    kbar[s - 1][i] += gx[i] * back[s];
-                }
             }
         }
     }

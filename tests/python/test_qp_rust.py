@@ -124,7 +124,10 @@ def test_rust_stage_matches_python_groups(case):
         assert ok and ok_py and status == "Solved"
         assert dU.shape == U.shape
         assert np.max(np.abs(dU)) > 1e-3  # a real step, not the zero shortcut
-        np.testing.assert_allclose(dU, dU_py, rtol=0, atol=1e-7)
+        # Two interior-point solves of the same QP (Clarabel's default 1e-8 gap
+        # tolerance): their steps agree to about 1e-7 and move by as much when
+        # the data change in the last bit.
+        np.testing.assert_allclose(dU, dU_py, rtol=0, atol=1e-6)
         assert value == pytest.approx(value_py, rel=1e-7, abs=1e-9)
         assert its == its_py
 
@@ -159,7 +162,10 @@ def check_assembly(rust: fimrs.NMPC, py: fimrs.NMPC, x0, theta, cases) -> None:
         dU, value, its, ok, _ = rust._stage.solve_assembled()
         dU_py, value_py, its_py, ok_py = py._solve_qps(data, U)
         assert ok and ok_py and its == its_py
-        np.testing.assert_allclose(dU, dU_py, rtol=0, atol=1e-7)
+        # Two interior-point solves of the same QP (Clarabel's default 1e-8 gap
+        # tolerance): their steps agree to about 1e-7 and move by as much when
+        # the data change in the last bit.
+        np.testing.assert_allclose(dU, dU_py, rtol=0, atol=1e-6)
         assert value == pytest.approx(value_py, rel=1e-7, abs=1e-9)
 
 
@@ -440,7 +446,10 @@ def test_rust_stage_matches_python_groups_with_blocks(case, block):
         dU_py, value_py, its_py, ok_py = py._solve_qps(data, U)
         assert ok and ok_py and status == "Solved"
         assert np.max(np.abs(dU)) > 1e-3
-        np.testing.assert_allclose(dU, dU_py, rtol=0, atol=1e-7)
+        # Two interior-point solves of the same QP (Clarabel's default 1e-8 gap
+        # tolerance): their steps agree to about 1e-7 and move by as much when
+        # the data change in the last bit.
+        np.testing.assert_allclose(dU, dU_py, rtol=0, atol=1e-6)
         assert value == pytest.approx(value_py, rel=1e-7, abs=1e-9)
         assert its == its_py
 

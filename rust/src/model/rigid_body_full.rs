@@ -148,7 +148,7 @@ impl Model for RigidBody6Full {
         2 + self.force_frame as u64
     }
 
-    #[inline]
+    #[inline(always)]
     fn f<T: Scalar>(&self, x: &[T], u: &[T], theta: &[T], xdot: &mut [T]) {
         let q = load(&x[3..7]);
         let w = load3(&x[10..13]);
@@ -167,7 +167,7 @@ impl Model for RigidBody6Full {
         }
     }
 
-    #[inline]
+    #[inline(always)]
     fn vjp<T: Scalar>(
         &self,
         x: &[T],
