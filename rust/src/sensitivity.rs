@@ -11,7 +11,7 @@
 //! derivatives are those of exactly the map that produced `x`.
 
 use crate::error::{FimError, Result};
-use crate::integrate::{check_dt, rk4, rk4_interruptible};
+use crate::integrate::{check_dt, rk4, rk4_in, rk4_interruptible, RK4_WORK};
 use crate::interrupt::Poll;
 use crate::jet::Jet;
 use crate::model::{Model, MAXN};
@@ -339,6 +339,7 @@ fn rollout_impl<M: Model, const D: usize, const C: usize>(
     let mut xd = [Jet::<C>::constant(0.0); MAXN];
     let mut ud = [Jet::<C>::constant(0.0); MAXN];
     let mut yd = [Jet::<C>::constant(0.0); MAXN];
+    let mut work = vec![Jet::<C>::constant(0.0); RK4_WORK * nx];
     let mut poll = Poll::new();
     for k in 0..n {
         poll.tick()?;
@@ -349,7 +350,7 @@ fn rollout_impl<M: Model, const D: usize, const C: usize>(
         for j in 0..nu {
             ud[j] = seed(u[k * nu + j], du + j);
         }
-        rk4(
+        rk4_in(
             model,
             &xd[..nx],
             &ud[..nu],
@@ -358,6 +359,7 @@ fn rollout_impl<M: Model, const D: usize, const C: usize>(
             substeps,
             &mut yd[..nx],
             None,
+            &mut work,
         );
         for i in 0..nx {
             out.x[(k + 1) * nx + i] = yd[i].re;
@@ -437,11 +439,17 @@ fn rollout_in_sweeps<M: Model, const D: usize>(
             _ => with_lanes!(D),
         }?;
     }
-    for k in 0..n {
-        sensitivity_step(&mut out, k);
-    }
+    crate::simd::dispatch!(sensitivities(&mut out, n));
     crate::integrate::check_trajectory(&out.x, nx)?;
     Ok(out)
+}
+
+/// `φ_k` for `k = 1..n` from the rollout's `A` and `Θ`.
+#[inline(always)]
+fn sensitivities(out: &mut Rollout, n: usize) {
+    for k in 0..n {
+        sensitivity_step(out, k);
+    }
 }
 
 /// The arrays a sweep of the rollout writes (separate borrows, so that the
@@ -493,6 +501,7 @@ fn jacobian_sweep<M: Model, const D: usize, const C: usize>(
     let mut xd = [Jet::<C>::constant(0.0); MAXN];
     let mut ud = [Jet::<C>::constant(0.0); MAXN];
     let mut yd = [Jet::<C>::constant(0.0); MAXN];
+    let mut work = vec![Jet::<C>::constant(0.0); RK4_WORK * nx];
     let mut poll = Poll::new();
     for k in 0..n {
         poll.tick()?;
@@ -503,7 +512,7 @@ fn jacobian_sweep<M: Model, const D: usize, const C: usize>(
         for j in 0..nu {
             ud[j] = seed(u[k * nu + j], du + j);
         }
-        rk4(
+        rk4_in(
             model,
             &xd[..nx],
             &ud[..nu],
@@ -512,6 +521,7 @@ fn jacobian_sweep<M: Model, const D: usize, const C: usize>(
             substeps,
             &mut yd[..nx],
             None,
+            &mut work,
         );
         for i in 0..nx {
             out.x[(k + 1) * nx + i] = yd[i].re;
