@@ -416,6 +416,7 @@ impl Tape {
     }
 
     /// Forward sweep: every slot's value into `work` (cleared first).
+    #[inline(always)]
     pub fn forward<T: Scalar>(&self, args: [&[T]; 3], work: &mut Vec<T>) {
         work.resize(self.instr.len(), T::zero());
         for (i, ins) in self.instr.iter().enumerate() {
@@ -429,6 +430,7 @@ impl Tape {
     }
 
     /// `y = f(args)` into `out`.
+    #[inline(always)]
     pub fn eval<T: Scalar>(&self, args: [&[T]; 3], out: &mut [T], work: &mut Vec<T>) {
         self.forward(args, work);
         for (o, s) in out.iter_mut().zip(&self.outputs) {

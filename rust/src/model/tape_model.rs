@@ -190,6 +190,7 @@ impl TapeModel {
 
 /// Pairs of scratch buffers of the tape sweeps, one pair per scalar type and
 /// thread, reused across calls.
+#[inline(always)]
 fn with_scratch<T: Scalar, R>(body: impl FnOnce(&mut Vec<T>, &mut Vec<T>) -> R) -> R {
     thread_local! {
         static POOL: RefCell<Vec<Box<dyn Any>>> = const { RefCell::new(Vec::new()) };
@@ -329,7 +330,7 @@ impl Model for TapeModel {
         self.0.id
     }
 
-    #[inline]
+    #[inline(always)]
     fn f<T: Scalar>(&self, x: &[T], u: &[T], theta: &[T], xdot: &mut [T]) {
         with_scratch::<T, _>(|work, _| self.0.tape.eval([x, u, theta], xdot, work));
     }
