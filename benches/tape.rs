@@ -1,11 +1,15 @@
 //! The tape of RigidBody6's casadi twin against the hand-written model: `f` on
-//! floats, `f` on the rollout's dual numbers (20 directions), and the VJP.
-//! Fixtures from `benches/make_tape_fixtures.py`.
+//! floats, `f` on the rollout's dual numbers (20 directions), the VJP, and the
+//! information cost with its gradient over N = 40 (the kernel whose ratio to
+//! the built-in model is the largest) and the rollout with its derivatives.
+//! Fixtures from
+//! `benches/make_tape_fixtures.py`.
 
 use criterion::{criterion_group, criterion_main, Criterion};
 use fimrs::jet::Jet;
 use fimrs::model::tape::Tape;
-use fimrs::{ForceFrame, Model, RigidBody6};
+use fimrs::model::tape_model::Description;
+use fimrs::{Accumulate, Criterion as Crit, ForceFrame, InfoSpec, Model, RigidBody6, TapeModel};
 use std::hint::black_box;
 
 fn load(name: &str) -> Tape {
@@ -68,5 +72,67 @@ fn bench(c: &mut Criterion) {
     g.finish();
 }
 
-criterion_group!(benches, bench);
+/// RigidBody6's description, for its tape as a model.
+fn description(model: &RigidBody6) -> Description {
+    let names = |n: usize, f: &dyn Fn(usize) -> String| (0..n).map(f).collect::<Vec<_>>();
+    Description {
+        name: "RigidBody6 tape".into(),
+        state_names: names(13, &|i| model.state_name(i).into()),
+        input_names: names(6, &|j| model.input_name(j).into()),
+        param_names: names(4, &|l| model.param_name(l).into()),
+        measured: model.measured().to_vec(),
+        quaternion: model.quaternion(),
+        positions: model.positions().to_vec(),
+        positive: (0..4).collect(),
+        ..Description::default()
+    }
+}
+
+fn info_cost(c: &mut Criterion) {
+    let model = RigidBody6::new(ForceFrame::Inertial);
+    let tape = TapeModel::new(load("rigid_body6_inertial"), description(&model)).unwrap();
+    let (s, co) = (0.5f64.sin(), 0.5f64.cos());
+    let r = s / 2f64.sqrt();
+    let x0 = [1.0, -0.5, 0.5, r, r, 0.0, co, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0];
+    let u: Vec<f64> = (0..40 * 6)
+        .map(|i| 0.1 * ((i as f64) * 0.37).sin())
+        .collect();
+    let theta = [9.7, 7.0, 7.0, 10.0];
+    let mut sigma = [0.0; 36];
+    (0..6).for_each(|i| sigma[i * 7] = 1e-4);
+    let prior = [
+        1.0, 0., 0., 0., 0., 1., 0., 0., 0., 0., 1., 0., 0., 0., 0., 1.,
+    ];
+    let spec = InfoSpec::new(
+        model.measured(),
+        4,
+        40,
+        &sigma,
+        Some(&prior),
+        &[10.0],
+        Crit::A,
+        Accumulate::Sum,
+        None,
+        None,
+    )
+    .unwrap();
+    let mut g = c.benchmark_group("info_cost_rigid_body6_N40");
+    g.bench_function("built_in", |b| {
+        b.iter(|| model.info_cost(black_box(&x0), &u, &theta, 1.0, 1, &spec, true))
+    });
+    g.bench_function("tape", |b| {
+        b.iter(|| tape.info_cost(black_box(&x0), &u, &theta, 1.0, 1, &spec, true))
+    });
+    g.finish();
+    let mut g = c.benchmark_group("rollout_rigid_body6_N40");
+    g.bench_function("built_in", |b| {
+        b.iter(|| model.rollout(black_box(&x0), &u, &theta, 1.0, 1))
+    });
+    g.bench_function("tape", |b| {
+        b.iter(|| tape.rollout(black_box(&x0), &u, &theta, 1.0, 1))
+    });
+    g.finish();
+}
+
+criterion_group!(benches, bench, info_cost);
 criterion_main!(benches);
