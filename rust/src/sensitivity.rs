@@ -281,113 +281,18 @@ pub fn rollout<M: Model, const D: usize>(
     check_horizon(model, x0, u, theta, dt, substeps)?;
     let (pat, lane, lanes) = cached_colouring::<M, D>(model, dt, substeps);
     // (a constant condition first: a model without a limit compiles no sweeps)
-    if M::MAX_LANES < usize::MAX && lanes > M::MAX_LANES {
-        let width = M::MAX_LANES.max(1);
-        return rollout_in_sweeps::<M, D>(
-            model, &pat, &lane, lanes, width, x0, u, theta, dt, substeps,
-        );
-    }
-    macro_rules! with_lanes {
-        ($c:literal) => {
-            crate::simd::dispatch!(rollout_impl::<M, D, $c>(
-                model, &pat, &lane, x0, u, theta, dt, substeps
-            ))
-        };
-    }
-    match lanes {
-        0..=4 => with_lanes!(4),
-        5..=8 => with_lanes!(8),
-        9..=13 => with_lanes!(13),
-        14..=18 => with_lanes!(18),
-        19..=32 if D > 32 => with_lanes!(32),
-        _ => crate::simd::dispatch!(rollout_impl::<M, D, D>(
-            model, &pat, &lane, x0, u, theta, dt, substeps
-        )),
-    }
-}
-
-#[inline(always)]
-#[allow(clippy::too_many_arguments)]
-fn rollout_impl<M: Model, const D: usize, const C: usize>(
-    model: &M,
-    pat: &[[bool; D]; MAXN],
-    lane: &[usize; D],
-    x0: &[f64],
-    u: &[f64],
-    theta: &[f64],
-    dt: f64,
-    substeps: usize,
-) -> Result<Rollout> {
-    let (nx, nu, np) = (model.nx(), model.nu(), model.np());
-    let cols = Columns::of(model);
-    let (du, dp) = (cols.du, cols.dp);
-    let n = u.len() / nu;
-    let mut out = Rollout::from_start(x0, n, nu, np);
-    let seed = |re: f64, col: usize| Jet::<C>::variable(re, lane[col]);
-    // entry (row, col) of the Jacobian from the compressed tangents
-    let entry = |g: &[f64; C], row: usize, col: usize| {
-        if pat[row][col] {
-            g[lane[col]]
-        } else {
-            0.0
-        }
+    let width = if M::MAX_LANES < usize::MAX && lanes > M::MAX_LANES {
+        M::MAX_LANES
+    } else {
+        lanes
     };
-    let mut td = [Jet::<C>::constant(0.0); MAXN];
-    for (j, &t) in theta.iter().enumerate() {
-        td[j] = seed(t, dp + j);
-    }
-    let mut xd = [Jet::<C>::constant(0.0); MAXN];
-    let mut ud = [Jet::<C>::constant(0.0); MAXN];
-    let mut yd = [Jet::<C>::constant(0.0); MAXN];
-    let mut work = vec![Jet::<C>::constant(0.0); RK4_WORK * nx];
-    let mut poll = Poll::new();
-    for k in 0..n {
-        poll.tick()?;
-        for i in 0..nx {
-            let re = out.x[k * nx + i];
-            xd[i] = cols.state[i].map_or(Jet::<C>::constant(re), |c| seed(re, c));
-        }
-        for j in 0..nu {
-            ud[j] = seed(u[k * nu + j], du + j);
-        }
-        rk4_in(
-            model,
-            &xd[..nx],
-            &ud[..nu],
-            &td[..np],
-            dt,
-            substeps,
-            &mut yd[..nx],
-            None,
-            &mut work,
-        );
-        for i in 0..nx {
-            out.x[(k + 1) * nx + i] = yd[i].re;
-            let g = &yd[i].eps;
-            let row = k * nx + i;
-            for l in 0..nx {
-                out.a[row * nx + l] = match cols.state[l] {
-                    Some(c) => entry(g, i, c),
-                    None => (l == i) as u8 as f64,
-                };
-            }
-            for j in 0..nu {
-                out.b[row * nu + j] = entry(g, i, du + j);
-            }
-            for l in 0..np {
-                out.theta_jac[row * np + l] = entry(g, i, dp + l);
-            }
-        }
-        sensitivity_step(&mut out, k);
-    }
-    crate::integrate::check_trajectory(&out.x, nx)?;
-    Ok(out)
+    rollout_in_sweeps::<M, D>(model, &pat, &lane, lanes, width, x0, u, theta, dt, substeps)
 }
 
-/// The rollout of a model whose Jacobian has more compressed columns (`lanes`)
-/// than it evaluates at once (`width`, see [`Model::MAX_LANES`]): one sweep over
-/// the horizon per group of `width` lanes (column `c` in sweep `lane / width`,
-/// at slot `lane % width`), then the sensitivities.
+/// The rollout in sweeps over the horizon of at most `width` of the `lanes`
+/// compressed columns each (one sweep unless the model limits its dual width,
+/// see [`Model::MAX_LANES`]; column `c` in sweep `lane / width`, at slot
+/// `lane % width`); the last sweep also advances the sensitivities.
 #[allow(clippy::too_many_arguments)]
 fn rollout_in_sweeps<M: Model, const D: usize>(
     model: &M,
@@ -404,7 +309,10 @@ fn rollout_in_sweeps<M: Model, const D: usize>(
     let (nx, nu, np) = (model.nx(), model.nu(), model.np());
     let n = u.len() / nu;
     let mut out = Rollout::from_start(x0, n, nu, np);
-    for pass in 0..lanes.div_ceil(width) {
+    let width = width.max(1);
+    // (at least one sweep: it also propagates the states)
+    let passes = lanes.div_ceil(width).max(1);
+    for pass in 0..passes {
         let mut slot = [None; D];
         for c in 0..seeded_columns(model) {
             if lane[c] / width == pass {
@@ -418,6 +326,7 @@ fn rollout_in_sweeps<M: Model, const D: usize>(
                     pat,
                     &slot,
                     pass == 0,
+                    pass + 1 == passes,
                     u,
                     theta,
                     dt,
@@ -427,6 +336,7 @@ fn rollout_in_sweeps<M: Model, const D: usize>(
                         a: &mut out.a,
                         b: &mut out.b,
                         theta_jac: &mut out.theta_jac,
+                        phi: &mut out.phi,
                     },
                 ))
             };
@@ -436,20 +346,12 @@ fn rollout_in_sweeps<M: Model, const D: usize>(
             5..=8 => with_lanes!(8),
             9..=13 => with_lanes!(13),
             14..=18 => with_lanes!(18),
+            19..=32 if D > 32 => with_lanes!(32),
             _ => with_lanes!(D),
         }?;
     }
-    crate::simd::dispatch!(sensitivities(&mut out, n));
     crate::integrate::check_trajectory(&out.x, nx)?;
     Ok(out)
-}
-
-/// `φ_k` for `k = 1..n` from the rollout's `A` and `Θ`.
-#[inline(always)]
-fn sensitivities(out: &mut Rollout, n: usize) {
-    for k in 0..n {
-        sensitivity_step(out, k);
-    }
 }
 
 /// The arrays a sweep of the rollout writes (separate borrows, so that the
@@ -459,12 +361,15 @@ struct Jacobians<'a> {
     a: &'a mut [f64],
     b: &'a mut [f64],
     theta_jac: &'a mut [f64],
+    phi: &'a mut [f64],
 }
 
 /// One sweep of the rollout: the states from `out.x[0]` and the Jacobian
 /// entries of the columns seeded in this sweep (`slot[c]`: the dual lane of
 /// column `c`, `None` if another sweep computes it); the first sweep also
-/// writes the unit columns of `A` of the cyclic states.
+/// writes the unit columns of `A` of the cyclic states, and the last one
+/// advances `φ` once an interval's `A` and `Θ` are complete (while they are in
+/// cache).
 #[inline(always)]
 #[allow(clippy::too_many_arguments)]
 fn jacobian_sweep<M: Model, const D: usize, const C: usize>(
@@ -472,6 +377,7 @@ fn jacobian_sweep<M: Model, const D: usize, const C: usize>(
     pat: &[[bool; D]; MAXN],
     slot: &[Option<usize>; D],
     first: bool,
+    last: bool,
     u: &[f64],
     theta: &[f64],
     dt: f64,
@@ -549,6 +455,9 @@ fn jacobian_sweep<M: Model, const D: usize, const C: usize>(
                 }
             }
         }
+        if last {
+            sensitivity_step(out.a, out.theta_jac, out.phi, nx, np, k);
+        }
     }
     Ok(())
 }
@@ -556,15 +465,14 @@ fn jacobian_sweep<M: Model, const D: usize, const C: usize>(
 /// `φ_{k+1} = A_k φ_k + Θ_k` (row-wise axpys: independent accumulators, and
 /// the structural zeros of `A_k` skipped).
 #[inline(always)]
-fn sensitivity_step(out: &mut Rollout, k: usize) {
-    let (nx, np) = (out.nx, out.np);
-    let (head, tail) = out.phi.split_at_mut((k + 1) * nx * np);
+fn sensitivity_step(a: &[f64], theta_jac: &[f64], phi: &mut [f64], nx: usize, np: usize, k: usize) {
+    let (head, tail) = phi.split_at_mut((k + 1) * nx * np);
     let phi_k = &head[k * nx * np..];
     for i in 0..nx {
         let row = k * nx + i;
         let acc = &mut tail[i * np..(i + 1) * np];
-        acc.copy_from_slice(&out.theta_jac[row * np..(row + 1) * np]);
-        for (l, &a) in out.a[row * nx..(row + 1) * nx].iter().enumerate() {
+        acc.copy_from_slice(&theta_jac[row * np..(row + 1) * np]);
+        for (l, &a) in a[row * nx..(row + 1) * nx].iter().enumerate() {
             if a != 0.0 {
                 for (s, p) in acc.iter_mut().zip(&phi_k[l * np..(l + 1) * np]) {
                     *s += a * p;
@@ -579,7 +487,7 @@ mod tests {
     use super::*;
     use crate::model::{ForceFrame, RigidBody6Full};
 
-    /// The sweeps of a lane-limited model give the one-sweep rollout bit for bit
+    /// The sweeps of a lane-limited model give one sweep of all lanes bit for bit
     /// (each dual lane's arithmetic does not depend on the other lanes).
     #[test]
     fn sweeps_equal_one_wide_sweep() {
@@ -593,9 +501,10 @@ mod tests {
             let (dt, sub) = (0.5, 2);
             let (pat, lane, lanes) = cached_colouring::<RigidBody6Full, 26>(&model, dt, sub);
             assert!(lanes > RigidBody6Full::MAX_LANES, "{lanes} lanes");
-            let wide =
-                rollout_impl::<RigidBody6Full, 26, 26>(&model, &pat, &lane, &x0, &u, &th, dt, sub)
-                    .unwrap();
+            let wide = rollout_in_sweeps::<RigidBody6Full, 26>(
+                &model, &pat, &lane, lanes, lanes, &x0, &u, &th, dt, sub,
+            )
+            .unwrap();
             let swept = rollout::<RigidBody6Full, 26>(&model, &x0, &u, &th, dt, sub).unwrap();
             assert_eq!(swept.x, wide.x);
             assert_eq!(swept.a, wide.a);
