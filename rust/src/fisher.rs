@@ -565,11 +565,20 @@ fn info_cost_impl<M: Model, const P: usize>(
     // Reverse sweeps, one per parameter j, differentiated forward in θ_j, run
     // in groups of `SWEEP_LANES` on `Lanes` (lane l of group `first` carrying
     // sweep `first + l`): a narrow group keeps its values in vector registers.
+    // A remainder of one or two sweeps runs as a narrow group of two, not as a
+    // group of four with idle lanes (P = 10: 4 + 4 + 2).
     let mut grad = vec![0.0; n * nu];
-    for first in (0..P).step_by(SWEEP_LANES) {
-        reverse_sweeps::<M, P, SWEEP_LANES>(
-            model, &stages, &g, u, theta, dt, substeps, first, &mut grad,
-        );
+    let mut first = 0;
+    while first < P {
+        if P - first <= 2 {
+            reverse_sweeps::<M, P, 2>(model, &stages, &g, u, theta, dt, substeps, first, &mut grad);
+            first += 2;
+        } else {
+            reverse_sweeps::<M, P, SWEEP_LANES>(
+                model, &stages, &g, u, theta, dt, substeps, first, &mut grad,
+            );
+            first += SWEEP_LANES;
+        }
     }
     if let Some(i) = grad.iter().position(|g| !g.is_finite()) {
         return Err(FimError::numerical(
