@@ -2,13 +2,12 @@
 //! (RigidBody6, N = 40, dt = 1 s), and the rollout and information cost of the
 //! free flyer with full inertial parameters (`RigidBody6Full`, 10 parameters).
 
+use common::{spec, start};
 use criterion::{criterion_group, criterion_main, Criterion};
-use fimrs::{
-    Accumulate, Criterion as Crit, ForceFrame, InfoSpec, Model, RigidBody6, RigidBody6Full,
-};
+use fimrs::{ForceFrame, InfoSpec, Model, RigidBody6, RigidBody6Full};
 use std::hint::black_box;
 
-const N: usize = 40;
+mod common;
 
 fn setup() -> (RigidBody6, Vec<f64>, Vec<f64>, Vec<f64>, InfoSpec) {
     let model = RigidBody6::new(ForceFrame::Inertial);
@@ -24,55 +23,6 @@ fn setup_full() -> (RigidBody6Full, Vec<f64>, Vec<f64>, Vec<f64>, InfoSpec) {
     let theta = vec![9.7, 0.05, -0.03, 0.02, 7.0, 7.0, 10.0, 0.2, -0.1, 0.15];
     let model = RigidBody6Full::new(ForceFrame::Inertial);
     (model, x0, u, theta, spec(10))
-}
-
-fn start() -> (Vec<f64>, Vec<f64>) {
-    let (s, c) = (0.5f64.sin(), 0.5f64.cos());
-    let x0 = vec![
-        1.0,
-        -0.5,
-        0.5,
-        s / 2f64.sqrt(),
-        s / 2f64.sqrt(),
-        0.0,
-        c,
-        0.0,
-        0.0,
-        0.0,
-        0.0,
-        0.0,
-        0.0,
-    ];
-    let u: Vec<f64> = (0..N * 6)
-        .map(|i| 0.1 * ((i as f64) * 0.37).sin())
-        .collect();
-    (x0, u)
-}
-
-/// The A-criterion over the horizon, `Σ = 1e-4 I`, unit prior information, ten
-/// measurements per interval, for `np` parameters.
-fn spec(np: usize) -> InfoSpec {
-    let mut sigma = vec![0.0; 36];
-    for i in 0..6 {
-        sigma[i * 7] = 1e-4;
-    }
-    let mut prior = vec![0.0; np * np];
-    for i in 0..np {
-        prior[i * (np + 1)] = 1.0;
-    }
-    InfoSpec::new(
-        RigidBody6::default().measured(),
-        np,
-        N,
-        &sigma,
-        Some(&prior),
-        &[10.0],
-        Crit::A,
-        Accumulate::Sum,
-        None,
-        None,
-    )
-    .unwrap()
 }
 
 fn kernels(c: &mut Criterion) {

@@ -5,12 +5,15 @@
 //! Fixtures from
 //! `benches/make_tape_fixtures.py`.
 
+use common::{spec, start};
 use criterion::{criterion_group, criterion_main, Criterion};
 use fimrs::jet::Jet;
 use fimrs::model::tape::Tape;
 use fimrs::model::tape_model::Description;
-use fimrs::{Accumulate, Criterion as Crit, ForceFrame, InfoSpec, Model, RigidBody6, TapeModel};
+use fimrs::{ForceFrame, Model, RigidBody6, TapeModel};
 use std::hint::black_box;
+
+mod common;
 
 fn load(name: &str) -> Tape {
     let path = format!(
@@ -91,31 +94,9 @@ fn description(model: &RigidBody6) -> Description {
 fn info_cost(c: &mut Criterion) {
     let model = RigidBody6::new(ForceFrame::Inertial);
     let tape = TapeModel::new(load("rigid_body6_inertial"), description(&model)).unwrap();
-    let (s, co) = (0.5f64.sin(), 0.5f64.cos());
-    let r = s / 2f64.sqrt();
-    let x0 = [1.0, -0.5, 0.5, r, r, 0.0, co, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0];
-    let u: Vec<f64> = (0..40 * 6)
-        .map(|i| 0.1 * ((i as f64) * 0.37).sin())
-        .collect();
+    let (x0, u) = start();
     let theta = [9.7, 7.0, 7.0, 10.0];
-    let mut sigma = [0.0; 36];
-    (0..6).for_each(|i| sigma[i * 7] = 1e-4);
-    let prior = [
-        1.0, 0., 0., 0., 0., 1., 0., 0., 0., 0., 1., 0., 0., 0., 0., 1.,
-    ];
-    let spec = InfoSpec::new(
-        model.measured(),
-        4,
-        40,
-        &sigma,
-        Some(&prior),
-        &[10.0],
-        Crit::A,
-        Accumulate::Sum,
-        None,
-        None,
-    )
-    .unwrap();
+    let spec = spec(4);
     let mut g = c.benchmark_group("info_cost_rigid_body6_N40");
     g.bench_function("built_in", |b| {
         b.iter(|| model.info_cost(black_box(&x0), &u, &theta, 1.0, 1, &spec, true))
