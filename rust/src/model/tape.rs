@@ -91,12 +91,59 @@ pub struct RawInstr {
 }
 
 /// The tape of `y = f(a₀, a₁, a₂)` with dense vector arguments and output.
+///
+/// The instructions are ordered inputs first, then constants, then the
+/// operations (a topological order like casadi's, whose values it keeps bit
+/// for bit): the interpreter copies the inputs and constants in two plain
+/// loops and dispatches only on the operations, each by one jump ([`Op`]).
 #[derive(Clone, Debug, PartialEq)]
 pub struct Tape {
     sizes: [usize; 3],
     instr: Vec<Instr>,
     /// Slot of each output entry (`None`: structurally zero).
     outputs: Vec<Option<usize>>,
+    /// `(argument, entry)` of the input slots `0..inputs.len()`.
+    inputs: Vec<(usize, usize)>,
+    /// Values of the constant slots that follow the inputs.
+    consts: Vec<f64>,
+    /// The operations, slot `lead + j` for operation `j` (`lead` the number of
+    /// inputs and constants).
+    ops: Vec<Op>,
+}
+
+/// An operation of the interpreter: the frequent arithmetic of casadi's
+/// listings as variants of their own, so that each instruction costs one
+/// dispatch, and the others through [`Unary`] and [`Binary`]. Operands are
+/// slots.
+#[derive(Clone, Copy, Debug, PartialEq)]
+enum Op {
+    Add(u32, u32),
+    Sub(u32, u32),
+    Mul(u32, u32),
+    Div(u32, u32),
+    Neg(u32),
+    Sq(u32),
+    Twice(u32),
+    Unary(Unary, u32),
+    Binary(Binary, u32, u32),
+}
+
+impl Op {
+    fn of(ins: Instr) -> Self {
+        let s = |a: usize| a as u32;
+        match ins {
+            Instr::Unary(Unary::Neg, a) => Op::Neg(s(a)),
+            Instr::Unary(Unary::Sq, a) => Op::Sq(s(a)),
+            Instr::Unary(Unary::Twice, a) => Op::Twice(s(a)),
+            Instr::Unary(op, a) => Op::Unary(op, s(a)),
+            Instr::Binary(Binary::Add, a, b) => Op::Add(s(a), s(b)),
+            Instr::Binary(Binary::Sub, a, b) => Op::Sub(s(a), s(b)),
+            Instr::Binary(Binary::Mul, a, b) => Op::Mul(s(a), s(b)),
+            Instr::Binary(Binary::Div, a, b) => Op::Div(s(a), s(b)),
+            Instr::Binary(op, a, b) => Op::Binary(op, s(a), s(b)),
+            Instr::Const(_) | Instr::Input { .. } => unreachable!("not an operation"),
+        }
+    }
 }
 
 fn unary(op: &str) -> Option<Unary> {
@@ -315,11 +362,58 @@ impl Tape {
             set(&mut slot_of_work, w, instr.len());
             instr.push(new);
         }
-        Ok(Self {
+        Ok(Self::new(sizes, instr, outputs))
+    }
+
+    /// The tape of the single-assignment program `instr` (operands are earlier
+    /// instructions) with outputs at the slots `outputs`, reordered inputs
+    /// first, constants next, operations last.
+    fn new(sizes: [usize; 3], instr: Vec<Instr>, outputs: Vec<Option<usize>>) -> Self {
+        let lead = |i: &Instr| matches!(i, Instr::Input { .. } | Instr::Const(_));
+        let order: Vec<usize> = (0..instr.len())
+            .filter(|&i| matches!(instr[i], Instr::Input { .. }))
+            .chain((0..instr.len()).filter(|&i| matches!(instr[i], Instr::Const(_))))
+            .chain((0..instr.len()).filter(|&i| !lead(&instr[i])))
+            .collect();
+        let mut slot = vec![0; instr.len()];
+        for (new, &old) in order.iter().enumerate() {
+            slot[old] = new;
+        }
+        let renamed: Vec<Instr> = order
+            .iter()
+            .map(|&i| match instr[i] {
+                Instr::Unary(op, a) => Instr::Unary(op, slot[a]),
+                Instr::Binary(op, a, b) => Instr::Binary(op, slot[a], slot[b]),
+                other => other,
+            })
+            .collect();
+        let inputs = renamed
+            .iter()
+            .filter_map(|i| match *i {
+                Instr::Input { arg, nz } => Some((arg, nz)),
+                _ => None,
+            })
+            .collect();
+        let consts = renamed
+            .iter()
+            .filter_map(|i| match *i {
+                Instr::Const(c) => Some(c),
+                _ => None,
+            })
+            .collect();
+        let ops = renamed
+            .iter()
+            .filter(|i| !lead(i))
+            .map(|&i| Op::of(i))
+            .collect();
+        Self {
             sizes,
-            instr,
-            outputs,
-        })
+            outputs: outputs.into_iter().map(|o| o.map(|s| slot[s])).collect(),
+            instr: renamed,
+            inputs,
+            consts,
+            ops,
+        }
     }
 
     /// Read a tape saved as JSON: `{"sizes": [nx, nu, nθ], "n_out": n,
@@ -419,13 +513,31 @@ impl Tape {
     #[inline(always)]
     pub fn forward<T: Scalar>(&self, args: [&[T]; 3], work: &mut Vec<T>) {
         work.resize(self.instr.len(), T::zero());
-        for (i, ins) in self.instr.iter().enumerate() {
-            work[i] = match *ins {
-                Instr::Const(c) => T::from(c),
-                Instr::Input { arg, nz } => args[arg][nz],
-                Instr::Unary(op, a) => apply_unary(op, work[a]),
-                Instr::Binary(op, a, b) => apply_binary(op, work[a], work[b]),
+        let ni = self.inputs.len();
+        for (v, &(arg, nz)) in work.iter_mut().zip(&self.inputs) {
+            *v = args[arg][nz];
+        }
+        for (v, &c) in work[ni..].iter_mut().zip(&self.consts) {
+            *v = T::from(c);
+        }
+        let base = ni + self.consts.len();
+        for (j, op) in self.ops.iter().enumerate() {
+            let w = |a: u32| work[a as usize];
+            let v = match *op {
+                Op::Add(a, b) => w(a) + w(b),
+                Op::Sub(a, b) => w(a) - w(b),
+                Op::Mul(a, b) => w(a) * w(b),
+                Op::Div(a, b) => w(a) / w(b),
+                Op::Neg(a) => -w(a),
+                Op::Sq(a) => {
+                    let v = w(a);
+                    v * v
+                }
+                Op::Twice(a) => w(a) * 2.0,
+                Op::Unary(op, a) => apply_unary(op, w(a)),
+                Op::Binary(op, a, b) => apply_binary(op, w(a), w(b)),
             };
+            work[base + j] = v;
         }
     }
 
@@ -456,40 +568,50 @@ impl Tape {
                 adj[s] += *l;
             }
         }
-        let [gx, gu, gt] = grads;
-        let g: [&mut [T]; 3] = [gx, gu, gt];
-        for i in (0..self.instr.len()).rev() {
+        let base = self.inputs.len() + self.consts.len();
+        for (j, op) in self.ops.iter().enumerate().rev() {
+            let i = base + j;
             let bar = adj[i];
-            match self.instr[i] {
-                Instr::Const(_) => {}
-                Instr::Input { arg, nz } => g[arg][nz] += bar,
-                // the linear operations without their unit partials (the same values:
-                // `bar · 1` is `bar`), which dominate casadi's listings
-                Instr::Unary(Unary::Neg, a) => adj[a] -= bar,
-                Instr::Unary(Unary::Twice, a) => adj[a] += bar * 2.0,
-                Instr::Unary(op, a) => {
-                    let d = unary_partial(op, work[a], work[i]);
-                    adj[a] += bar * d;
+            let w = |a: u32| work[a as usize];
+            // the linear operations without their unit partials (the same values:
+            // `bar · 1` is `bar`), which dominate casadi's listings
+            match *op {
+                Op::Add(a, b) => {
+                    adj[a as usize] += bar;
+                    adj[b as usize] += bar;
                 }
-                Instr::Binary(Binary::Add, a, b) => {
-                    adj[a] += bar;
-                    adj[b] += bar;
+                Op::Sub(a, b) => {
+                    adj[a as usize] += bar;
+                    adj[b as usize] -= bar;
                 }
-                Instr::Binary(Binary::Sub, a, b) => {
-                    adj[a] += bar;
-                    adj[b] -= bar;
+                Op::Mul(a, b) => {
+                    let (wa, wb) = (w(a), w(b));
+                    adj[a as usize] += bar * wb;
+                    adj[b as usize] += bar * wa;
                 }
-                Instr::Binary(Binary::Mul, a, b) => {
-                    let (wa, wb) = (work[a], work[b]);
-                    adj[a] += bar * wb;
-                    adj[b] += bar * wa;
+                Op::Div(a, b) => {
+                    let r = w(b).recip();
+                    adj[a as usize] += bar * r;
+                    adj[b as usize] += bar * -(work[i] * r);
                 }
-                Instr::Binary(op, a, b) => {
-                    let (da, db) = binary_partials(op, work[a], work[b], work[i]);
-                    adj[a] += bar * da;
-                    adj[b] += bar * db;
+                Op::Neg(a) => adj[a as usize] -= bar,
+                Op::Sq(a) => adj[a as usize] += bar * (w(a) * 2.0),
+                Op::Twice(a) => adj[a as usize] += bar * 2.0,
+                Op::Unary(op, a) => {
+                    let d = unary_partial(op, w(a), work[i]);
+                    adj[a as usize] += bar * d;
+                }
+                Op::Binary(op, a, b) => {
+                    let (da, db) = binary_partials(op, w(a), w(b), work[i]);
+                    adj[a as usize] += bar * da;
+                    adj[b as usize] += bar * db;
                 }
             }
+        }
+        let [gx, gu, gt] = grads;
+        let g: [&mut [T]; 3] = [gx, gu, gt];
+        for (&(arg, nz), &bar) in self.inputs.iter().zip(adj.iter()) {
+            g[arg][nz] += bar;
         }
     }
 }
@@ -716,6 +838,32 @@ mod tests {
             let want = lambda[0] * yd[0].eps[j] + lambda[1] * yd[1].eps[j];
             assert!((gj - want).abs() < 1e-14, "{j}: {gj} vs {want}");
         }
+    }
+
+    #[test]
+    fn the_interpreter_runs_inputs_then_constants_then_operations_on_earlier_slots() {
+        let t = example();
+        let (ni, nc) = (t.inputs.len(), t.consts.len());
+        assert_eq!((ni, nc, t.ops.len()), (5, 1, 9));
+        assert_eq!(t.inputs, vec![(0, 0), (2, 0), (0, 1), (1, 0), (2, 1)]);
+        assert!(t.instr[..ni]
+            .iter()
+            .all(|i| matches!(i, Instr::Input { .. })));
+        assert_eq!(t.instr[ni], Instr::Const(3.5));
+        for (j, op) in t.ops.iter().enumerate() {
+            let slot = (ni + nc + j) as u32;
+            let operands = match *op {
+                Op::Add(a, b) | Op::Sub(a, b) | Op::Mul(a, b) | Op::Div(a, b) => vec![a, b],
+                Op::Binary(_, a, b) => vec![a, b],
+                Op::Neg(a) | Op::Sq(a) | Op::Twice(a) | Op::Unary(_, a) => vec![a],
+            };
+            assert!(operands.iter().all(|&a| a < slot), "{op:?} at {slot}");
+            assert_eq!(Op::of(t.instr[slot as usize]), *op);
+        }
+        assert_eq!(
+            t.used_inputs(),
+            [vec![true, true], vec![true], vec![true, true]]
+        );
     }
 
     #[test]
