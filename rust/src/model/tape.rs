@@ -4,8 +4,9 @@
 //!
 //! casadi lists an `SX` function's algorithm as instructions on a work vector
 //! whose slots it reuses. The tape renames them to single assignment, so that
-//! slot `i` holds the value of instruction `i` and the reverse sweep can read
-//! every operand it needs. An operation the tape does not implement is an error
+//! slot `i` holds the value of instruction `i` (a product fused into the one
+//! sum that uses it excepted) and the reverse sweep can read every operand it
+//! needs. An operation the tape does not implement is an error
 //! at construction, naming it; it never evaluates to a wrong result.
 
 use super::Scalar;
@@ -106,9 +107,11 @@ pub struct Tape {
     inputs: Vec<(usize, usize)>,
     /// Values of the constant slots that follow the inputs.
     consts: Vec<f64>,
-    /// The operations, slot `lead + j` for operation `j` (`lead` the number of
-    /// inputs and constants).
+    /// The operations, each with the slot it writes (`dst`): the instructions
+    /// after the inputs and constants, a product used once by a sum or a
+    /// difference fused into it ([`Op::MulAdd`], ...), so its slot is not written.
     ops: Vec<Op>,
+    dst: Vec<u32>,
 }
 
 /// An operation of the interpreter: the frequent arithmetic of casadi's
@@ -117,6 +120,13 @@ pub struct Tape {
 /// slots.
 #[derive(Clone, Copy, Debug, PartialEq)]
 enum Op {
+    /// `a · b + c`, from a sum with a product used nowhere else (the same value
+    /// as the two instructions: no fused rounding).
+    MulAdd(u32, u32, u32),
+    /// `a · b − c`.
+    MulSub(u32, u32, u32),
+    /// `c − a · b`.
+    SubMul(u32, u32, u32),
     Add(u32, u32),
     Sub(u32, u32),
     Mul(u32, u32),
@@ -401,18 +411,17 @@ impl Tape {
                 _ => None,
             })
             .collect();
-        let ops = renamed
-            .iter()
-            .filter(|i| !lead(i))
-            .map(|&i| Op::of(i))
-            .collect();
+        let outputs: Vec<Option<usize>> = outputs.into_iter().map(|o| o.map(|s| slot[s])).collect();
+        let nlead = renamed.iter().take_while(|i| lead(i)).count();
+        let (ops, dst) = fuse(&renamed, &outputs, nlead);
         Self {
             sizes,
-            outputs: outputs.into_iter().map(|o| o.map(|s| slot[s])).collect(),
+            outputs,
             instr: renamed,
             inputs,
             consts,
             ops,
+            dst,
         }
     }
 
@@ -520,10 +529,12 @@ impl Tape {
         for (v, &c) in work[ni..].iter_mut().zip(&self.consts) {
             *v = T::from(c);
         }
-        let base = ni + self.consts.len();
-        for (j, op) in self.ops.iter().enumerate() {
+        for (op, &d) in self.ops.iter().zip(&self.dst) {
             let w = |a: u32| work[a as usize];
             let v = match *op {
+                Op::MulAdd(a, b, c) => w(a) * w(b) + w(c),
+                Op::MulSub(a, b, c) => w(a) * w(b) - w(c),
+                Op::SubMul(a, b, c) => w(c) - w(a) * w(b),
                 Op::Add(a, b) => w(a) + w(b),
                 Op::Sub(a, b) => w(a) - w(b),
                 Op::Mul(a, b) => w(a) * w(b),
@@ -537,7 +548,7 @@ impl Tape {
                 Op::Unary(op, a) => apply_unary(op, w(a)),
                 Op::Binary(op, a, b) => apply_binary(op, w(a), w(b)),
             };
-            work[base + j] = v;
+            work[d as usize] = v;
         }
     }
 
@@ -568,14 +579,29 @@ impl Tape {
                 adj[s] += *l;
             }
         }
-        let base = self.inputs.len() + self.consts.len();
-        for (j, op) in self.ops.iter().enumerate().rev() {
-            let i = base + j;
+        for (op, &d) in self.ops.iter().zip(&self.dst).rev() {
+            let i = d as usize;
             let bar = adj[i];
             let w = |a: u32| work[a as usize];
             // the linear operations without their unit partials (the same values:
             // `bar · 1` is `bar`), which dominate casadi's listings
             match *op {
+                Op::MulAdd(a, b, c) | Op::MulSub(a, b, c) => {
+                    let (wa, wb) = (w(a), w(b));
+                    adj[a as usize] += bar * wb;
+                    adj[b as usize] += bar * wa;
+                    if matches!(op, Op::MulAdd(..)) {
+                        adj[c as usize] += bar;
+                    } else {
+                        adj[c as usize] -= bar;
+                    }
+                }
+                Op::SubMul(a, b, c) => {
+                    let (wa, wb) = (w(a), w(b));
+                    adj[c as usize] += bar;
+                    adj[a as usize] -= bar * wb;
+                    adj[b as usize] -= bar * wa;
+                }
                 Op::Add(a, b) => {
                     adj[a as usize] += bar;
                     adj[b as usize] += bar;
@@ -614,6 +640,54 @@ impl Tape {
             g[arg][nz] += bar;
         }
     }
+}
+
+/// The interpreter's operations of the re-ordered program `instr` (its first
+/// `lead` instructions the inputs and constants) and the slot each writes: a
+/// sum or difference one of whose operands is a product used nowhere else
+/// (not by another instruction, not as an output) absorbs that product.
+fn fuse(instr: &[Instr], outputs: &[Option<usize>], lead: usize) -> (Vec<Op>, Vec<u32>) {
+    let mut uses = vec![0usize; instr.len()];
+    for i in instr {
+        match *i {
+            Instr::Unary(_, a) => uses[a] += 1,
+            Instr::Binary(_, a, b) => {
+                uses[a] += 1;
+                uses[b] += 1;
+            }
+            _ => {}
+        }
+    }
+    outputs.iter().flatten().for_each(|&s| uses[s] += 1);
+    let product = |s: usize| match instr[s] {
+        Instr::Binary(Binary::Mul, a, b) if uses[s] == 1 => Some((a as u32, b as u32)),
+        _ => None,
+    };
+    let mut absorbed = vec![false; instr.len()];
+    let mut fused: Vec<Option<Op>> = vec![None; instr.len()];
+    for (i, ins) in instr.iter().enumerate().skip(lead) {
+        let op = match *ins {
+            Instr::Binary(Binary::Add, x, y) => match (product(y), product(x)) {
+                (Some((a, b)), _) => Some((y, Op::MulAdd(a, b, x as u32))),
+                (None, Some((a, b))) => Some((x, Op::MulAdd(a, b, y as u32))),
+                _ => None,
+            },
+            Instr::Binary(Binary::Sub, x, y) => match (product(x), product(y)) {
+                (Some((a, b)), _) => Some((x, Op::MulSub(a, b, y as u32))),
+                (None, Some((a, b))) => Some((y, Op::SubMul(a, b, x as u32))),
+                _ => None,
+            },
+            _ => None,
+        };
+        if let Some((p, op)) = op {
+            absorbed[p] = true;
+            fused[i] = Some(op);
+        }
+    }
+    (lead..instr.len())
+        .filter(|&i| !absorbed[i])
+        .map(|i| (fused[i].unwrap_or_else(|| Op::of(instr[i])), i as u32))
+        .unzip()
 }
 
 fn set(map: &mut Vec<Option<usize>>, w: usize, slot: usize) {
@@ -844,21 +918,26 @@ mod tests {
     fn the_interpreter_runs_inputs_then_constants_then_operations_on_earlier_slots() {
         let t = example();
         let (ni, nc) = (t.inputs.len(), t.consts.len());
-        assert_eq!((ni, nc, t.ops.len()), (5, 1, 9));
+        // sin(x0)·p0 + 3.5 and x0·x0² + atan2(..) fuse: 9 instructions, 7 operations
+        assert_eq!((ni, nc, t.ops.len(), t.instr.len()), (5, 1, 7, 15));
         assert_eq!(t.inputs, vec![(0, 0), (2, 0), (0, 1), (1, 0), (2, 1)]);
         assert!(t.instr[..ni]
             .iter()
             .all(|i| matches!(i, Instr::Input { .. })));
         assert_eq!(t.instr[ni], Instr::Const(3.5));
-        for (j, op) in t.ops.iter().enumerate() {
-            let slot = (ni + nc + j) as u32;
+        let fused = t.ops.iter().filter(|o| matches!(o, Op::MulAdd(..))).count();
+        assert_eq!(fused, 2);
+        for (op, &slot) in t.ops.iter().zip(&t.dst) {
             let operands = match *op {
+                Op::MulAdd(a, b, c) | Op::MulSub(a, b, c) | Op::SubMul(a, b, c) => vec![a, b, c],
                 Op::Add(a, b) | Op::Sub(a, b) | Op::Mul(a, b) | Op::Div(a, b) => vec![a, b],
                 Op::Binary(_, a, b) => vec![a, b],
                 Op::Neg(a) | Op::Sq(a) | Op::Twice(a) | Op::Unary(_, a) => vec![a],
             };
             assert!(operands.iter().all(|&a| a < slot), "{op:?} at {slot}");
-            assert_eq!(Op::of(t.instr[slot as usize]), *op);
+            if !matches!(op, Op::MulAdd(..)) {
+                assert_eq!(Op::of(t.instr[slot as usize]), *op);
+            }
         }
         assert_eq!(
             t.used_inputs(),
