@@ -397,14 +397,14 @@ impl Tape {
                 other => other,
             })
             .collect();
-        let inputs = renamed
+        let inputs: Vec<(usize, usize)> = renamed
             .iter()
             .filter_map(|i| match *i {
                 Instr::Input { arg, nz } => Some((arg, nz)),
                 _ => None,
             })
             .collect();
-        let consts = renamed
+        let consts: Vec<f64> = renamed
             .iter()
             .filter_map(|i| match *i {
                 Instr::Const(c) => Some(c),
@@ -412,8 +412,7 @@ impl Tape {
             })
             .collect();
         let outputs: Vec<Option<usize>> = outputs.into_iter().map(|o| o.map(|s| slot[s])).collect();
-        let nlead = renamed.iter().take_while(|i| lead(i)).count();
-        let (ops, dst) = fuse(&renamed, &outputs, nlead);
+        let (ops, dst) = fuse(&renamed, &outputs, inputs.len() + consts.len());
         Self {
             sizes,
             outputs,
@@ -586,15 +585,17 @@ impl Tape {
             // the linear operations without their unit partials (the same values:
             // `bar · 1` is `bar`), which dominate casadi's listings
             match *op {
-                Op::MulAdd(a, b, c) | Op::MulSub(a, b, c) => {
+                Op::MulAdd(a, b, c) => {
                     let (wa, wb) = (w(a), w(b));
                     adj[a as usize] += bar * wb;
                     adj[b as usize] += bar * wa;
-                    if matches!(op, Op::MulAdd(..)) {
-                        adj[c as usize] += bar;
-                    } else {
-                        adj[c as usize] -= bar;
-                    }
+                    adj[c as usize] += bar;
+                }
+                Op::MulSub(a, b, c) => {
+                    let (wa, wb) = (w(a), w(b));
+                    adj[a as usize] += bar * wb;
+                    adj[b as usize] += bar * wa;
+                    adj[c as usize] -= bar;
                 }
                 Op::SubMul(a, b, c) => {
                     let (wa, wb) = (w(a), w(b));
