@@ -492,7 +492,7 @@ fn info_cost_impl<M: Model, const P: usize>(
     }
     let mut ud = [zero; MAXN];
     let cap = if with_gradient {
-        4 * substeps * n * nx
+        4 * substeps * n * (nx + model.record_len())
     } else {
         0
     };
@@ -622,7 +622,8 @@ fn reverse_sweeps<M: Model, const P: usize, const G: usize>(
     let (nx, nu) = (model.nx(), model.nu());
     let n = grad.len() / nu;
     let lanes = G.min(P - first);
-    let per = 4 * substeps;
+    // each interval's 4 M stage states with the model's records of f there
+    let per = 4 * substeps * (nx + model.record_len());
     let zero = Lanes::<G>::splat(0.0);
     let mut tl = [zero; MAXN];
     for l in 0..P {
@@ -631,8 +632,8 @@ fn reverse_sweeps<M: Model, const P: usize, const G: usize>(
     for l in 0..lanes {
         tl[first + l].eps[l] = 1.0;
     }
-    let mut st = vec![zero; per * nx];
-    let mut work = vec![zero; RK4_VJP_WORK * nx];
+    let mut st = vec![zero; per];
+    let mut work = vec![zero; RK4_VJP_WORK * nx + model.record_len()];
     let mut lam = [zero; MAXN];
     let mut ul = [zero; MAXN];
     let (mut gu, mut gt) = ([zero; MAXN], [zero; MAXN]); // gt: ∂/∂θ, unused
@@ -643,7 +644,7 @@ fn reverse_sweeps<M: Model, const P: usize, const G: usize>(
                 lam[i].re[l] += g[at + l];
             }
         }
-        for (dst, src) in st.iter_mut().zip(&stages[k * per * nx..(k + 1) * per * nx]) {
+        for (dst, src) in st.iter_mut().zip(&stages[k * per..(k + 1) * per]) {
             dst.re = [src.re; G];
             dst.eps[..lanes].copy_from_slice(&src.eps[first..first + lanes]);
         }

@@ -8,12 +8,14 @@ use crate::interrupt::Poll;
 use crate::model::{Model, Scalar, MAXN};
 
 /// Stage inputs of one interval, `4 M` states of `nx` entries each, one after
-/// the other (recorded for the reverse sweep).
+/// the other (recorded for the reverse sweep), each followed by the model's
+/// record of `f` at that stage ([`Model::record_len`] values, none for the
+/// built-in models).
 pub type Stages<T> = Vec<T>;
 
 /// One RK4 interval of length `dt` with `substeps` substeps: writes `x⁺` into
 /// `out`; if `stages` is given, the four stage states of each substep are
-/// appended to it.
+/// appended to it, each with the model's record of `f` there.
 #[allow(clippy::too_many_arguments)]
 #[inline(always)]
 pub fn rk4<M: Model, T: Scalar>(
@@ -84,10 +86,15 @@ fn rk4_steps<M: Model, T: Scalar>(
                     stage[i] = xs[i] + k[s - 1][i] * coef[s - 1];
                 }
             }
-            if let Some(st) = stages.as_deref_mut() {
-                st.extend_from_slice(&stage[..n]);
+            match stages.as_deref_mut() {
+                Some(st) => {
+                    st.extend_from_slice(&stage[..n]);
+                    let at = st.len();
+                    st.resize(at + model.record_len(), T::zero());
+                    model.f_record(stage, u, theta, k[s], &mut st[at..]);
+                }
+                None => model.f(stage, u, theta, k[s]),
             }
-            model.f(stage, u, theta, k[s]);
         }
         for i in 0..n {
             xs[i] += (k[0][i] + (k[1][i] + k[2][i]) * 2.0 + k[3][i]) * (h / 6.0);
@@ -160,7 +167,7 @@ pub fn rk4_vjp<M: Model, T: Scalar>(
     gu: &mut [T],
     gtheta: &mut [T],
 ) {
-    let mut work = [T::zero(); RK4_VJP_WORK * MAXN];
+    let mut work = vec![T::zero(); RK4_VJP_WORK * MAXN + model.record_len()];
     rk4_vjp_in(
         model, stages, u, theta, dt, substeps, lambda, gu, gtheta, &mut work,
     );
@@ -169,7 +176,8 @@ pub fn rk4_vjp<M: Model, T: Scalar>(
 /// Scratch values per state of [`rk4_vjp_in`].
 pub const RK4_VJP_WORK: usize = 3;
 
-/// [`rk4_vjp`] with caller-owned scratch of at least `RK4_VJP_WORK · nx` values.
+/// [`rk4_vjp`] with caller-owned scratch of at least `RK4_VJP_WORK · nx +`
+/// [`Model::record_len`] values, the last `record_len` of them zero (and left so).
 #[allow(clippy::too_many_arguments)]
 #[inline(always)]
 pub fn rk4_vjp_in<M: Model, T: Scalar>(
@@ -191,9 +199,12 @@ pub fn rk4_vjp_in<M: Model, T: Scalar>(
     // The adjoint of stage s's derivative is `λ⁺ w_s + back_{s+1} x̄_{s+1}`, with
     // `λ⁺` the substep's outgoing adjoint and `x̄_{s+1}` the state adjoint that
     // stage s + 1 returned.
+    let r = model.record_len();
+    let stride = n + r;
     let (lam_out, rest) = work.split_at_mut(n);
-    let (kb, gx) = rest.split_at_mut(n);
-    let gx = &mut gx[..n];
+    let (kb, rest) = rest.split_at_mut(n);
+    let (gx, adj) = rest.split_at_mut(n);
+    let adj = &mut adj[..r];
     for sub in (0..substeps).rev() {
         lam_out.copy_from_slice(&lambda[..n]);
         for s in (0..4).rev() {
@@ -204,8 +215,17 @@ pub fn rk4_vjp_in<M: Model, T: Scalar>(
                 }
             }
             gx.iter_mut().for_each(|g| *g = T::zero());
-            let st = &stages[(4 * sub + s) * n..(4 * sub + s + 1) * n];
-            model.vjp(st, u, theta, kb, gx, gu, gtheta);
+            let at = (4 * sub + s) * stride;
+            let (st, rec) = stages[at..at + stride].split_at(n);
+            model.vjp_record(
+                rec,
+                st,
+                u,
+                theta,
+                kb,
+                [&mut *gx, &mut *gu, &mut *gtheta],
+                adj,
+            );
             for i in 0..n {
                 lambda[i] += gx[i];
             }

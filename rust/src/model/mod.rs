@@ -223,6 +223,51 @@ pub trait Model: Clone + Send + Sync + 'static {
         gtheta: &mut [T],
     );
 
+    /// How many values [`Self::f_record`] keeps of one evaluation of `f` for a
+    /// vector-Jacobian product at the same point ([`Self::vjp_record`]); zero
+    /// (the default) when the model keeps none and its `vjp` recomputes what it
+    /// needs. A tape keeps the value of every instruction, so that the reverse
+    /// sweeps of the information gradient do not interpret the tape forward
+    /// again at every stage.
+    fn record_len(&self) -> usize {
+        0
+    }
+
+    /// `f`, keeping its intermediate values in `record` ([`Self::record_len`]
+    /// values).
+    #[inline(always)]
+    fn f_record<T: Scalar>(
+        &self,
+        x: &[T],
+        u: &[T],
+        theta: &[T],
+        xdot: &mut [T],
+        _record: &mut [T],
+    ) {
+        self.f(x, u, theta, xdot);
+    }
+
+    /// [`Self::vjp`] at the point whose [`Self::f_record`] kept `record` (on
+    /// the same scalars, or on any whose values and derivatives the caller
+    /// carried over); `adj` is scratch of [`Self::record_len`] values, all zero
+    /// on entry and left so.
+    #[allow(clippy::too_many_arguments)]
+    #[inline(always)]
+    fn vjp_record<T: Scalar>(
+        &self,
+        record: &[T],
+        x: &[T],
+        u: &[T],
+        theta: &[T],
+        lambda: &[T],
+        grads: [&mut [T]; 3],
+        _adj: &mut [T],
+    ) {
+        let _ = record;
+        let [gx, gu, gtheta] = grads;
+        self.vjp(x, u, theta, lambda, gx, gu, gtheta);
+    }
+
     /// Rollout with exact discrete derivatives (see [`crate::sensitivity`]).
     fn rollout(
         &self,

@@ -517,10 +517,18 @@ impl Tape {
         })
     }
 
-    /// Forward sweep: every slot's value into `work` (cleared first).
+    /// Forward sweep: every slot's value into `work` (resized to [`Self::len`]).
     #[inline(always)]
     pub fn forward<T: Scalar>(&self, args: [&[T]; 3], work: &mut Vec<T>) {
         work.resize(self.instr.len(), T::zero());
+        self.forward_into(args, work);
+    }
+
+    /// Forward sweep into `work` (at least [`Self::len`] values): slot `i`
+    /// receives the value of instruction `i` (the slot of a product fused into
+    /// a sum is left as it was).
+    #[inline(always)]
+    pub fn forward_into<T: Scalar>(&self, args: [&[T]; 3], work: &mut [T]) {
         let ni = self.inputs.len();
         for (v, &(arg, nz)) in work.iter_mut().zip(&self.inputs) {
             *v = args[arg][nz];
@@ -555,6 +563,12 @@ impl Tape {
     #[inline(always)]
     pub fn eval<T: Scalar>(&self, args: [&[T]; 3], out: &mut [T], work: &mut Vec<T>) {
         self.forward(args, work);
+        self.outputs_of(work, out);
+    }
+
+    /// The outputs `y` of a forward sweep's values `work`, into `out`.
+    #[inline(always)]
+    pub fn outputs_of<T: Scalar>(&self, work: &[T], out: &mut [T]) {
         for (o, s) in out.iter_mut().zip(&self.outputs) {
             *o = s.map_or(T::zero(), |s| work[s]);
         }
@@ -573,6 +587,21 @@ impl Tape {
         self.forward(args, work);
         adj.clear();
         adj.resize(self.instr.len(), T::zero());
+        self.reverse(work, lambda, grads, adj);
+    }
+
+    /// Reverse sweep at the point whose forward sweep left the values `work`:
+    /// adds `λᵀ ∂f/∂aᵢ` to `grads[i]`. `adj` (at least [`Self::len`] values)
+    /// must be all zeros, and is left so: each adjoint is cleared as it is
+    /// consumed, which spares clearing the whole buffer per call.
+    #[inline(always)]
+    pub fn reverse<T: Scalar>(
+        &self,
+        work: &[T],
+        lambda: &[T],
+        grads: [&mut [T]; 3],
+        adj: &mut [T],
+    ) {
         for (l, s) in lambda.iter().zip(&self.outputs) {
             if let Some(s) = *s {
                 adj[s] += *l;
@@ -580,7 +609,7 @@ impl Tape {
         }
         for (op, &d) in self.ops.iter().zip(&self.dst).rev() {
             let i = d as usize;
-            let bar = adj[i];
+            let bar = std::mem::replace(&mut adj[i], T::zero());
             let w = |a: u32| work[a as usize];
             // the linear operations without their unit partials (the same values:
             // `bar · 1` is `bar`), which dominate casadi's listings
@@ -637,9 +666,14 @@ impl Tape {
         }
         let [gx, gu, gt] = grads;
         let g: [&mut [T]; 3] = [gx, gu, gt];
-        for (&(arg, nz), &bar) in self.inputs.iter().zip(adj.iter()) {
-            g[arg][nz] += bar;
+        for (&(arg, nz), bar) in self.inputs.iter().zip(adj.iter_mut()) {
+            g[arg][nz] += std::mem::replace(bar, T::zero());
         }
+        // the constants' adjoints (never read)
+        let ni = self.inputs.len();
+        adj[ni..ni + self.consts.len()]
+            .iter_mut()
+            .for_each(|a| *a = T::zero());
     }
 }
 

@@ -353,6 +353,30 @@ impl Model for TapeModel {
         });
     }
 
+    fn record_len(&self) -> usize {
+        self.0.tape.len()
+    }
+
+    #[inline(always)]
+    fn f_record<T: Scalar>(&self, x: &[T], u: &[T], theta: &[T], xdot: &mut [T], record: &mut [T]) {
+        self.0.tape.forward_into([x, u, theta], record);
+        self.0.tape.outputs_of(record, xdot);
+    }
+
+    #[inline(always)]
+    fn vjp_record<T: Scalar>(
+        &self,
+        record: &[T],
+        _x: &[T],
+        _u: &[T],
+        _theta: &[T],
+        lambda: &[T],
+        grads: [&mut [T]; 3],
+        adj: &mut [T],
+    ) {
+        self.0.tape.reverse(record, lambda, grads, adj);
+    }
+
     fn rollout(
         &self,
         x0: &[f64],
