@@ -247,15 +247,15 @@ pub trait Model: Clone + Send + Sync + 'static {
         self.f(x, u, theta, xdot);
     }
 
-    /// [`Self::vjp`] at the point whose [`Self::f_record`] kept `record` (on
+    /// [`Self::vjp`] at the point whose [`Self::f_record`] kept `_record` (on
     /// the same scalars, or on any whose values and derivatives the caller
-    /// carried over); `adj` is scratch of [`Self::record_len`] values, all zero
+    /// carried over); `_adj` is scratch of [`Self::record_len`] values, all zero
     /// on entry and left so.
     #[allow(clippy::too_many_arguments)]
     #[inline(always)]
     fn vjp_record<T: Scalar>(
         &self,
-        record: &[T],
+        _record: &[T],
         x: &[T],
         u: &[T],
         theta: &[T],
@@ -263,7 +263,6 @@ pub trait Model: Clone + Send + Sync + 'static {
         grads: [&mut [T]; 3],
         _adj: &mut [T],
     ) {
-        let _ = record;
         let [gx, gu, gtheta] = grads;
         self.vjp(x, u, theta, lambda, gx, gu, gtheta);
     }
