@@ -604,7 +604,8 @@ const SWEEP_LANES: usize = 4;
 
 /// The reverse sweeps `first..first + G` (those beyond `P` run as zero lanes)
 /// of the information gradient, added into `grad` (flat `N x nu`). `stages`
-/// are the forward pass's RK4 stages on θ-directional duals, `g` holds
+/// are the forward pass's RK4 stages on θ-directional duals (each state with the
+/// model's record of `f` there, see [`Stages`]), `g` holds
 /// `G_k = ∂J/∂φ_k` (flat `(N+1, nx, P)`).
 #[inline(always)]
 #[allow(clippy::too_many_arguments)]
