@@ -290,7 +290,7 @@ class NMPC:
         after a poor warm start (see Notes).
     poor_start : float, optional
         In ``"sqp"`` mode, a warm-started solve is poor when it ends with a ``J`` more than
-        this fraction above the previous plan's (default: double); in ``"rti"`` mode a
+        this fraction above the previous plan's (default: double); in both modes a
         shifted warm start that costs more than this fraction above the previous plan
         competes with its feedback shift (see Notes).
     hessian : {"proximal", "gauss-newton"}, optional
@@ -363,15 +363,23 @@ class NMPC:
     later call is one QP step, unless the problem changed, and never a step that
     carries a node across the attitude cut (with a wrong model, a single step from the
     shifted plan otherwise left a full turn in the plan that the following steps kept and
-    eventually flew: excursions of 50-100° every 40 s at the goal). Such a step starts
-    from the *feedback shift* instead: the shifted plan flown closed loop about its
-    predicted states, with the LQR gains of its last QP. The feedback shift also
-    competes on ``J`` with the shifted plan whenever that costs more than ``poor_start``
-    above the last plan (the model's open-loop tail no longer fits the state the robot
-    reached), and the cheaper start takes the step. In ``"sqp"`` mode the test is on the cost the
-    warm-started SQP reaches, not on the cost of the shifted guess: with a poor
-    estimate, the shifted open-loop plan from the true state costs tens of times its
-    prediction on every step of the paper's loop, yet it is usually a good start.
+    eventually flew: excursions of 50-100° every 40 s at the goal).
+
+    **Warm starts.** A warm-started solve in either mode starts from the previous plan
+    shifted by the elapsed intervals, or from its *feedback shift*: the shifted plan
+    flown closed loop about its predicted states, with the LQR gains of its last QP.
+    The feedback shift replaces the shifted plan when that plan's rollout crosses the
+    attitude cut where the plan did not, and competes with it on ``J`` whenever the
+    shifted plan costs more than ``poor_start`` above the last plan (a wrong model's
+    open-loop tail no longer fits the state the robot reached); the cheaper start is
+    taken. On the frozen-model stress loop of ``benches/bench_nmpc.py`` the shifted plan
+    starts at a median 260 times (70-1300) the ``J`` the solve reaches and the feedback
+    shift at 2.5 times (1.0-8); the median SQP solve there needs 26 iterations instead
+    of 30. Whether a
+    warm-started ``"sqp"`` solve was poor (and is globalized) is decided on the cost it
+    reaches, not on the cost of its start: with a poor estimate, the shifted open-loop
+    plan from the true state costs tens of times its prediction on every step of the
+    paper's loop, yet it is usually a good start.
 
     **The zero-input pitfall**: with a translation-only goal the
     information gradient of an unexcited axis is exactly zero at zero input and rest, so
@@ -733,8 +741,8 @@ class NMPC:
         guard_cut = self.time_limit is not None
         main = SQP(self, x, theta, prior, gamma, deadline, cut_guard=not full or guard_cut)
         state = main.start(U0, rho, trust)
-        if state is not None and not full:
-            state = self._real_time_start(main, state, x, theta, t)
+        if state is not None and not cold and u_guess is None:
+            state = self._warm_start(main, state, x, theta, t)
         if state is None:  # the guess itself overflows the dynamics or the FIM
             return self._failed_plan(x, theta, U0, gamma, t, t_start)
         if self.time_limit is not None and self.globalize and full:
@@ -769,8 +777,8 @@ class NMPC:
         fb = None if U is None else main.start(U, self.rho0, 1.0)
         return fb if fb is not None and fb.it.J < state.it.J else state
 
-    def _real_time_start(self, main: SQP, state: SQPState, x, theta, t: float):
-        """The warm start of a real-time step: the shifted plan, or its feedback shift.
+    def _warm_start(self, main: SQP, state: SQPState, x, theta, t: float):
+        """The start of a warm-started solve: the shifted plan, or its feedback shift.
 
         The feedback shift replaces the shifted plan when that plan's rollout crosses the
         attitude cut (:meth:`_drifted`), and competes with it on ``J`` when the shifted

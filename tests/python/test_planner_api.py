@@ -367,6 +367,27 @@ def test_rti_with_a_wrong_model_starts_from_the_feedback_shift():
     assert np.median(excess[1:]) < 5.0, excess
 
 
+def test_sqp_with_a_wrong_model_starts_from_the_feedback_shift():
+    """The same frozen wrong estimate in ``"sqp"`` mode, three iterations per solve: the warm
+    start is the cheaper of the shifted plan and its feedback shift. Against a planner whose
+    shifted plan never competes (``poor_start`` huge), the plans at the same states cost
+    about half as much (geometric mean), and up to 25 times less on single steps."""
+    model = fimrs.RigidBody6()
+    kw = rb6_setup(fimrs.gamma.paper(20.0), max_iter=3)
+    both = fimrs.NMPC(model, **kw)
+    shifted_only = fimrs.NMPC(model, poor_start=1e9, **kw)
+    truth, P = np.array([9.7, 7.0, 7.0, 10.0]), np.diag(np.full(4, 9.0))
+    x, log_ratio = rb6_start(), []
+    for k in range(10):
+        plan = both.solve(x, THETA0_6, P, t=float(k))
+        other = shifted_only.solve(x, THETA0_6, P, t=float(k))
+        log_ratio.append(np.log(other.cost / plan.cost))
+        x = model.step(x, plan.u0, truth, 1.0, substeps=10)
+    assert log_ratio[0] == 0.0  # the same globalized cold solve
+    assert np.exp(np.mean(log_ratio[1:])) > 1.3, np.exp(log_ratio)
+    assert np.exp(max(log_ratio)) > 5.0, np.exp(log_ratio)
+
+
 # ---------------------------------------------------------------------------- hopeless inputs
 def _hopeless_cases(nth: int):
     return {
