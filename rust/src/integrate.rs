@@ -5,7 +5,7 @@
 
 use crate::error::Result;
 use crate::interrupt::Poll;
-use crate::model::{Model, Scalar, MAXN};
+use crate::model::{Model, Scalar, MAXN, MAXP, MAX_PREPARED};
 
 /// Stage inputs of one interval, `4 M` states of `nx` entries each, one after
 /// the other (recorded for the reverse sweep), each followed by the model's
@@ -70,6 +70,8 @@ fn rk4_steps<M: Model, T: Scalar>(
     work: &mut [T],
 ) {
     let n = model.nx();
+    let mut buf = [T::zero(); MAXP + MAX_PREPARED];
+    let theta = prepared(model, theta, &mut buf);
     let (xs, rest) = work.split_at_mut(n);
     let (stage, rest) = rest.split_at_mut(n);
     let (k0, rest) = rest.split_at_mut(n);
@@ -93,7 +95,7 @@ fn rk4_steps<M: Model, T: Scalar>(
                     st.resize(at + model.record_len(), T::zero());
                     model.f_record(stage, u, theta, k[s], &mut st[at..]);
                 }
-                None => model.f(stage, u, theta, k[s]),
+                None => model.f_prepared(stage, u, theta, k[s]),
             }
         }
         for i in 0..n {
@@ -101,6 +103,26 @@ fn rk4_steps<M: Model, T: Scalar>(
         }
     }
     out[..n].copy_from_slice(xs);
+}
+
+/// `theta` followed by the model's [`Model::prepare`]d values (in `buf`), or
+/// `theta` itself for a model that prepares none.
+#[inline(always)]
+fn prepared<'a, M: Model, T: Scalar>(model: &M, theta: &'a [T], buf: &'a mut [T]) -> &'a [T] {
+    const {
+        assert!(
+            M::PREPARED <= MAX_PREPARED,
+            "Model::PREPARED above MAX_PREPARED"
+        )
+    };
+    if M::PREPARED == 0 {
+        return theta;
+    }
+    let np = model.np();
+    buf[..np].copy_from_slice(&theta[..np]);
+    let (head, tail) = buf.split_at_mut(np);
+    model.prepare(head, &mut tail[..M::PREPARED]);
+    &buf[..np + M::PREPARED]
 }
 
 /// Substeps per interrupt poll of [`rk4_interruptible`].
@@ -193,6 +215,8 @@ pub fn rk4_vjp_in<M: Model, T: Scalar>(
     work: &mut [T],
 ) {
     let n = model.nx();
+    let mut buf = [T::zero(); MAXP + MAX_PREPARED];
+    let theta = prepared(model, theta, &mut buf);
     let h = dt / substeps as f64;
     let w = [h / 6.0, h / 3.0, h / 3.0, h / 6.0];
     let back = [0.0, 0.5 * h, 0.5 * h, h];

@@ -142,6 +142,9 @@ pub(crate) use static_description;
 pub const MAXN: usize = 32;
 /// Largest parameter dimension of any model.
 pub const MAXP: usize = 16;
+/// Most values derived from `θ` alone that a model prepares per interval
+/// ([`Model::PREPARED`]).
+pub const MAX_PREPARED: usize = 16;
 /// Largest number of seeded derivative directions of one interval,
 /// `nx − |cyclic| + nu + nθ`.
 pub const MAXD: usize = 64;
@@ -223,6 +226,42 @@ pub trait Model: Clone + Send + Sync + 'static {
         gtheta: &mut [T],
     );
 
+    /// How many values derived from `θ` alone (an inverse inertia, `1/m`) the
+    /// model computes once per RK4 interval with [`Self::prepare`], instead of
+    /// at every stage inside `f` and `vjp` (at most [`MAX_PREPARED`]); none by
+    /// default. The integrator then hands [`Self::f_prepared`],
+    /// [`Self::vjp_prepared`], [`Self::f_record`] and [`Self::vjp_record`] a
+    /// `theta` of `np + PREPARED` values: `θ` followed by the prepared ones.
+    const PREPARED: usize = 0;
+
+    /// The [`Self::PREPARED`] values derived from `theta` (of `np` values),
+    /// written into `prepared`.
+    #[inline(always)]
+    fn prepare<T: Scalar>(&self, _theta: &[T], _prepared: &mut [T]) {}
+
+    /// `f` at a `theta` followed by its [`Self::prepare`]d values.
+    #[inline(always)]
+    fn f_prepared<T: Scalar>(&self, x: &[T], u: &[T], theta: &[T], xdot: &mut [T]) {
+        self.f(x, u, theta, xdot);
+    }
+
+    /// `vjp` at a `theta` followed by its [`Self::prepare`]d values; `gtheta`
+    /// has the `np` entries of `θ` (the prepared values are not parameters).
+    #[allow(clippy::too_many_arguments)]
+    #[inline(always)]
+    fn vjp_prepared<T: Scalar>(
+        &self,
+        x: &[T],
+        u: &[T],
+        theta: &[T],
+        lambda: &[T],
+        gx: &mut [T],
+        gu: &mut [T],
+        gtheta: &mut [T],
+    ) {
+        self.vjp(x, u, theta, lambda, gx, gu, gtheta);
+    }
+
     /// How many values [`Self::f_record`] keeps of one evaluation of `f` for a
     /// vector-Jacobian product at the same point ([`Self::vjp_record`]); zero
     /// (the default) when the model keeps none and its `vjp` recomputes what it
@@ -233,8 +272,8 @@ pub trait Model: Clone + Send + Sync + 'static {
         0
     }
 
-    /// `f`, keeping its intermediate values in `record` ([`Self::record_len`]
-    /// values).
+    /// [`Self::f_prepared`], keeping its intermediate values in `record`
+    /// ([`Self::record_len`] values).
     #[inline(always)]
     fn f_record<T: Scalar>(
         &self,
@@ -244,10 +283,10 @@ pub trait Model: Clone + Send + Sync + 'static {
         xdot: &mut [T],
         _record: &mut [T],
     ) {
-        self.f(x, u, theta, xdot);
+        self.f_prepared(x, u, theta, xdot);
     }
 
-    /// [`Self::vjp`] at the point whose [`Self::f_record`] kept `_record` (on
+    /// [`Self::vjp_prepared`] at the point whose [`Self::f_record`] kept `_record` (on
     /// the same scalars, or on any whose values and derivatives the caller
     /// carried over); `_adj` is scratch of [`Self::record_len`] values, all zero
     /// on entry and left so.
@@ -264,7 +303,7 @@ pub trait Model: Clone + Send + Sync + 'static {
         _adj: &mut [T],
     ) {
         let [gx, gu, gtheta] = grads;
-        self.vjp(x, u, theta, lambda, gx, gu, gtheta);
+        self.vjp_prepared(x, u, theta, lambda, gx, gu, gtheta);
     }
 
     /// Rollout with exact discrete derivatives (see [`crate::sensitivity`]).

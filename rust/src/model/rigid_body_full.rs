@@ -35,7 +35,7 @@
 
 use super::quaternion::{conj, load, matrix, mul, mul_pure, rotate_grad_q};
 use super::vec3::{
-    add, cross, dot, load3, mat_mul, mat_t_mul, neg, sub, sym_mul, sym_outer, sym_solve,
+    add, cross, dot, load3, mat_mul, mat_t_mul, neg, sub, sym_inverse, sym_mul, sym_outer,
 };
 use super::{ForceFrame, Model, Scalar};
 
@@ -60,22 +60,43 @@ impl Default for RigidBody6Full {
 /// Indices of the positive parameters: `m`, `Ixx`, `Iyy`, `Izz`.
 pub const POSITIVE: [usize; 4] = [0, 4, 5, 6];
 
-/// The parameters of one evaluation: mass, centre of mass, inertia entries.
+/// Number of parameters.
+const NP: usize = 10;
+/// Values derived from `θ` alone, once per RK4 interval: `I_C⁻¹` (six entries,
+/// the layout of the tensor) and `1/m`.
+const PREPARED: usize = 7;
+
+/// The parameters of one evaluation: centre of mass and inertia entries, and
+/// the prepared `I_C⁻¹` and `1/m` (the mass enters only through `1/m`).
 struct Params<T> {
-    m: T,
     c: [T; 3],
     inertia: [T; 6],
+    inv_inertia: [T; 6],
+    inv_m: T,
 }
 
 impl<T: Scalar> Params<T> {
+    /// From `θ` followed by its prepared values ([`Model::prepare`]).
     #[inline(always)]
     fn load(theta: &[T]) -> Self {
+        let t = &theta[..NP + PREPARED];
         Self {
-            m: theta[0],
-            c: load3(&theta[1..4]),
-            inertia: [theta[4], theta[5], theta[6], theta[7], theta[8], theta[9]],
+            c: load3(&t[1..4]),
+            inertia: [t[4], t[5], t[6], t[7], t[8], t[9]],
+            inv_inertia: [t[10], t[11], t[12], t[13], t[14], t[15]],
+            inv_m: t[16],
         }
     }
+}
+
+/// `θ` followed by its prepared values, for a call of `f` or `vjp` on `θ` alone.
+#[inline(always)]
+fn with_prepared<T: Scalar>(model: &RigidBody6Full, theta: &[T]) -> [T; NP + PREPARED] {
+    let mut out = [T::zero(); NP + PREPARED];
+    out[..NP].copy_from_slice(&theta[..NP]);
+    let (head, tail) = out.split_at_mut(NP);
+    model.prepare(head, &mut tail[..PREPARED]);
+    out
 }
 
 /// The intermediate values of `f` that its VJP reuses.
@@ -108,7 +129,7 @@ impl RigidBody6Full {
         };
         let h = sym_mul(&p.inertia, w);
         let b = sub(&sub(&load3(&u[3..6]), &cross(&p.c, &fb)), &cross(w, &h));
-        let wd = sym_solve(&p.inertia, &b);
+        let wd = sym_mul(&p.inv_inertia, &b);
         let s = cross(w, &p.c);
         let a_rel = sub(&cross(&p.c, &wd), &cross(w, &s));
         Forward {
@@ -144,12 +165,42 @@ impl Model for RigidBody6Full {
 
     const MAX_LANES: usize = 13;
 
+    const PREPARED: usize = PREPARED;
+
+    #[inline(always)]
+    fn prepare<T: Scalar>(&self, theta: &[T], prepared: &mut [T]) {
+        prepared[..6].copy_from_slice(&sym_inverse(&[
+            theta[4], theta[5], theta[6], theta[7], theta[8], theta[9],
+        ]));
+        prepared[6] = theta[0].recip();
+    }
+
     fn structure(&self) -> u64 {
         2 + self.force_frame as u64
     }
 
     #[inline(always)]
     fn f<T: Scalar>(&self, x: &[T], u: &[T], theta: &[T], xdot: &mut [T]) {
+        self.f_prepared(x, u, &with_prepared(self, theta), xdot);
+    }
+
+    #[inline(always)]
+    fn vjp<T: Scalar>(
+        &self,
+        x: &[T],
+        u: &[T],
+        theta: &[T],
+        lambda: &[T],
+        gx: &mut [T],
+        gu: &mut [T],
+        gtheta: &mut [T],
+    ) {
+        let theta = with_prepared(self, theta);
+        self.vjp_prepared(x, u, &theta, lambda, gx, gu, gtheta);
+    }
+
+    #[inline(always)]
+    fn f_prepared<T: Scalar>(&self, x: &[T], u: &[T], theta: &[T], xdot: &mut [T]) {
         let q = load(&x[3..7]);
         let w = load3(&x[10..13]);
         let p = Params::load(theta);
@@ -160,15 +211,14 @@ impl Model for RigidBody6Full {
         }
         let fwd = self.forward(&q, &w, u, &p);
         let ra = mat_mul(&fwd.r, &fwd.a_rel);
-        let inv_m = p.m.recip();
         for i in 0..3 {
-            xdot[7 + i] = fwd.fw[i] * inv_m + ra[i];
+            xdot[7 + i] = fwd.fw[i] * p.inv_m + ra[i];
             xdot[10 + i] = fwd.wd[i];
         }
     }
 
     #[inline(always)]
-    fn vjp<T: Scalar>(
+    fn vjp_prepared<T: Scalar>(
         &self,
         x: &[T],
         u: &[T],
@@ -292,7 +342,7 @@ fn rotation_vjp<T: Scalar>(
     wd_bar: &[T; 3],
     g: &mut Grad<T>,
 ) -> [T; 3] {
-    let bbar = sym_solve(&p.inertia, wd_bar);
+    let bbar = sym_mul(&p.inv_inertia, wd_bar);
     add_to(&mut g.tau, &bbar);
     let ebar = neg(&bbar);
     add_to(&mut g.c, &cross(&fwd.fb, &ebar));
@@ -327,7 +377,7 @@ impl RigidBody6Full {
         lv: &[T; 3],
         g: &mut Grad<T>,
     ) -> [T; 3] {
-        let inv_m = p.m.recip();
+        let inv_m = p.inv_m;
         let abar = mat_t_mul(&fwd.r, lv);
         g.m -= dot(lv, &fwd.fw) * inv_m * inv_m;
         // λ·R(q)v has q-gradient rotate_grad_q(q, v, λ): one for R a_rel (+ R F / m)
@@ -375,6 +425,7 @@ impl RigidBody6Full {
 mod tests {
     use super::*;
     use crate::model::quaternion::rotate;
+    use crate::model::vec3::sym_solve;
     use crate::model::RigidBody6;
     use nalgebra::{Const, U1};
     use num_dual::DualSVec64;
@@ -494,8 +545,8 @@ mod tests {
         let model = RigidBody6Full::new(ForceFrame::Body);
         let mut xd = vec![0.0; 13];
         model.f(&x, &U, &TH, &mut xd);
-        let p = Params::load(&TH);
-        let (w, c, m) = (load3(&x[10..13]), p.c, p.m);
+        let p = Params::load(&with_prepared(&model, &TH));
+        let (w, c, m) = (load3(&x[10..13]), p.c, TH[0]);
         let fb = load3(&U[..3]);
         let cc = |v: &[f64; 3]| cross(&c, &cross(&c, v));
         let io_w = sub(&sym_mul(&p.inertia, &w), &cc(&w).map(|v| v * m));

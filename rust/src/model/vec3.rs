@@ -56,23 +56,38 @@ pub fn sym_mul<T: Scalar>(s: &[T; 6], w: &[T; 3]) -> [T; 3] {
     ]
 }
 
-/// `S⁻¹ b` for a symmetric `S` (adjugate over determinant: no branches, so
-/// every scalar type differentiates the same expression).
+/// The adjugate of a symmetric `S` (same layout) and the reciprocal of its
+/// determinant: no branches, so every scalar type differentiates the same
+/// expression.
 #[inline(always)]
-pub fn sym_solve<T: Scalar>(s: &[T; 6], b: &[T; 3]) -> [T; 3] {
+fn sym_adjugate<T: Scalar>(s: &[T; 6]) -> ([T; 6], T) {
     let [xx, yy, zz, xy, xz, yz] = *s;
     let a00 = yy * zz - yz * yz;
-    let a11 = xx * zz - xz * xz;
-    let a22 = xx * yy - xy * xy;
     let a01 = xz * yz - xy * zz;
     let a02 = xy * yz - xz * yy;
-    let a12 = xy * xz - xx * yz;
-    let inv_det = (xx * a00 + xy * a01 + xz * a02).recip();
-    [
-        (a00 * b[0] + a01 * b[1] + a02 * b[2]) * inv_det,
-        (a01 * b[0] + a11 * b[1] + a12 * b[2]) * inv_det,
-        (a02 * b[0] + a12 * b[1] + a22 * b[2]) * inv_det,
-    ]
+    let adj = [
+        a00,
+        xx * zz - xz * xz,
+        xx * yy - xy * xy,
+        a01,
+        a02,
+        xy * xz - xx * yz,
+    ];
+    (adj, (xx * a00 + xy * a01 + xz * a02).recip())
+}
+
+/// `S⁻¹ b` for a symmetric `S` (adjugate over determinant).
+#[inline(always)]
+pub fn sym_solve<T: Scalar>(s: &[T; 6], b: &[T; 3]) -> [T; 3] {
+    let (adj, inv_det) = sym_adjugate(s);
+    sym_mul(&adj, b).map(|v| v * inv_det)
+}
+
+/// `S⁻¹` of a symmetric `S`, in the same layout (adjugate over determinant).
+#[inline(always)]
+pub fn sym_inverse<T: Scalar>(s: &[T; 6]) -> [T; 6] {
+    let (adj, inv_det) = sym_adjugate(s);
+    adj.map(|v| v * inv_det)
 }
 
 /// Gradient of `aᵀ S b` in the six entries of a symmetric `S`: the matrix
