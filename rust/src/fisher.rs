@@ -16,11 +16,11 @@
 //! The `nθ` reverse sweeps run together, lane `j` of [`Lanes`] carrying sweep `j`.
 
 use crate::error::{FimError, Result};
-use crate::integrate::{rk4_in, rk4_vjp_in, Stages, RK4_VJP_WORK, RK4_WORK};
+use crate::integrate::{prepare_theta, rk4_in, rk4_vjp_in, Stages, RK4_VJP_WORK, RK4_WORK};
 use crate::interrupt::Poll;
 use crate::jet::Jet;
 use crate::lanes::Lanes;
-use crate::model::{Model, MAXN};
+use crate::model::{Model, MAXN, MAXP, MAX_PREPARED};
 use crate::sensitivity::check_horizon;
 use nalgebra::{DMatrix, SMatrix, SVector};
 
@@ -486,6 +486,8 @@ fn info_cost_impl<M: Model, const P: usize>(
     for j in 0..P {
         td[j] = D::<P>::variable(theta[j], j);
     }
+    let mut prep = [zero; MAXP + MAX_PREPARED];
+    let td = prepare_theta(model, &td[..P], &mut prep);
     let mut xd = [zero; MAXN];
     for i in 0..nx {
         xd[i] = D::<P>::constant(x0[i]);
@@ -515,7 +517,7 @@ fn info_cost_impl<M: Model, const P: usize>(
             model,
             &xd[..nx],
             &ud[..nu],
-            &td[..P],
+            td,
             dt,
             substeps,
             &mut y[..nx],
@@ -633,6 +635,8 @@ fn reverse_sweeps<M: Model, const P: usize, const G: usize>(
     for l in 0..lanes {
         tl[first + l].eps[l] = 1.0;
     }
+    let mut prep = [zero; MAXP + MAX_PREPARED];
+    let tl = prepare_theta(model, &tl[..P], &mut prep);
     let mut st = vec![zero; per];
     let mut work = vec![zero; RK4_VJP_WORK * nx + model.record_len()];
     let mut lam = [zero; MAXN];
@@ -657,7 +661,7 @@ fn reverse_sweeps<M: Model, const P: usize, const G: usize>(
             model,
             &st,
             &ul[..nu],
-            &tl[..P],
+            tl,
             dt,
             substeps,
             &mut lam[..nx],

@@ -29,6 +29,8 @@ pub fn rk4<M: Model, T: Scalar>(
     stages: Option<&mut Stages<T>>,
 ) {
     let mut work = [T::zero(); RK4_WORK * MAXN];
+    let mut buf = [T::zero(); MAXP + MAX_PREPARED];
+    let theta = prepare_theta(model, theta, &mut buf);
     rk4_in(model, x, u, theta, dt, substeps, out, stages, &mut work);
 }
 
@@ -37,7 +39,8 @@ pub const RK4_WORK: usize = 6;
 
 /// [`rk4`] with caller-owned scratch of at least `RK4_WORK · nx` values, so
 /// that a loop over a horizon does not clear fresh stack arrays at every
-/// interval (measurable for wide dual numbers).
+/// interval (measurable for wide dual numbers), and with `theta` already
+/// followed by the model's prepared values ([`prepare_theta`], once per loop).
 #[allow(clippy::too_many_arguments)]
 #[inline(always)]
 pub fn rk4_in<M: Model, T: Scalar>(
@@ -70,8 +73,6 @@ fn rk4_steps<M: Model, T: Scalar>(
     work: &mut [T],
 ) {
     let n = model.nx();
-    let mut buf = [T::zero(); MAXP + MAX_PREPARED];
-    let theta = prepared(model, theta, &mut buf);
     let (xs, rest) = work.split_at_mut(n);
     let (stage, rest) = rest.split_at_mut(n);
     let (k0, rest) = rest.split_at_mut(n);
@@ -105,10 +106,15 @@ fn rk4_steps<M: Model, T: Scalar>(
     out[..n].copy_from_slice(xs);
 }
 
-/// `theta` followed by the model's [`Model::prepare`]d values (in `buf`), or
-/// `theta` itself for a model that prepares none.
+/// `theta` followed by the model's [`Model::prepare`]d values (in `buf`, of at
+/// least `np +` [`MAX_PREPARED`] values), or `theta` itself for a model that
+/// prepares none: the `theta` of [`rk4_in`] and [`rk4_vjp_in`].
 #[inline(always)]
-fn prepared<'a, M: Model, T: Scalar>(model: &M, theta: &'a [T], buf: &'a mut [T]) -> &'a [T] {
+pub fn prepare_theta<'a, M: Model, T: Scalar>(
+    model: &M,
+    theta: &'a [T],
+    buf: &'a mut [T],
+) -> &'a [T] {
     const {
         assert!(
             M::PREPARED <= MAX_PREPARED,
@@ -148,6 +154,8 @@ pub fn rk4_interruptible<M: Model>(
     }
     let n = model.nx();
     let h = dt / substeps as f64;
+    let mut buf = [0.0; MAXP + MAX_PREPARED];
+    let theta = prepare_theta(model, theta, &mut buf);
     let mut xs = [0.0; MAXN];
     xs[..n].copy_from_slice(&x[..n]);
     let mut left = substeps;
@@ -190,6 +198,8 @@ pub fn rk4_vjp<M: Model, T: Scalar>(
     gtheta: &mut [T],
 ) {
     let mut work = vec![T::zero(); RK4_VJP_WORK * MAXN + model.record_len()];
+    let mut buf = [T::zero(); MAXP + MAX_PREPARED];
+    let theta = prepare_theta(model, theta, &mut buf);
     rk4_vjp_in(
         model, stages, u, theta, dt, substeps, lambda, gu, gtheta, &mut work,
     );
@@ -199,7 +209,9 @@ pub fn rk4_vjp<M: Model, T: Scalar>(
 pub const RK4_VJP_WORK: usize = 3;
 
 /// [`rk4_vjp`] with caller-owned scratch of at least `RK4_VJP_WORK · nx +`
-/// [`Model::record_len`] values, the last `record_len` of them zero (and left so).
+/// [`Model::record_len`] values, the last `record_len` of them zero (and left
+/// so), and with `theta` already followed by the model's prepared values
+/// ([`prepare_theta`]).
 #[allow(clippy::too_many_arguments)]
 #[inline(always)]
 pub fn rk4_vjp_in<M: Model, T: Scalar>(
@@ -215,8 +227,6 @@ pub fn rk4_vjp_in<M: Model, T: Scalar>(
     work: &mut [T],
 ) {
     let n = model.nx();
-    let mut buf = [T::zero(); MAXP + MAX_PREPARED];
-    let theta = prepared(model, theta, &mut buf);
     let h = dt / substeps as f64;
     let w = [h / 6.0, h / 3.0, h / 3.0, h / 6.0];
     let back = [0.0, 0.5 * h, 0.5 * h, h];

@@ -11,10 +11,10 @@
 //! derivatives are those of exactly the map that produced `x`.
 
 use crate::error::{FimError, Result};
-use crate::integrate::{check_dt, rk4, rk4_in, rk4_interruptible, RK4_WORK};
+use crate::integrate::{check_dt, prepare_theta, rk4, rk4_in, rk4_interruptible, RK4_WORK};
 use crate::interrupt::Poll;
 use crate::jet::Jet;
-use crate::model::{Model, MAXN};
+use crate::model::{Model, MAXN, MAXP, MAX_PREPARED};
 
 /// A trajectory with its discrete derivatives. Arrays are flat, row-major.
 #[derive(Clone, Debug)]
@@ -404,6 +404,8 @@ fn jacobian_sweep<M: Model, const D: usize, const C: usize>(
     for (j, &t) in theta.iter().enumerate() {
         td[j] = seed(t, dp + j);
     }
+    let mut prep = [Jet::<C>::constant(0.0); MAXP + MAX_PREPARED];
+    let td = prepare_theta(model, &td[..np], &mut prep);
     let mut xd = [Jet::<C>::constant(0.0); MAXN];
     let mut ud = [Jet::<C>::constant(0.0); MAXN];
     let mut yd = [Jet::<C>::constant(0.0); MAXN];
@@ -422,7 +424,7 @@ fn jacobian_sweep<M: Model, const D: usize, const C: usize>(
             model,
             &xd[..nx],
             &ud[..nu],
-            &td[..np],
+            td,
             dt,
             substeps,
             &mut yd[..nx],
