@@ -37,7 +37,8 @@ use super::quaternion::{conj, load, matrix, mul, mul_pure, rotate_grad_q};
 use super::vec3::{
     add, cross, dot, load3, mat_mul, mat_t_mul, neg, sub, sym_inverse, sym_mul, sym_outer,
 };
-use super::{ForceFrame, Model, Scalar};
+use super::{ForceFrame, Model, Scalar, MAXP, MAX_PREPARED};
+use crate::integrate::prepare_theta;
 
 /// 6DoF rigid body with uncertain mass, centre of mass and full inertia tensor.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
@@ -87,16 +88,6 @@ impl<T: Scalar> Params<T> {
             inv_m: t[16],
         }
     }
-}
-
-/// `θ` followed by its prepared values, for a call of `f` or `vjp` on `θ` alone.
-#[inline(always)]
-fn with_prepared<T: Scalar>(model: &RigidBody6Full, theta: &[T]) -> [T; NP + PREPARED] {
-    let mut out = [T::zero(); NP + PREPARED];
-    out[..NP].copy_from_slice(&theta[..NP]);
-    let (head, tail) = out.split_at_mut(NP);
-    model.prepare(head, &mut tail[..PREPARED]);
-    out
 }
 
 /// The intermediate values of `f` that its VJP reuses.
@@ -181,7 +172,8 @@ impl Model for RigidBody6Full {
 
     #[inline(always)]
     fn f<T: Scalar>(&self, x: &[T], u: &[T], theta: &[T], xdot: &mut [T]) {
-        self.f_prepared(x, u, &with_prepared(self, theta), xdot);
+        let mut buf = [T::zero(); MAXP + MAX_PREPARED];
+        self.f_prepared(x, u, prepare_theta(self, theta, &mut buf), xdot);
     }
 
     #[inline(always)]
@@ -195,8 +187,9 @@ impl Model for RigidBody6Full {
         gu: &mut [T],
         gtheta: &mut [T],
     ) {
-        let theta = with_prepared(self, theta);
-        self.vjp_prepared(x, u, &theta, lambda, gx, gu, gtheta);
+        let mut buf = [T::zero(); MAXP + MAX_PREPARED];
+        let theta = prepare_theta(self, theta, &mut buf);
+        self.vjp_prepared(x, u, theta, lambda, gx, gu, gtheta);
     }
 
     #[inline(always)]
@@ -545,7 +538,8 @@ mod tests {
         let model = RigidBody6Full::new(ForceFrame::Body);
         let mut xd = vec![0.0; 13];
         model.f(&x, &U, &TH, &mut xd);
-        let p = Params::load(&with_prepared(&model, &TH));
+        let mut buf = [0.0; MAXP + MAX_PREPARED];
+        let p = Params::load(prepare_theta(&model, &TH, &mut buf));
         let (w, c, m) = (load3(&x[10..13]), p.c, TH[0]);
         let fb = load3(&U[..3]);
         let cc = |v: &[f64; 3]| cross(&c, &cross(&c, v));
