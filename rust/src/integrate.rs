@@ -69,10 +69,97 @@ fn rk4_steps<M: Model, T: Scalar>(
     h: f64,
     count: usize,
     out: &mut [T],
-    mut stages: Option<&mut Stages<T>>,
+    stages: Option<&mut Stages<T>>,
     work: &mut [T],
 ) {
-    let n = model.nx();
+    let eval = Recording {
+        model,
+        u,
+        theta,
+        stages,
+    };
+    rk4_loop(model.nx(), x, h, count, out, work, eval);
+}
+
+/// The evaluation of `f` at each RK4 stage (a trait with an always-inlined
+/// method rather than a closure, which the compiler did not always inline:
+/// measured 1.15-1.6x slower).
+trait StageEval<T> {
+    /// `k = f(stage, ·)`.
+    fn eval(&mut self, stage: &[T], k: &mut [T]);
+}
+
+/// [`Model::f_prepared`], or [`Model::f_record`] appending each stage state and
+/// its record to `stages`.
+struct Recording<'a, M, T> {
+    model: &'a M,
+    u: &'a [T],
+    theta: &'a [T],
+    stages: Option<&'a mut Stages<T>>,
+}
+
+impl<M: Model, T: Scalar> StageEval<T> for Recording<'_, M, T> {
+    #[inline(always)]
+    fn eval(&mut self, stage: &[T], k: &mut [T]) {
+        let (model, u, theta) = (self.model, self.u, self.theta);
+        match self.stages.as_deref_mut() {
+            Some(st) => {
+                st.extend_from_slice(stage);
+                let at = st.len();
+                st.resize(at + model.record_len(), T::zero());
+                model.f_record(stage, u, theta, k, &mut st[at..]);
+            }
+            None => model.f_prepared(stage, u, theta, k),
+        }
+    }
+}
+
+/// [`Model::f_fixed`].
+struct FixedTheta<'a, M, T> {
+    model: &'a M,
+    u: &'a [T],
+    theta: &'a [f64],
+}
+
+impl<M: Model, T: Scalar> StageEval<T> for FixedTheta<'_, M, T> {
+    #[inline(always)]
+    fn eval(&mut self, stage: &[T], k: &mut [T]) {
+        self.model.f_fixed(stage, self.u, self.theta, k);
+    }
+}
+
+/// [`rk4_in`] without a record, with the parameters (followed by their
+/// prepared values) plain numbers while `x` and `u` carry derivatives
+/// ([`Model::f_fixed`]): the same values, in fewer operations.
+#[allow(clippy::too_many_arguments)]
+#[inline(always)]
+pub fn rk4_fixed<M: Model, T: Scalar>(
+    model: &M,
+    x: &[T],
+    u: &[T],
+    theta: &[f64],
+    dt: f64,
+    substeps: usize,
+    out: &mut [T],
+    work: &mut [T],
+) {
+    let h = dt / substeps as f64;
+    let eval = FixedTheta { model, u, theta };
+    rk4_loop(model.nx(), x, h, substeps, out, work, eval);
+}
+
+/// `count` RK4 steps of length `h` of `n` states, `f` evaluated by `eval`
+/// (the loop of [`rk4_steps`] and [`rk4_fixed`]).
+#[inline(always)]
+fn rk4_loop<T: Scalar>(
+    n: usize,
+    x: &[T],
+    h: f64,
+    count: usize,
+    out: &mut [T],
+    work: &mut [T],
+    mut eval: impl StageEval<T>,
+) {
     let (xs, rest) = work.split_at_mut(n);
     let (stage, rest) = rest.split_at_mut(n);
     let (k0, rest) = rest.split_at_mut(n);
@@ -89,15 +176,7 @@ fn rk4_steps<M: Model, T: Scalar>(
                     stage[i] = xs[i] + k[s - 1][i] * coef[s - 1];
                 }
             }
-            match stages.as_deref_mut() {
-                Some(st) => {
-                    st.extend_from_slice(&stage[..n]);
-                    let at = st.len();
-                    st.resize(at + model.record_len(), T::zero());
-                    model.f_record(stage, u, theta, k[s], &mut st[at..]);
-                }
-                None => model.f_prepared(stage, u, theta, k[s]),
-            }
+            eval.eval(stage, k[s]);
         }
         for i in 0..n {
             xs[i] += (k[0][i] + (k[1][i] + k[2][i]) * 2.0 + k[3][i]) * (h / 6.0);

@@ -245,6 +245,20 @@ pub trait Model: Clone + Send + Sync + 'static {
         self.f(x, u, theta, xdot);
     }
 
+    /// [`Self::f_prepared`] with `theta` (followed by its prepared values) plain
+    /// numbers while `x` and `u` carry derivatives: the rollout's sweeps that
+    /// seed no parameter direction. A model overrides it to multiply by the
+    /// parameters as [`scalar::Fixed`] factors (one product per derivative
+    /// part instead of two); the default lifts them to `T`.
+    #[inline(always)]
+    fn f_fixed<T: Scalar>(&self, x: &[T], u: &[T], theta: &[f64], xdot: &mut [T]) {
+        let mut lifted = [T::zero(); MAXP + MAX_PREPARED];
+        for (l, &t) in lifted.iter_mut().zip(theta) {
+            *l = T::from(t);
+        }
+        self.f_prepared(x, u, &lifted[..theta.len()], xdot);
+    }
+
     /// `vjp` at a `theta` followed by its [`Self::prepare`]d values; `gtheta`
     /// has the `np` entries of `θ` (the prepared values are not parameters).
     #[allow(clippy::too_many_arguments)]

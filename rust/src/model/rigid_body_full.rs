@@ -34,8 +34,10 @@
 //! model's to rounding.)
 
 use super::quaternion::{conj, load, matrix, mul, mul_pure, rotate_grad_q};
+use super::scalar::{Factor, Fixed};
 use super::vec3::{
-    add, cross, dot, load3, mat_mul, mat_t_mul, neg, sub, sym_inverse, sym_mul, sym_outer,
+    add, cross, cross_factor, dot, factor_cross, factor_sym_mul, load3, mat_mul, mat_t_mul, neg,
+    sub, sym_inverse, sym_mul, sym_outer,
 };
 use super::{ForceFrame, Model, Scalar, MAXP, MAX_PREPARED};
 use crate::integrate::prepare_theta;
@@ -68,24 +70,39 @@ const NP: usize = 10;
 const PREPARED: usize = 7;
 
 /// The parameters of one evaluation: centre of mass and inertia entries, and
-/// the prepared `I_C⁻¹` and `1/m` (the mass enters only through `1/m`).
-struct Params<T> {
-    c: [T; 3],
-    inertia: [T; 6],
-    inv_inertia: [T; 6],
-    inv_m: T,
+/// the prepared `I_C⁻¹` and `1/m` (the mass enters only through `1/m`); on the
+/// model's scalar, or [`Fixed`] when no derivative is taken in `θ`.
+struct Params<P> {
+    c: [P; 3],
+    inertia: [P; 6],
+    inv_inertia: [P; 6],
+    inv_m: P,
 }
 
-impl<T: Scalar> Params<T> {
+impl<P: Copy> Params<P> {
     /// From `θ` followed by its prepared values ([`Model::prepare`]).
     #[inline(always)]
-    fn load(theta: &[T]) -> Self {
+    fn load(theta: &[P]) -> Self {
         let t = &theta[..NP + PREPARED];
         Self {
-            c: load3(&t[1..4]),
+            c: [t[1], t[2], t[3]],
             inertia: [t[4], t[5], t[6], t[7], t[8], t[9]],
             inv_inertia: [t[10], t[11], t[12], t[13], t[14], t[15]],
             inv_m: t[16],
+        }
+    }
+}
+
+impl Params<Fixed> {
+    /// From plain `θ` and its prepared values, as [`Fixed`] factors.
+    #[inline(always)]
+    fn fixed(theta: &[f64]) -> Self {
+        let p = Params::load(theta);
+        Self {
+            c: p.c.map(Fixed),
+            inertia: p.inertia.map(Fixed),
+            inv_inertia: p.inv_inertia.map(Fixed),
+            inv_m: Fixed(p.inv_m),
         }
     }
 }
@@ -111,18 +128,27 @@ struct Forward<T> {
 impl RigidBody6Full {
     /// Forward pass of the translational and rotational dynamics.
     #[inline(always)]
-    fn forward<T: Scalar>(&self, q: &[T; 4], w: &[T; 3], u: &[T], p: &Params<T>) -> Forward<T> {
+    fn forward<T: Scalar, P: Factor<T>>(
+        &self,
+        q: &[T; 4],
+        w: &[T; 3],
+        u: &[T],
+        p: &Params<P>,
+    ) -> Forward<T> {
         let r = matrix(q);
         let f = load3(&u[..3]);
         let (fb, fw) = match self.force_frame {
             ForceFrame::Inertial => (mat_t_mul(&r, &f), f),
             ForceFrame::Body => (f, mat_mul(&r, &f)),
         };
-        let h = sym_mul(&p.inertia, w);
-        let b = sub(&sub(&load3(&u[3..6]), &cross(&p.c, &fb)), &cross(w, &h));
-        let wd = sym_mul(&p.inv_inertia, &b);
-        let s = cross(w, &p.c);
-        let a_rel = sub(&cross(&p.c, &wd), &cross(w, &s));
+        let h = factor_sym_mul(&p.inertia, w);
+        let b = sub(
+            &sub(&load3(&u[3..6]), &factor_cross(&p.c, &fb)),
+            &cross(w, &h),
+        );
+        let wd = factor_sym_mul(&p.inv_inertia, &b);
+        let s = cross_factor(w, &p.c);
+        let a_rel = sub(&factor_cross(&p.c, &wd), &cross(w, &s));
         Forward {
             r,
             fb,
@@ -131,6 +157,26 @@ impl RigidBody6Full {
             wd,
             s,
             a_rel,
+        }
+    }
+}
+
+impl RigidBody6Full {
+    /// `ẋ = f(x, u, θ)` at the loaded parameters.
+    #[inline(always)]
+    fn eval<T: Scalar, P: Factor<T>>(&self, x: &[T], u: &[T], p: &Params<P>, xdot: &mut [T]) {
+        let q = load(&x[3..7]);
+        let w = load3(&x[10..13]);
+        xdot[..3].copy_from_slice(&x[7..10]);
+        let qd = mul_pure(&q, &w);
+        for i in 0..4 {
+            xdot[3 + i] = qd[i] * 0.5;
+        }
+        let fwd = self.forward(&q, &w, u, p);
+        let ra = mat_mul(&fwd.r, &fwd.a_rel);
+        for i in 0..3 {
+            xdot[7 + i] = p.inv_m.times(fwd.fw[i]) + ra[i];
+            xdot[10 + i] = fwd.wd[i];
         }
     }
 }
@@ -194,20 +240,12 @@ impl Model for RigidBody6Full {
 
     #[inline(always)]
     fn f_prepared<T: Scalar>(&self, x: &[T], u: &[T], theta: &[T], xdot: &mut [T]) {
-        let q = load(&x[3..7]);
-        let w = load3(&x[10..13]);
-        let p = Params::load(theta);
-        xdot[..3].copy_from_slice(&x[7..10]);
-        let qd = mul_pure(&q, &w);
-        for i in 0..4 {
-            xdot[3 + i] = qd[i] * 0.5;
-        }
-        let fwd = self.forward(&q, &w, u, &p);
-        let ra = mat_mul(&fwd.r, &fwd.a_rel);
-        for i in 0..3 {
-            xdot[7 + i] = fwd.fw[i] * p.inv_m + ra[i];
-            xdot[10 + i] = fwd.wd[i];
-        }
+        self.eval(x, u, &Params::load(theta), xdot);
+    }
+
+    #[inline(always)]
+    fn f_fixed<T: Scalar>(&self, x: &[T], u: &[T], theta: &[f64], xdot: &mut [T]) {
+        self.eval(x, u, &Params::fixed(theta), xdot);
     }
 
     #[inline(always)]
@@ -486,6 +524,28 @@ mod tests {
                     "{frame:?} {c}: {err:e}"
                 );
             }
+        }
+    }
+
+    /// Fixed parameters give the values and state derivatives of parameters
+    /// lifted to constants (the products are the same, less the zero terms).
+    #[test]
+    fn fixed_parameters_equal_constant_ones() {
+        use crate::jet::Jet;
+        const D: usize = 19;
+        let x = state();
+        for frame in frames() {
+            let model = RigidBody6Full::new(frame);
+            let xd: Vec<Jet<D>> = (0..13).map(|i| Jet::variable(x[i], i)).collect();
+            let ud: Vec<Jet<D>> = (0..6).map(|j| Jet::variable(U[j], 13 + j)).collect();
+            let mut buf = [0.0; MAXP + MAX_PREPARED];
+            let tf = prepare_theta(&model, &TH, &mut buf);
+            let lifted: Vec<Jet<D>> = tf.iter().map(|&t| Jet::constant(t)).collect();
+            let (mut a, mut b) = (vec![Jet::constant(0.0); 13], vec![Jet::constant(0.0); 13]);
+            model.f_fixed(&xd, &ud, tf, &mut a);
+            model.f_prepared(&xd, &ud, &lifted, &mut b);
+            assert_eq!(a, b, "{frame:?}");
+            assert!(a[10].eps.iter().any(|&e| e != 0.0));
         }
     }
 

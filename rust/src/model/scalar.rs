@@ -215,6 +215,35 @@ pub trait Scalar:
     }
 }
 
+/// A factor of a product with a [`Scalar`] `T`: `T` itself, or a [`Fixed`]
+/// plain number. A product with a `Fixed` is one multiplication per derivative
+/// part, where one with a `T` whose derivative parts are all zero costs two and
+/// reads them from memory: the rollout's sweeps that seed no parameter run the
+/// model with its parameters fixed.
+pub trait Factor<T>: Copy {
+    /// `self · t`.
+    fn times(self, t: T) -> T;
+}
+
+impl<T: Scalar> Factor<T> for T {
+    #[inline(always)]
+    fn times(self, t: T) -> T {
+        self * t
+    }
+}
+
+/// A plain number as a [`Factor`] of any scalar: constant in every derivative
+/// direction.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct Fixed(pub f64);
+
+impl<T: Scalar> Factor<T> for Fixed {
+    #[inline(always)]
+    fn times(self, t: T) -> T {
+        t * self.0
+    }
+}
+
 impl<T: DualNum<f64> + Copy> Scalar for T {
     /// The second-order Taylor form about the real part: exact for every
     /// `num-dual` type up to second derivatives (the tests' oracles).

@@ -3,6 +3,7 @@
 //! A symmetric matrix is stored by its six entries `[xx, yy, zz, xy, xz, yz]`
 //! (the order of the inertia parameters of [`super::RigidBody6Full`]).
 
+use super::scalar::Factor;
 use super::Scalar;
 
 /// Copy three entries of a slice into an array.
@@ -18,6 +19,27 @@ pub fn cross<T: Scalar>(a: &[T; 3], b: &[T; 3]) -> [T; 3] {
         a[1] * b[2] - a[2] * b[1],
         a[2] * b[0] - a[0] * b[2],
         a[0] * b[1] - a[1] * b[0],
+    ]
+}
+
+/// `a × b` with the factors `a` on the left (see [`Factor`]); the same products
+/// as [`cross`].
+#[inline(always)]
+pub fn factor_cross<T: Scalar, P: Factor<T>>(a: &[P; 3], b: &[T; 3]) -> [T; 3] {
+    [
+        a[1].times(b[2]) - a[2].times(b[1]),
+        a[2].times(b[0]) - a[0].times(b[2]),
+        a[0].times(b[1]) - a[1].times(b[0]),
+    ]
+}
+
+/// `a × b` with the factors `b` on the right.
+#[inline(always)]
+pub fn cross_factor<T: Scalar, P: Factor<T>>(a: &[T; 3], b: &[P; 3]) -> [T; 3] {
+    [
+        b[2].times(a[1]) - b[1].times(a[2]),
+        b[0].times(a[2]) - b[2].times(a[0]),
+        b[1].times(a[0]) - b[0].times(a[1]),
     ]
 }
 
@@ -53,6 +75,17 @@ pub fn sym_mul<T: Scalar>(s: &[T; 6], w: &[T; 3]) -> [T; 3] {
         xx * w[0] + xy * w[1] + xz * w[2],
         xy * w[0] + yy * w[1] + yz * w[2],
         xz * w[0] + yz * w[1] + zz * w[2],
+    ]
+}
+
+/// [`sym_mul`] with the entries of `S` factors (see [`Factor`]).
+#[inline(always)]
+pub fn factor_sym_mul<T: Scalar, P: Factor<T>>(s: &[P; 6], w: &[T; 3]) -> [T; 3] {
+    let [xx, yy, zz, xy, xz, yz] = *s;
+    [
+        xx.times(w[0]) + xy.times(w[1]) + xz.times(w[2]),
+        xy.times(w[0]) + yy.times(w[1]) + yz.times(w[2]),
+        xz.times(w[0]) + yz.times(w[1]) + zz.times(w[2]),
     ]
 }
 
