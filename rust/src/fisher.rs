@@ -253,10 +253,20 @@ impl InfoSpec {
     ) {
         g.iter_mut().for_each(|v| *v = 0.0);
         self.weighted_rows(phi, P, rows);
+        // row r of (Σ⁻¹ C φ) S as axpys over the rows of S (the columns of Sᵀ)
+        let st = s.transpose();
+        let st = st.as_slice();
         for (r, &dst) in self.measured.iter().enumerate() {
+            let mut acc = [0.0; P];
+            for l in 0..P {
+                let a = rows[r * P + l];
+                let row_l = &st[l * P..(l + 1) * P];
+                for j in 0..P {
+                    acc[j] += a * row_l[j];
+                }
+            }
             for j in 0..P {
-                let acc: f64 = (0..P).map(|l| rows[r * P + l] * s[(l, j)]).sum();
-                g[dst * P + j] = c * acc;
+                g[dst * P + j] = c * acc[j];
             }
         }
     }
@@ -286,11 +296,19 @@ impl InfoSpec {
         if self.criterion == Criterion::A {
             // tr(E Σ E), gradient −D Σ E Σ D, without nalgebra's out-of-line products.
             let value = (0..P).map(|i| e[i] * sigma[i][i]).sum();
+            // (row i of Σ E Σ as axpys over the rows of Σ: plain loops, which
+            // vectorize; an iterator sum per entry stayed out of line)
             let mut grad = SMatrix::<f64, P, P>::zeros();
             for i in 0..P {
+                let mut acc = [0.0; P];
+                for l in 0..P {
+                    let a = sigma[i][l] * e[l];
+                    for j in 0..P {
+                        acc[j] += a * sigma[l][j];
+                    }
+                }
                 for j in 0..=i {
-                    let acc: f64 = (0..P).map(|l| sigma[i][l] * e[l] * sigma[l][j]).sum();
-                    grad[(i, j)] = -d[i] * acc * d[j];
+                    grad[(i, j)] = -d[i] * acc[j] * d[j];
                     grad[(j, i)] = grad[(i, j)];
                 }
             }
@@ -651,7 +669,13 @@ fn reverse_sweeps<M: Model, const P: usize, const G: usize>(
         }
         for (dst, src) in st.iter_mut().zip(&stages[k * per..(k + 1) * per]) {
             dst.re = [src.re; G];
-            dst.eps[..lanes].copy_from_slice(&src.eps[first..first + lanes]);
+            // (a copy of constant length when the group is full: a call to
+            // memmove per value otherwise)
+            if lanes == G {
+                dst.eps.copy_from_slice(&src.eps[first..first + G]);
+            } else {
+                dst.eps[..lanes].copy_from_slice(&src.eps[first..first + lanes]);
+            }
         }
         for l in 0..nu {
             ul[l] = Lanes::splat(u[k * nu + l]);
