@@ -1,7 +1,7 @@
 """The shipped payload-grasp scenario end to end (ten parameters, MuJoCo truth, an unannounced
 grasp at 30 s): identified before and after the grasp with information weighting, the grasp
-detected and re-learned in time, and without information the inertia tensor markedly less
-certain before the grasp. ``benches/payload_seeds.py`` runs the same over more seeds."""
+detected and re-learned in time, the covariance-driven information weight rising at the
+alarm, and without information the inertia tensor markedly less certain before the grasp. ``benches/payload_seeds.py`` runs the same over more seeds."""
 
 from __future__ import annotations
 
@@ -66,3 +66,16 @@ def test_without_information_the_inertia_tensor_is_markedly_less_certain(runs) -
     assert ratio["Ixx"] > 3.0 and ratio["Ixy"] > 2.5 and ratio["Ixz"] > 2.0, ratio
     # and nothing is better identified without it (mass and centre of mass about equal)
     assert min(ratio.values()) > 0.8, ratio
+
+
+def test_the_covariance_driven_weight_rises_at_the_detection_and_decays(runs) -> None:
+    info, flat = runs
+    grasp = min(e["t"] for e in info.events if e["kind"] == "grasp")
+    detected = min(d["t"] for d in info.detections)
+    g, t = info.gamma, info.t_plan
+    before = g[np.searchsorted(t, grasp) - 1]
+    after = g[np.searchsorted(t, detected)]  # the first plan after the alarm
+    # measured: 0.029 before, 0.50-0.74 at the first plan after the alarm
+    assert after > 10.0 * before, (before, after)
+    assert g[-1] < 0.1 * after  # re-learned, the weight has decayed again
+    assert np.all(flat.gamma == 0.0)
