@@ -39,6 +39,7 @@ __all__ = [
     "metrics_table",
     "estimator_health",
     "health_warnings",
+    "detector_warnings",
     "METRIC_UNITS",
     "RENAMED_METRICS",
     "upgrade_metrics",
@@ -388,6 +389,38 @@ def health_warnings(health: dict[str, Any]) -> list[str]:
             f"estimator: {health['dropped']} measurement(s) were not finite and were skipped"
         )
     return out
+
+
+def detector_warnings(
+    detection_times: Sequence[float], holdoff_s: float, *, chain: int = 3
+) -> list[str]:
+    """A warning when the change detector alarmed ``chain`` or more times in a row, each as
+    soon as the holdoff after the previous alarm let it (within half a holdoff more).
+
+    Such a chain means the filter stayed inconsistent while it re-learned after a change: its
+    parameter covariance restarts with the prior's, and a prior much wider than the change
+    spreads the sigma points over bodies far from the truth. It needs no truth to see.
+    """
+    t = np.sort(np.asarray(detection_times, dtype=float))
+    if t.size < chain or not holdoff_s > 0.0:
+        return []
+    prompt = np.diff(t) <= 1.5 * holdoff_s
+    runs, run = [], 1
+    for p in prompt:
+        run = run + 1 if p else 1
+        runs.append(run)
+    longest = max(runs)
+    if longest < chain:
+        return []
+    end = int(np.argmax(np.asarray(runs) == longest)) + 1
+    start = end - longest + 1
+    return [
+        f"estimator: the change detector alarmed {longest} times in a row, each as soon as its "
+        f"holdoff ({holdoff_s:.3g} s) ended (t = {t[start]:.1f} to {t[end]:.1f} s): the filter "
+        "stayed inconsistent while it re-learned. The parameter covariance it restarts with "
+        "(the prior's) may be too wide for its sigma points: try a narrower prior sigma or a "
+        "smaller sigma-point spread (alpha)"
+    ]
 
 
 def _fmt(v: Any, spec: str) -> str:

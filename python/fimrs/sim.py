@@ -42,6 +42,7 @@ import numpy as np
 from fimrs.events import EventRunner, GraspEvent
 from fimrs.faults import Fault, FaultSet
 from fimrs.metrics import (
+    detector_warnings,
     estimator_health,
     goal_errors,
     health_warnings,
@@ -812,6 +813,12 @@ def _result(
         ny=nm,
     )
     result.metrics["warnings"] = health_warnings(result.metrics["estimator"])
+    detector = sc.estimator.detector
+    if detector is not None:
+        holdoff = detector.holdoff if detector.holdoff is not None else detector.window
+        result.metrics["warnings"] += detector_warnings(
+            [d["t"] for d in result.detections], holdoff / sc.estimator.rate_hz
+        )
     if _tracks_changes(sc):
         result.metrics["changes"] = result_change_metrics(result)
     return result

@@ -79,3 +79,28 @@ def test_the_covariance_driven_weight_rises_at_the_detection_and_decays(runs) ->
     assert after > 10.0 * before, (before, after)
     assert g[-1] < 0.1 * after  # re-learned, the weight has decayed again
     assert np.all(flat.gamma == 0.0)
+
+
+def test_a_chain_of_prompt_alarms_is_a_warning() -> None:
+    from fimrs.metrics import detector_warnings
+
+    (w,) = detector_warnings([31.1, 36.1, 41.1, 46.1], 5.0)
+    assert "alarmed 4 times in a row" in w and "t = 31.1 to 46.1 s" in w and "alpha" in w
+    assert detector_warnings([31.1, 36.1], 5.0) == []  # a re-alarm alone is no chain
+    assert detector_warnings([10.0, 40.0, 70.0], 5.0) == []  # separate changes
+    (w,) = detector_warnings([31.1, 36.1, 60.0, 65.0, 70.0, 75.0], 5.0)
+    assert "4 times" in w and "t = 60.0 to 75.0 s" in w  # the longest chain
+
+
+def test_a_prior_too_wide_for_the_sigma_points_is_warned_about() -> None:
+    pytest.importorskip("mujoco")
+    sc = fimrs.load_scenario("payload-grasp")
+    d = sc.to_dict()
+    d["estimator"]["theta_std0"] = [2.0 * v for v in d["estimator"]["theta_std0"]]
+    wide = fimrs.Scenario.from_dict(d, name=sc.name)
+    spec = CHANGE_RUNS["detection, info"]
+    # seed 7: 5 alarms 5 s apart with the wide prior (2 with the shipped one)
+    r = simulate(change_variant(wide, spec), info=True, seed=7, progress=False)
+    assert any("alarmed 5 times in a row" in w for w in r.metrics["warnings"])
+    r = simulate(change_variant(sc, spec), info=True, seed=7, progress=False)
+    assert not any("in a row" in w for w in r.metrics["warnings"])
