@@ -15,15 +15,10 @@ pub fn load3<T: Scalar>(s: &[T]) -> [T; 3] {
 /// Cross product `a × b`.
 #[inline(always)]
 pub fn cross<T: Scalar>(a: &[T; 3], b: &[T; 3]) -> [T; 3] {
-    [
-        a[1] * b[2] - a[2] * b[1],
-        a[2] * b[0] - a[0] * b[2],
-        a[0] * b[1] - a[1] * b[0],
-    ]
+    factor_cross(a, b)
 }
 
-/// `a × b` with the factors `a` on the left (see [`Factor`]); the same products
-/// as [`cross`].
+/// `a × b` with the factors `a` on the left (see [`Factor`]).
 #[inline(always)]
 pub fn factor_cross<T: Scalar, P: Factor<T>>(a: &[P; 3], b: &[T; 3]) -> [T; 3] {
     [
@@ -70,12 +65,7 @@ pub fn dot<T: Scalar>(a: &[T; 3], b: &[T; 3]) -> T {
 /// `S w` for a symmetric `S = [xx, yy, zz, xy, xz, yz]`.
 #[inline(always)]
 pub fn sym_mul<T: Scalar>(s: &[T; 6], w: &[T; 3]) -> [T; 3] {
-    let [xx, yy, zz, xy, xz, yz] = *s;
-    [
-        xx * w[0] + xy * w[1] + xz * w[2],
-        xy * w[0] + yy * w[1] + yz * w[2],
-        xz * w[0] + yz * w[1] + zz * w[2],
-    ]
+    factor_sym_mul(s, w)
 }
 
 /// [`sym_mul`] with the entries of `S` factors (see [`Factor`]).
